@@ -1,0 +1,154 @@
+"""The environment adapter interface shared by every environment (MetaWorld, own scenes, …).
+
+Geometry of objects comes only from :meth:`EnvAdapter.observe` (RGB-D + segmentation); the
+simulator's internal state is read only by :meth:`EnvAdapter.success` and, in tests, to check
+perception. The robot's own pose and gripper state are proprioception and fair to use.
+
+Camera convention: ``T_world_camera`` maps camera coordinates to world, with the *OpenCV*
+camera frame (x right, y down, z forward along the optical axis); a pixel (u, v) with depth d
+(metres along the optical axis) back-projects to ``((u − cx) d / fx, (v − cy) d / fy, d)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from geomanip.geometry.pose import Pose
+
+BACKGROUND = -1
+"""Segmentation value of pixels that belong to no candidate."""
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics in pixels for an image of ``width × height``."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    @property
+    def K(self) -> NDArray[np.float64]:
+        """The (3, 3) camera matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class CandidatePart:
+    """A class-agnostic candidate mask's identity in the segmentation image.
+
+    Attributes:
+        segment_id: the value of this candidate's pixels in ``Observation.segmentation``.
+        label: a human-readable label (in simulation, the body's name, e.g. ``"bsktball"``);
+            the offline selector matches program words against it. A real segmenter gives
+            ``""`` and the vision-language selector decides from pixels.
+    """
+
+    segment_id: int
+    label: str
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One camera's view plus proprioception, at one instant.
+
+    Attributes:
+        camera: the camera's name.
+        rgb: (H, W, 3) uint8, in the camera's natural orientation (not flipped for display).
+        depth_m: (H, W) float32, metres along the optical axis; 0 or inf where nothing is hit.
+        segmentation: (H, W) int32 candidate id per pixel, ``BACKGROUND`` where none.
+        candidates: the candidate masks present in ``segmentation``.
+        intrinsics: pinhole intrinsics of this image.
+        T_world_camera: (4, 4) camera (OpenCV frame) → world.
+        ee_pose: the gripper pose (see ``geomanip.geometry.pose`` for the gripper frame).
+        gripper_opening: 0 (closed) … 1 (fully open).
+        step: environment steps taken so far in the episode.
+    """
+
+    camera: str
+    rgb: NDArray[np.uint8]
+    depth_m: NDArray[np.float32]
+    segmentation: NDArray[np.int32]
+    candidates: tuple[CandidatePart, ...]
+    intrinsics: CameraIntrinsics
+    T_world_camera: NDArray[np.float64]
+    ee_pose: Pose
+    gripper_opening: float
+    step: int = 0
+
+
+@dataclass(frozen=True)
+class ExecutionReport:
+    """What happened while tracking a list of waypoints.
+
+    Attributes:
+        steps: environment steps used.
+        final_error_m: distance from the last waypoint at the end, metres.
+        max_error_m: the largest tracking error seen at a reached waypoint, metres.
+        reached: whether the last waypoint was reached within tolerance.
+        success_seen: whether the task's success flag was raised during these steps.
+        truncated: whether the episode's step budget ran out.
+    """
+
+    steps: int
+    final_error_m: float
+    max_error_m: float
+    reached: bool
+    success_seen: bool = False
+    truncated: bool = False
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+
+@runtime_checkable
+class EnvAdapter(Protocol):
+    """What the executor needs from an environment."""
+
+    name: str
+    cameras: tuple[str, ...]
+    translation_only: bool
+
+    def reset(self, seed: int) -> None:
+        """Start a new episode with the layout of ``seed`` (reproducible)."""
+        ...
+
+    def observe(self, camera: str) -> Observation:
+        """Render ``camera`` and read proprioception."""
+        ...
+
+    def execute(self, waypoints: Sequence[Pose], *, gripper_closed: bool) -> ExecutionReport:
+        """Track ``waypoints`` in order through the environment's own controller."""
+        ...
+
+    def grasp(self) -> bool:
+        """Close the gripper; True if the fingers stopped on something (not fully closed)."""
+        ...
+
+    def release(self) -> None:
+        """Open the gripper."""
+        ...
+
+    def success(self) -> bool:
+        """Whether the task's success flag has been raised at any step of this episode."""
+        ...
+
+    @property
+    def steps(self) -> int:
+        """Environment steps taken in this episode."""
+        ...
+
+    @property
+    def max_steps(self) -> int:
+        """The episode's step budget."""
+        ...
+
+    def close(self) -> None:
+        """Free renderers and simulator resources."""
+        ...
