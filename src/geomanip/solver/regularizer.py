@@ -1,0 +1,134 @@
+"""The paper's regulariser ``α ‖t − t_ref‖₂ + β ‖euler(R R_ref⁻¹)‖₁`` with exact gradients.
+
+Decision vector ``x = [t, w]``, ``R = exp([w]×) R0``. With ``Q = R0 R_refᵀ`` (constant),
+
+    M(w) = R R_ref⁻¹ = exp([w]×) Q.
+
+For the sub-goal solve ``R_ref = R0`` (``Q = I``); for a path control point ``R_ref`` is the
+interpolated orientation.
+
+Euler angles are the extrinsic x-y-z (roll, pitch, yaw) angles, ``M = Rz(c) Ry(b) Rx(a)``:
+
+    a = atan2(M21, M22),   b = atan2(−M20, sqrt(M21² + M22²)),   c = atan2(M10, M00).
+
+Smoothing (documented surrogates, so SLSQP sees a differentiable objective):
+
+* ``‖d‖₂ ≈ sqrt(‖d‖² + ε_m²) − ε_m`` (0 at d = 0, within ε_m of ‖d‖ everywhere);
+* ``|e| ≈ sqrt(e² + ε_r²) − ε_r`` per Euler angle.
+
+The derivative of the exponential map (Gallego & Yezzi 2015), with θ = ‖w‖ > 0:
+
+    ∂exp([w]×)/∂w_k = (w_k [w]× + [w × (I − E) e_k]×) / θ² · E,   E = exp([w]×);
+
+at θ → 0 it is ``[e_k]×``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from geomanip.geometry.pose import hat, so3_exp
+
+
+def dexp(w: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``E = exp([w]×)`` and its derivatives ``dE[k] = ∂E/∂w_k`` (shape (3, 3, 3))."""
+    E = so3_exp(w)
+    theta2 = float(w @ w)
+    dE = np.empty((3, 3, 3))
+    eye = np.eye(3)
+    if theta2 < 1e-14:
+        for k in range(3):
+            dE[k] = hat(eye[k]) @ E
+        return E, dE
+    W = hat(w)
+    IE = eye - E
+    for k in range(3):
+        dE[k] = ((w[k] * W + hat(np.cross(w, IE[:, k]))) / theta2) @ E
+    return E, dE
+
+
+def euler_xyz(M: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Extrinsic x-y-z Euler angles (roll, pitch, yaw) of a rotation matrix (radians)."""
+    return np.array(
+        [
+            np.arctan2(M[2, 1], M[2, 2]),
+            np.arctan2(-M[2, 0], np.hypot(M[2, 1], M[2, 2])),
+            np.arctan2(M[1, 0], M[0, 0]),
+        ]
+    )
+
+
+def _euler_and_jac(M: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Euler angles and ``∂angles/∂M`` (shape (3, 3, 3): angle, row, column)."""
+    J = np.zeros((3, 3, 3))
+    m21, m22, m20, m10, m00 = M[2, 1], M[2, 2], M[2, 0], M[1, 0], M[0, 0]
+    r2 = m21 * m21 + m22 * m22 + 1e-30
+    a = np.arctan2(m21, m22)
+    J[0, 2, 1] = m22 / r2
+    J[0, 2, 2] = -m21 / r2
+    r = np.sqrt(r2)
+    s2 = r2 + m20 * m20
+    b = np.arctan2(-m20, r)
+    # b = atan2(y, x), y = −m20, x = r:  ∂b/∂y = x/s2, ∂b/∂x = −y/s2, ∂r/∂m2j = m2j/r.
+    J[1, 2, 0] = -r / s2
+    J[1, 2, 1] = (m20 / s2) * (m21 / r)
+    J[1, 2, 2] = (m20 / s2) * (m22 / r)
+    q2 = m10 * m10 + m00 * m00 + 1e-30
+    c = np.arctan2(m10, m00)
+    J[2, 1, 0] = m00 / q2
+    J[2, 0, 0] = -m10 / q2
+    return np.array([a, b, c]), J
+
+
+@dataclass(frozen=True)
+class Regularizer:
+    """``α ‖t − t_ref‖₂ + β ‖euler(R R_ref⁻¹)‖₁`` (smoothed), a function of ``x = [t, w]``.
+
+    Attributes:
+        t_ref: reference translation (metres).
+        Q: ``R0 R_refᵀ`` (3, 3); identity when the reference is the stage start.
+        alpha: translation weight (per metre).
+        beta: rotation weight (per radian).
+        eps_m: translation smoothing ε (metres).
+        eps_rad: angle smoothing ε (radians).
+    """
+
+    t_ref: NDArray[np.float64]
+    Q: NDArray[np.float64]
+    alpha: float
+    beta: float
+    eps_m: float
+    eps_rad: float
+
+    def parts(self, x: NDArray[np.float64]) -> tuple[float, float]:
+        """The (translation, rotation) regulariser values, weights included."""
+        d = x[:3] - self.t_ref
+        tr = self.alpha * (float(np.sqrt(d @ d + self.eps_m**2)) - self.eps_m)
+        e = euler_xyz(so3_exp(x[3:6]) @ self.Q)
+        rot = self.beta * float(np.sum(np.sqrt(e * e + self.eps_rad**2) - self.eps_rad))
+        return tr, rot
+
+    def value_and_grad(
+        self, x: NDArray[np.float64], with_rotation: bool = True
+    ) -> tuple[float, NDArray[np.float64]]:
+        """Value and gradient (shape (6,)); ``with_rotation=False`` skips the rotation part
+        (translation-only problems, where ``w ≡ 0`` and the rotation term is constant 0)."""
+        g = np.zeros(6)
+        d = x[:3] - self.t_ref
+        nd = float(np.sqrt(d @ d + self.eps_m**2))
+        val = self.alpha * (nd - self.eps_m)
+        g[:3] = self.alpha * d / nd
+        if with_rotation and self.beta > 0.0:
+            E, dE = dexp(x[3:6])
+            M = E @ self.Q
+            e, J = _euler_and_jac(M)
+            s = np.sqrt(e * e + self.eps_rad**2)
+            val += self.beta * float(np.sum(s - self.eps_rad))
+            dval_de = self.beta * e / s  # (3,)
+            dval_dM = np.tensordot(dval_de, J, axes=1)  # (3, 3)
+            for k in range(3):
+                g[3 + k] = float(np.sum(dval_dM * (dE[k] @ self.Q)))
+        return val, g
