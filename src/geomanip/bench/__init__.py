@@ -1,0 +1,1 @@
+"""geomanip.bench: benchmark problem generators and runners (importable from an installed package)."""
