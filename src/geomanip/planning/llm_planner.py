@@ -1,0 +1,283 @@
+"""The language-model planner: task text and scene image in, :class:`TaskProgram` out.
+
+:meth:`LLMPlanner.plan` asks the model for a constraint program — in the paper's text
+format (parsed by :func:`geomanip.program.text.parse_program`, which tolerates Markdown) or,
+with ``structured_output``, in the JSON form of the IR (``program_from_json``, schema
+``program/schema.json`` sent as ``response_format``). Answers that do not parse or validate go
+back to the model through the repair loop (:mod:`geomanip.llm.repair`).
+
+The same planner asks the other questions of the paper's pipeline:
+
+* :meth:`LLMPlanner.cost_code` — Python cost functions for a program (code mode); the code
+  is extracted and statically checked (``geomanip.sandbox.check``), never run here;
+* :meth:`LLMPlanner.select_mask` — which candidate mask shows a part (``image i, geometry``);
+* :meth:`LLMPlanner.mask_code` — ``segment_object(mask)`` cutting the part out of a mask.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from geomanip.errors import GeomanipError, LLMError, ProgramError
+from geomanip.llm.answers import (
+    ExtractedCode,
+    MaskChoice,
+    code_blocks,
+    extract_code,
+    parse_mask_choice,
+)
+from geomanip.llm.client import LLMClient
+from geomanip.llm.config import LLMConfig
+from geomanip.llm.repair import Attempt, ask_until_valid
+from geomanip.planning import prompts
+from geomanip.program.ir import TaskProgram
+
+log = logging.getLogger(__name__)
+
+COST_FUNCTION_PATTERN = r"stage_\d+_(subgoal|path)_constraint\d+"
+"""Names of the cost functions code mode asks for."""
+
+COST_CODE_PROVIDED: tuple[str, ...] = ("get_point_cloud", "grasp", "release")
+"""Functions the cost-code worker provides to model-written code."""
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A program and how it was obtained.
+
+    Attributes:
+        program: the accepted program.
+        source: where it came from (``"llm"`` here).
+        attempts: every question and answer of the repair loop, in order.
+    """
+
+    program: TaskProgram
+    source: str
+    attempts: tuple[Attempt, ...]
+
+    @property
+    def answer(self) -> str:
+        """The raw text of the accepted answer."""
+        return self.attempts[-1].answer
+
+
+@dataclass(frozen=True)
+class CodeResult:
+    """Model-written code that parsed and passed the static check (not run)."""
+
+    code: ExtractedCode
+    attempts: tuple[Attempt, ...]
+
+
+@dataclass(frozen=True)
+class MaskResult:
+    """The chosen candidate mask and the geometry to take from it."""
+
+    choice: MaskChoice
+    attempts: tuple[Attempt, ...]
+
+
+def program_schema() -> dict[str, Any]:
+    """The JSON schema of the program IR (``geomanip/program/schema.json``)."""
+    try:
+        text = (resources.files("geomanip.program") / "schema.json").read_text("utf-8")
+    except FileNotFoundError:
+        raise LLMError(
+            "structured output needs geomanip/program/schema.json, which is missing;"
+            " set structured_output = false"
+        ) from None
+    schema = json.loads(text)
+    if not isinstance(schema, dict):
+        raise LLMError("geomanip/program/schema.json must hold a JSON object")
+    return schema
+
+
+def structured_response_format(schema: dict[str, Any]) -> dict[str, Any]:
+    """The ``response_format`` that asks for JSON following ``schema``."""
+    return {
+        "type": "json_schema",
+        "json_schema": {"name": "task_program", "schema": schema, "strict": False},
+    }
+
+
+def parse_text_answer(text: str) -> TaskProgram:
+    """A program from an answer in the paper's text format (Markdown tolerated)."""
+    from geomanip.program.text import parse_program
+
+    return parse_program(text)
+
+
+def parse_json_answer(text: str) -> TaskProgram:
+    """A program from an answer holding the JSON form (bare, or in a fenced block)."""
+    from geomanip.program.text import program_from_json
+
+    body = text.strip()
+    fenced = [b for lang, b in code_blocks(body) if lang in ("", "json")]
+    if fenced:
+        body = fenced[0].strip()
+    try:
+        value = json.loads(body)
+    except json.JSONDecodeError as exc:
+        raise ProgramError(
+            f"the answer is not valid JSON: {exc.msg}", exc.lineno, exc.colno,
+            "one JSON object following the program schema",
+        ) from None
+    return program_from_json(value)
+
+
+class LLMPlanner:
+    """Plans with a language model behind an OpenAI-compatible endpoint.
+
+    Args:
+        client: the endpoint client.
+        config: planner settings (``structured_output``, ``repair_attempts``,
+            ``video_frames``); defaults to ``client.config``.
+        run_dir: where attempt records are written (one sub-folder per question kind);
+            None records nothing. Never point this into the source tree.
+        check: an extra check of a parsed program (e.g. that every relation is supported);
+            it raises GeomanipError, and its message goes back to the model.
+    """
+
+    def __init__(
+        self,
+        client: LLMClient,
+        config: LLMConfig | None = None,
+        run_dir: str | Path | None = None,
+        check: Callable[[TaskProgram], None] | None = None,
+    ) -> None:
+        self.client = client
+        self.config = config or client.config
+        self.run_dir = Path(run_dir) if run_dir is not None else None
+        self.check = check
+        self._counter: dict[str, int] = {}
+
+    def _dir(self, kind: str) -> Path | None:
+        if self.run_dir is None:
+            return None
+        n = self._counter.get(kind, 0) + 1
+        self._counter[kind] = n
+        return self.run_dir / f"{kind}_{n:03d}"
+
+    def plan(
+        self,
+        task: str,
+        image: NDArray[Any] | None = None,
+        *,
+        video: Any = None,
+    ) -> PlanResult:
+        """Ask for the program of ``task`` given the current image (and/or a video).
+
+        Raises:
+            LLMError: the endpoint failed, or no answer was usable after the repair attempts.
+        """
+        structured = self.config.structured_output
+        schema = program_schema() if structured else None
+        messages = prompts.planner_messages(
+            task, image, video=video, video_frames=self.config.video_frames,
+            structured=structured, schema=schema,
+        )
+        parse = parse_json_answer if structured else parse_text_answer
+
+        def validate(answer: str) -> TaskProgram:
+            program = parse(answer)
+            if not program.stages:
+                raise ProgramError("the program has no stages; write at least one stage")
+            if not program.task:
+                program = dataclasses.replace(program, task=task.strip())
+            if self.check is not None:
+                self.check(program)
+            return program
+
+        result = ask_until_valid(
+            self.client, messages, validate,
+            max_attempts=self.config.repair_attempts, run_dir=self._dir("plan"), label="plan",
+            response_format=structured_response_format(schema) if schema is not None else None,
+        )
+        return PlanResult(program=result.value, source="llm", attempts=result.attempts)
+
+    def cost_code(
+        self, task: str, program_text: str, image: NDArray[Any] | None = None
+    ) -> CodeResult:
+        """Ask for the Python cost functions of a program (the paper's code mode).
+
+        The answer must define at least one ``stage_i_subgoal_constraintK`` or
+        ``stage_i_path_constraintK`` and pass the sandbox's static check; it is not run.
+        """
+        messages = prompts.cost_code_messages(task, program_text, image)
+
+        def validate(answer: str) -> ExtractedCode:
+            code = extract_code(answer, required_pattern=COST_FUNCTION_PATTERN)
+            _static_check(code.source, COST_CODE_PROVIDED)
+            return code
+
+        result = ask_until_valid(
+            self.client, messages, validate, max_attempts=self.config.repair_attempts,
+            run_dir=self._dir("cost_code"), label="cost_code",
+        )
+        return CodeResult(code=result.value, attempts=result.attempts)
+
+    def select_mask(
+        self,
+        part: str,
+        obj: str,
+        image: NDArray[Any],
+        masks: Sequence[NDArray[np.bool_]],
+    ) -> MaskResult:
+        """Ask which of ``masks`` shows ``part`` of ``obj``; answer ``image i, geometry``."""
+        messages = prompts.mask_selection_messages(part, obj, image, masks)
+        n = len(masks)
+        result = ask_until_valid(
+            self.client, messages, lambda a: parse_mask_choice(a, n),
+            max_attempts=self.config.repair_attempts, run_dir=self._dir("mask_select"),
+            label="mask_select",
+        )
+        return MaskResult(choice=result.value, attempts=result.attempts)
+
+    def mask_code(
+        self,
+        part: str,
+        obj: str,
+        index: int,
+        geometry: str,
+        mask: NDArray[np.bool_] | None = None,
+    ) -> CodeResult:
+        """Ask for ``segment_object(mask)`` that keeps ``geometry`` of ``part`` of ``obj``."""
+        messages = prompts.mask_code_messages(part, obj, index, geometry, mask)
+
+        def validate(answer: str) -> ExtractedCode:
+            code = extract_code(answer, required=("segment_object",))
+            _static_check(code.source, ())
+            return code
+
+        result = ask_until_valid(
+            self.client, messages, validate, max_attempts=self.config.repair_attempts,
+            run_dir=self._dir("mask_code"), label="mask_code",
+        )
+        return CodeResult(code=result.value, attempts=result.attempts)
+
+
+def _static_check(source: str, provided: Sequence[str]) -> None:
+    """The sandbox's static check, when the sandbox is installed (it raises SandboxError)."""
+    try:
+        from geomanip.sandbox.check import check_code
+    except ImportError:  # pragma: no cover - the sandbox ships with the package
+        log.warning("geomanip.sandbox.check is unavailable; model code was only parsed")
+        return
+    try:
+        check_code(source, provided=provided)
+    except GeomanipError:
+        raise
+    except Exception as exc:  # pragma: no cover - a checker bug must not hide the answer
+        raise LLMError(f"the static check of the code failed: {exc}") from exc
+
+
