@@ -39,6 +39,8 @@ def _as_uint8(image: NDArray[Any]) -> NDArray[np.uint8]:
 def encode_png(image: NDArray[Any]) -> bytes:
     """PNG bytes of an RGB (H, W, 3) or grey (H, W) uint8 image (or a boolean mask)."""
     arr = _as_uint8(image)
+    if arr.ndim >= 2 and (arr.shape[0] == 0 or arr.shape[1] == 0):
+        raise LLMError(f"an image to send must not be empty, got shape {arr.shape}")
     if arr.ndim == 3 and arr.shape[2] == 3:
         bgr = cv2.cvtColor(arr, cv2.COLOR_RGB2BGR)
     elif arr.ndim == 2:
@@ -47,8 +49,6 @@ def encode_png(image: NDArray[Any]) -> bytes:
         raise LLMError(
             f"an image to send must have shape (H, W, 3) or (H, W), got {arr.shape}"
         )
-    if arr.shape[0] == 0 or arr.shape[1] == 0:
-        raise LLMError(f"an image to send must not be empty, got shape {arr.shape}")
     ok, buf = cv2.imencode(".png", np.ascontiguousarray(bgr))
     if not ok:  # pragma: no cover - cv2 fails only on exotic inputs
         raise LLMError(f"cv2 could not encode an image of shape {arr.shape} as PNG")
