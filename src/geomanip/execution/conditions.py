@@ -42,8 +42,8 @@ class ConditionContext:
 
     Attributes:
         stage: 1-based stage whose flow constraint asks.
-        iteration: how many times that stage has executed since it was last entered from an
-            earlier stage (1 on the first execution).
+        iteration: that execution's iteration (``geomanip.execution.stage_machine``: 1 on the
+            first execution, counting up within the stage's innermost loop).
         observation: the executor's observation at the end of the stage, if it gave one (a
             vision-language condition asks its question about this image).
         state: plain values the executor chose to pass (e.g. ``"clouds"``: PartClouds,

@@ -11,6 +11,7 @@ ones), so ``json.dumps(record.to_json(), allow_nan=False)`` always succeeds;
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -53,9 +54,8 @@ def to_plain(value: object) -> JSONValue:
         return {str(k): to_plain(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [to_plain(v) for v in value]
-    enum_value = getattr(value, "value", None)
-    if isinstance(enum_value, str | int) and type(value).__module__ != "builtins":
-        return enum_value
+    if isinstance(value, enum.Enum):
+        return to_plain(value.value)
     raise ConfigError(
         f"cannot store a {type(value).__name__} in a run record; use numbers, strings, "
         "booleans, None, lists, dicts or numpy arrays"

@@ -17,9 +17,13 @@ Semantics (all stage numbers 1-based):
 * ``Branch`` / ``RepeatUntil``: the condition is asked once, after the stage executes, with
   the stage's outcome (observation, state) in the context.
 * ``Goto(k)``: go to stage k.
-* The *iteration* of a visit is the number of times that stage has executed since control last
-  arrived at it from an earlier stage (or at the program's start): a jump back to it from itself
-  or a later stage counts up, arriving from before resets to 1.
+* The *iteration* of a visit counts the executions of that stage within the current run of its
+  innermost loop (:func:`loop_intervals`): it starts at 1 and resets whenever control enters that
+  loop from a stage outside it. In the paper's loop-in-a-loop (stage 3: "go to stage 3 if
+  satisfied; goto stage 4 if not"; stage 4: "go to stage 3 if satisfied; goto stage 5 if not"),
+  stage 3 counts its self-loop passes afresh after each jump back from stage 4, while stage 4
+  counts the outer passes. A stage in no loop always has iteration 1. For "repeat this stage N
+  times" the iterations are 1..N.
 * A failed outcome stops the machine: the trace is not completed and names the stage.
   Exceptions from the executor or the condition propagate unchanged.
 * At most ``max_transitions`` stage executions: one more raises :class:`RunawayFlowError`
@@ -44,6 +48,7 @@ from geomanip.execution.flow import (
     Next,
     RepeatN,
     RepeatUntil,
+    flow_targets,
     program_flows,
 )
 from geomanip.program.ir import Stage, TaskProgram
@@ -57,8 +62,8 @@ class StageContext:
 
     Attributes:
         stage: 1-based stage number.
-        iteration: executions of this stage since it was last entered from an earlier stage,
-            counting this one (1 the first time).
+        iteration: executions of this stage in the current run of its innermost loop,
+            counting this one (1 the first time; see the module docstring).
         visit: 0-based index of this execution in the whole run.
         came_from: the stage executed just before (None at the start).
     """
@@ -213,6 +218,28 @@ def _runaway(
     return RunawayFlowError(message, trace, looped)
 
 
+def loop_intervals(
+    flows: tuple[Flow, ...],
+) -> tuple[tuple[tuple[int, int], ...], tuple[tuple[int, int] | None, ...]]:
+    """The loops of a program and the innermost loop of every stage.
+
+    A loop is an interval ``(a, b)`` of stages with a backward (or self) transition ``b → a``
+    in stage ``b``'s flow, whether or not it is ever taken. The innermost loop of stage ``s``
+    is the shortest interval containing it (ties: the later start); ``None`` when ``s`` is in
+    no loop. Returns (sorted intervals, innermost per stage indexed by stage number, index 0
+    unused).
+    """
+    found: set[tuple[int, int]] = set()
+    for b, flow in enumerate(flows, 1):
+        found.update((t, b) for t in flow_targets(flow, b) if t <= b)
+    intervals = tuple(sorted(found))
+    innermost: list[tuple[int, int] | None] = [None] * (len(flows) + 2)
+    for s in range(1, len(flows) + 1):
+        containing = [(b - a, -a, (a, b)) for a, b in intervals if a <= s <= b]
+        innermost[s] = min(containing)[2] if containing else None
+    return intervals, tuple(innermost)
+
+
 def run_program(
     program: TaskProgram,
     execute_stage: Callable[[int, Stage, StageContext], StageOutcome],
@@ -242,6 +269,11 @@ def run_program(
     flows = program_flows(program)
     n = len(program.stages)
     loops = {b: f.start for b, f in enumerate(flows, 1) if isinstance(f, RepeatN)}
+    intervals, innermost = loop_intervals(flows)
+    members: dict[tuple[int, int], list[int]] = {iv: [] for iv in intervals}
+    for s, iv in enumerate(innermost):
+        if iv is not None:
+            members[iv].append(s)
     repeat_done: dict[int, int] = dict.fromkeys(loops, 0)
     iteration = [0] * (n + 2)
     visits: list[Visit] = []
@@ -250,11 +282,14 @@ def run_program(
     while current <= n:
         if len(visits) >= max_transitions:
             raise _runaway(visits, flows, max_transitions)
-        if came_from < current:
+        if innermost[current] is None:
             iteration[current] = 0
-        for b, a in loops.items():
-            if a <= current <= b and not a <= came_from <= b:
-                repeat_done[b] = 0
+        for a, b in intervals:
+            if a <= current <= b and not a <= came_from <= b:  # loop a..b entered from outside
+                for s in members[(a, b)]:
+                    iteration[s] = 0
+                if loops.get(b) == a:
+                    repeat_done[b] = 0
         iteration[current] += 1
         stage = program.stages[current - 1]
         ctx = StageContext(
