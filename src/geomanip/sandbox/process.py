@@ -1,0 +1,282 @@
+"""The parent's side of the worker boundary: start, talk to and kill one worker process.
+
+Isolation of the worker (Linux, no root needed):
+
+* a fresh interpreter, ``python -I -B worker.py``: isolated mode ignores ``PYTHON*`` variables,
+  the user site directory and the caller's cwd; nothing of the parent's memory is inherited
+  (no fork of the parent's state, no pickled objects);
+* a minimal environment (``PATH``, one BLAS thread, ``HOME``/``TMPDIR`` = the empty cwd);
+* its own session and process group (``start_new_session``), so a timeout kills everything
+  it might have started;
+* an empty temporary working directory, made read-only and removed on close;
+* only fds 0 (requests), 1/2 (→ /dev/null after start-up) and a private protocol fd are open
+  (``close_fds``, then the worker closes the rest);
+* when ``unshare -rn`` works here, a fresh network namespace with no interfaces but loopback;
+* the worker lowers its own limits before running model code: RLIMIT_AS (memory), RLIMIT_CPU
+  (per request and per session), RLIMIT_NOFILE = 4 (no new files or sockets), RLIMIT_FSIZE = 0
+  (no file writes), RLIMIT_NPROC = 0 (no fork or threads; not enforced for root),
+  RLIMIT_CORE = 0.
+
+Replies are parsed as JSON only (``json.loads`` with NaN/Infinity refused) and raw bytes whose
+length the parent fixed in advance; the parent never unpickles, imports or evaluates what the
+worker sends.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import logging
+import os
+import selectors
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from geomanip.errors import SandboxError
+from geomanip.sandbox.limits import Limits
+
+log = logging.getLogger(__name__)
+
+WORKER_SCRIPT = Path(__file__).with_name("worker.py")
+"""The standalone script each worker runs."""
+MAX_REPLY_HEADER = 16 * 1024 * 1024
+"""Largest JSON reply header accepted from a worker (bytes)."""
+
+
+@functools.cache
+def network_namespace_available() -> bool:
+    """Whether ``unshare -rn`` can start a process here (probed once)."""
+    exe = shutil.which("unshare")
+    if exe is None:
+        return False
+    try:
+        done = subprocess.run(
+            [exe, "-rn", "true"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL, timeout=5, check=False,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return done.returncode == 0
+
+
+def _reject_constant(name: str) -> float:
+    raise ValueError(f"non-finite JSON constant {name}")
+
+
+class WorkerProcess:
+    """One running worker. Requests are strictly one at a time.
+
+    Args:
+        limits: resource limits; the wall-clock ones are enforced here.
+    """
+
+    def __init__(self, limits: Limits) -> None:
+        self.limits = limits
+        self._cwd = tempfile.mkdtemp(prefix="geomanip-sandbox-")
+        os.chmod(self._cwd, 0o555)
+        cmd = [sys.executable, "-I", "-B", str(WORKER_SCRIPT)]
+        if limits.network_namespace and network_namespace_available():
+            exe = shutil.which("unshare")
+            assert exe is not None
+            cmd = [exe, "-rn", *cmd]
+        env = {
+            "PATH": "/usr/bin:/bin",
+            "HOME": self._cwd,
+            "TMPDIR": self._cwd,
+            "LANG": "C.UTF-8",
+            "OPENBLAS_NUM_THREADS": "1",
+            "OMP_NUM_THREADS": "1",
+            "MKL_NUM_THREADS": "1",
+            "OPENCV_LOG_LEVEL": "SILENT",
+        }
+        try:
+            self._proc = subprocess.Popen(
+                cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                cwd=self._cwd, env=env, close_fds=True, start_new_session=True,
+            )
+        except OSError as exc:
+            shutil.rmtree(self._cwd, ignore_errors=True)
+            raise SandboxError(f"could not start the sandbox worker: {exc}") from exc
+        assert self._proc.stdin is not None and self._proc.stdout is not None
+        self._in = self._proc.stdin.fileno()
+        self._out = self._proc.stdout.fileno()
+        os.set_blocking(self._in, False)
+        os.set_blocking(self._out, False)
+        self._dead_reason: str | None = None
+        log.debug("sandbox worker %d started", self._proc.pid)
+
+    @property
+    def pid(self) -> int:
+        """The worker's process id."""
+        return self._proc.pid
+
+    @property
+    def alive(self) -> bool:
+        """Whether the worker can still take requests."""
+        return self._dead_reason is None and self._proc.poll() is None
+
+    # --- low level ---------------------------------------------------------------------------
+    def _kill(self, reason: str) -> None:
+        if self._dead_reason is None:
+            self._dead_reason = reason
+        if self._proc.poll() is None:
+            try:
+                os.killpg(self._proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+        try:
+            self._proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait(timeout=5)
+
+    def _death_reason(self, what: str) -> str:
+        try:
+            code = self._proc.wait(timeout=2)
+        except subprocess.TimeoutExpired:
+            self._kill(f"{what}: the worker stopped answering")
+            return f"{what}: the worker stopped answering"
+        if code == -signal.SIGXCPU:
+            return f"{what} exceeded the CPU-time limit of {self.limits.cpu_s:g} s; the worker was killed"
+        if code == -signal.SIGKILL:
+            return f"{what} was killed (likely out of memory, limit {self.limits.memory_mb} MiB)"
+        if code < 0:
+            return f"{what} crashed the worker (signal {signal.Signals(-code).name})"
+        return f"{what}: the worker exited unexpectedly with status {code}"
+
+    def _write_all(self, data: bytes, deadline: float, what: str) -> None:
+        view = memoryview(data)
+        with selectors.DefaultSelector() as sel:
+            sel.register(self._in, selectors.EVENT_WRITE)
+            while view:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise self._timeout(what)
+                if not sel.select(remaining):
+                    continue
+                try:
+                    n = os.write(self._in, view)
+                except BlockingIOError:
+                    continue
+                except (BrokenPipeError, ConnectionResetError):
+                    reason = self._death_reason(what)
+                    self._kill(reason)
+                    raise SandboxError(reason) from None
+                view = view[n:]
+
+    def _read_exact(self, n: int, deadline: float, what: str) -> bytes:
+        chunks: list[bytes] = []
+        with selectors.DefaultSelector() as sel:
+            sel.register(self._out, selectors.EVENT_READ)
+            while n > 0:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise self._timeout(what)
+                if not sel.select(remaining):
+                    continue
+                try:
+                    chunk = os.read(self._out, min(n, 1 << 20))
+                except BlockingIOError:
+                    continue
+                if not chunk:
+                    reason = self._death_reason(what)
+                    self._kill(reason)
+                    raise SandboxError(reason)
+                chunks.append(chunk)
+                n -= len(chunk)
+        return b"".join(chunks)
+
+    def _timeout(self, what: str) -> SandboxError:
+        reason = f"{what} did not finish within the wall-clock limit; the worker was killed"
+        self._kill(reason)
+        return SandboxError(reason)
+
+    def _protocol_error(self, what: str, detail: str) -> SandboxError:
+        reason = f"{what}: the worker sent a malformed reply ({detail}); it was killed"
+        self._kill(reason)
+        return SandboxError(reason)
+
+    # --- requests ----------------------------------------------------------------------------
+    def request(
+        self,
+        header: dict[str, Any],
+        payload: list[bytes],
+        *,
+        what: str,
+        timeout_s: float,
+        expect_payload: list[int] | None = None,
+    ) -> tuple[dict[str, Any], list[bytes]]:
+        """Send one request and wait for its reply.
+
+        Args:
+            header: JSON-ready request.
+            payload: raw buffers that follow the header.
+            what: how to name the request in errors ("stage_1_subgoal_constraint1").
+            timeout_s: wall-clock limit for the whole exchange.
+            expect_payload: byte lengths of the raw buffers a successful reply must carry
+                (chosen by the caller, never by the worker).
+
+        Returns:
+            The reply header (a JSON object with ``ok`` true) and its raw buffers.
+
+        Raises:
+            SandboxError: the worker reported an error, timed out, died, or broke protocol.
+        """
+        if not self.alive:
+            raise SandboxError(f"{what}: the sandbox worker is closed ({self._dead_reason or 'exited'})")
+        deadline = time.monotonic() + timeout_s
+        header = dict(header, payload=[len(p) for p in payload])
+        body = json.dumps(header, allow_nan=False).encode("utf-8")
+        self._write_all(struct.pack(">I", len(body)) + body + b"".join(payload), deadline, what)
+
+        (n,) = struct.unpack(">I", self._read_exact(4, deadline, what))
+        if n > MAX_REPLY_HEADER:
+            raise self._protocol_error(what, f"header of {n} bytes")
+        raw = self._read_exact(n, deadline, what)
+        try:
+            reply = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise self._protocol_error(what, f"not JSON: {exc}") from None
+        if not isinstance(reply, dict) or not isinstance(reply.get("ok"), bool):
+            raise self._protocol_error(what, "no 'ok' field")
+        sizes = reply.get("payload", [])
+        wanted = (expect_payload or []) if reply["ok"] else []
+        if sizes != wanted:
+            raise self._protocol_error(what, f"payload sizes {sizes!r}, expected {wanted!r}")
+        buffers = [self._read_exact(k, deadline, what) for k in wanted]
+        if not reply["ok"]:
+            error = reply.get("error")
+            if not isinstance(error, str):
+                raise self._protocol_error(what, "an error without a message")
+            raise SandboxError(error[:2000])
+        return reply, buffers
+
+    def close(self) -> None:
+        """Stop the worker (politely, then by force) and remove its directory."""
+        if self._proc.poll() is None and self._dead_reason is None:
+            try:
+                os.set_blocking(self._in, True)
+                body = json.dumps({"op": "close", "payload": []}).encode()
+                os.write(self._in, struct.pack(">I", len(body)) + body)
+            except OSError:
+                pass
+            try:
+                self._proc.wait(timeout=1)
+            except subprocess.TimeoutExpired:
+                pass
+        self._kill("closed")
+        for stream in (self._proc.stdin, self._proc.stdout):
+            if stream is not None:
+                try:
+                    stream.close()
+                except OSError:
+                    pass
+        os.chmod(self._cwd, 0o755)
+        shutil.rmtree(self._cwd, ignore_errors=True)

@@ -1,0 +1,321 @@
+"""The sandbox worker: a standalone script run as ``python -I -B worker.py`` in a fresh process.
+
+This file imports nothing from geomanip (it is started by path, in isolated mode, so it sees
+neither the caller's cwd nor ``PYTHON*`` variables) and only numpy, plus cv2 when the code uses
+it. It speaks the framing of :mod:`geomanip.sandbox.process` over stdin/stdout:
+
+    frame = 4-byte big-endian length N | N bytes of UTF-8 JSON | payload bytes
+
+where the JSON's ``"payload"`` lists the byte length of each raw buffer that follows.
+
+Start-up order matters: read the ``init`` request, import modules, build the namespace, move
+the protocol channel off fd 1, then lower the resource limits (address space, CPU, no new
+files, no file writes, no new processes, no core dumps) and only then execute model code.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import resource
+import struct
+import sys
+import traceback
+import types
+from typing import Any
+
+MAX_FRAME = 1 << 30
+
+_IN = 0
+_OUT = 1
+
+
+def _read_exact(fd: int, n: int) -> bytes:
+    chunks = []
+    while n > 0:
+        chunk = os.read(fd, min(n, 1 << 20))
+        if not chunk:
+            raise EOFError
+        chunks.append(chunk)
+        n -= len(chunk)
+    return b"".join(chunks)
+
+
+def _receive() -> tuple[dict[str, Any], list[bytes]]:
+    (n,) = struct.unpack(">I", _read_exact(_IN, 4))
+    header = json.loads(_read_exact(_IN, n).decode("utf-8"))
+    payload = [_read_exact(_IN, int(k)) for k in header.get("payload", [])]
+    return header, payload
+
+
+def _send(header: dict[str, Any], payload: list[bytes] | None = None) -> None:
+    payload = payload or []
+    header["payload"] = [len(p) for p in payload]
+    body = json.dumps(header, allow_nan=False).encode("utf-8")
+    data = struct.pack(">I", len(body)) + body + b"".join(payload)
+    view = memoryview(data)
+    while view:
+        written = os.write(_OUT, view)
+        view = view[written:]
+
+
+def _array(spec: dict[str, Any], payload: list[bytes]) -> Any:
+    import numpy as np
+
+    arr = np.frombuffer(payload[int(spec["index"])], dtype=np.dtype(spec["dtype"]))
+    return arr.reshape(tuple(int(s) for s in spec["shape"])).copy()
+
+
+class _UserError(Exception):
+    """An error to report to the parent as the reason a request failed."""
+
+
+def _where(exc: BaseException) -> str:
+    frames = [f for f in traceback.extract_tb(exc.__traceback__) if f.filename == "<model code>"]
+    return f" (line {frames[-1].lineno})" if frames else ""
+
+
+def _describe(exc: BaseException, what: str, limits: dict[str, Any]) -> str:
+    if isinstance(exc, _UserError):
+        return str(exc)
+    if isinstance(exc, MemoryError):
+        return f"{what} ran out of memory (limit {limits['memory_mb']} MiB){_where(exc)}"
+    if isinstance(exc, RecursionError):
+        return f"{what} recursed too deeply{_where(exc)}"
+    text = str(exc)
+    if len(text) > 800:
+        text = text[:800] + "..."
+    return f"{what} raised {type(exc).__name__}: {text}{_where(exc)}"
+
+
+class _Worker:
+    def __init__(self, init: dict[str, Any], payload: list[bytes]) -> None:
+        import numpy as np
+
+        self.np = np
+        self.limits = init["limits"]
+        self.clouds: dict[str, dict[int, Any]] = {}
+        for name, stamps in init.get("clouds", {}).items():
+            self.clouds[name] = {int(t): _array(spec, payload) for t, spec in stamps.items()}
+        self.moving: list[str] = list(init.get("moving", []))
+        self.moving_gripper: dict[str, Any] = {}
+        if init.get("R0") is not None:
+            R0 = _array(init["R0"], payload)
+            t0 = _array(init["t0"], payload)
+            for name in self.moving:
+                # p_g = R0ᵀ (p − t0), stored as rows: (P − t0) R0
+                self.moving_gripper[name] = (self.clouds[name][-1] - t0) @ R0
+        self.pose: Any = None
+        self.directive: dict[str, Any] | None = None
+        self.namespace = self._namespace(init)
+
+    # --- the namespace model code sees -----------------------------------------------------
+    def _module(self, real: Any, names: list[str]) -> types.SimpleNamespace:
+        return types.SimpleNamespace(**{n: getattr(real, n) for n in names if hasattr(real, n)})
+
+    def _namespace(self, init: dict[str, Any]) -> dict[str, Any]:
+        policy = init["policy"]
+        import builtins
+
+        safe = {n: getattr(builtins, n) for n in policy["builtins"] if hasattr(builtins, n)}
+
+        def _print(*args: object, **kwargs: object) -> None:
+            return None
+
+        def _type(obj: object) -> type:
+            return type(obj)
+
+        safe["print"] = _print
+        safe["type"] = _type
+        ns: dict[str, Any] = {"__builtins__": safe}
+        np = self.np
+        real = {"np": np, "math": math}
+        if "cv2" in init["modules"]:
+            import cv2
+
+            cv2.setNumThreads(0)
+            real["cv2"] = cv2
+        for short, names in policy["modules"].items():
+            if short not in real:
+                continue
+            mod = self._module(real[short], names)
+            for sub, subnames in policy["submodules"].get(short, {}).items():
+                setattr(mod, sub, self._module(getattr(real[short], sub), subnames))
+            ns[short] = mod
+        if init.get("cloud_api"):
+            ns["get_point_cloud"] = self._get_point_cloud
+            ns["grasp"] = self._grasp
+            ns["release"] = self._release
+        return ns
+
+    def _get_point_cloud(self, name: object, timestamp: object = -1) -> Any:
+        if not isinstance(name, str) or name not in self.clouds:
+            known = ", ".join(repr(k) for k in sorted(self.clouds)) or "(none)"
+            raise _UserError(f"get_point_cloud({name!r}, ...): unknown part; known parts: {known}")
+        if timestamp not in (-1, -2) or isinstance(timestamp, bool):
+            raise _UserError(
+                f"get_point_cloud({name!r}, {timestamp!r}): timestamp must be -1 (now) or -2 (stage start)"
+            )
+        stamps = self.clouds[name]
+        if timestamp == -1 and self.pose is not None and name in self.moving_gripper:
+            R = self.pose[:3, :3]
+            t = self.pose[:3, 3]
+            return self.moving_gripper[name] @ R.T + t
+        points = stamps.get(int(timestamp), stamps[-1])  # type: ignore[call-overload]
+        return points.copy()
+
+    def _grasp(self, name: object) -> float:
+        if not isinstance(name, str):
+            raise _UserError(f"grasp({name!r}): the part must be a string")
+        self.directive = {"kind": "grasp", "part": name}
+        return 0.0
+
+    def _release(self) -> float:
+        self.directive = {"kind": "release", "part": None}
+        return 0.0
+
+    # --- limits ------------------------------------------------------------------------------
+    def arm_cpu(self) -> None:
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        used = usage.ru_utime + usage.ru_stime
+        _, hard = resource.getrlimit(resource.RLIMIT_CPU)
+        soft = int(math.ceil(used + float(self.limits["cpu_s"])))
+        if hard != resource.RLIM_INFINITY:
+            soft = min(soft, hard)
+        resource.setrlimit(resource.RLIMIT_CPU, (soft, hard))
+
+    # --- requests ----------------------------------------------------------------------------
+    def load(self, source: str, names: list[str]) -> None:
+        code = compile(source, "<model code>", "exec")
+        self.arm_cpu()
+        try:
+            exec(code, self.namespace)  # noqa: S102 - the whole point of this process
+        except BaseException as exc:  # noqa: BLE001
+            raise _UserError(_describe(exc, "the code's module level", self.limits)) from None
+        self.functions = {n: self.namespace[n] for n in names}
+
+    def cost(self, value: object, name: str, index: int | None) -> float:
+        np = self.np
+        where = f" for pose {index}" if index is not None else ""
+        if isinstance(value, np.ndarray) and value.size == 1 and value.dtype.kind in "iuf":
+            value = value.reshape(()).item()
+        ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(
+            value, bool | np.bool_
+        )
+        if not ok:
+            shown = type(value).__name__
+            if isinstance(value, np.ndarray):
+                shown = f"an array of shape {value.shape}"
+            raise _UserError(f"{name} returned {shown}{where}; a cost must be a finite number >= 0")
+        result = float(value)  # type: ignore[arg-type]
+        if not math.isfinite(result) or result < 0.0:
+            raise _UserError(f"{name} returned {result!r}{where}; a cost must be a finite number >= 0")
+        return result
+
+    def call(self, header: dict[str, Any], payload: list[bytes]) -> tuple[dict[str, Any], list[bytes]]:
+        name = header["name"]
+        fn = self.functions.get(name)
+        if fn is None:
+            raise _UserError(f"no function {name!r}; defined: {', '.join(self.functions)}")
+        args = [_array(a, payload) if "dtype" in a else a["value"] for a in header.get("args", [])]
+        mode = header["mode"]
+        self.arm_cpu()
+        if mode == "cost":
+            poses = _array(header["poses"], payload) if header.get("poses") is not None else None
+            values = []
+            try:
+                if poses is None:
+                    self.pose = None
+                    values.append(self.cost(fn(*args), name, None))
+                else:
+                    for i in range(poses.shape[0]):
+                        self.pose = poses[i]
+                        values.append(self.cost(fn(*args), name, i))
+            finally:
+                self.pose = None
+            return {"ok": True, "values": values}, []
+        if mode == "directive":
+            self.directive = None
+            fn(*args)
+            return {"ok": True, "directive": self.directive}, []
+        if mode == "mask":
+            np = self.np
+            shape = tuple(args[0].shape)
+            out = fn(*args)
+            if not isinstance(out, np.ndarray):
+                raise _UserError(f"{name} returned {type(out).__name__}; it must return a numpy array of shape {shape}")
+            if out.shape != shape:
+                raise _UserError(f"{name} returned an array of shape {out.shape}; the mask must have shape {shape}")
+            if out.dtype.kind not in "biuf":
+                raise _UserError(f"{name} returned an array of dtype {out.dtype}; use bool or a number type")
+            mask = np.ascontiguousarray(out != 0, dtype=np.uint8)
+            return {"ok": True, "nbytes": int(mask.nbytes)}, [mask.tobytes()]
+        raise _UserError(f"unknown mode {mode!r}")
+
+
+def _isolate_fds() -> None:
+    """Keep the protocol on fd 0 (in) and a private duplicate of fd 1 (out); fds 1 and 2 go to
+    /dev/null so that nothing written by C code can corrupt the channel."""
+    global _OUT
+    out = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.dup2(devnull, 2)
+    os.close(devnull)
+    _OUT = out
+    os.closerange(max(out, 2) + 1, 4096)
+    if out != 3:
+        os.dup2(out, 3)
+        os.close(out)
+        _OUT = 3
+    sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115 - lives as long as the process
+
+
+def _apply_limits(limits: dict[str, Any]) -> None:
+    memory = int(limits["memory_mb"]) * 1024 * 1024
+    resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
+    resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+    resource.setrlimit(resource.RLIMIT_FSIZE, (0, 0))
+    try:
+        resource.setrlimit(resource.RLIMIT_NPROC, (0, 0))
+    except (ValueError, OSError):
+        pass
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    hard = int(math.ceil(usage.ru_utime + usage.ru_stime + float(limits["session_cpu_s"])))
+    resource.setrlimit(resource.RLIMIT_CPU, (hard, hard))
+    resource.setrlimit(resource.RLIMIT_NOFILE, (4, 4))
+    sys.setrecursionlimit(int(limits.get("recursion", 400)))
+
+
+def main() -> int:
+    try:
+        init, payload = _receive()
+    except EOFError:
+        return 0
+    try:
+        worker = _Worker(init, payload)
+        _isolate_fds()
+        _apply_limits(init["limits"])
+        worker.load(init["source"], list(init["functions"]))
+        _send({"ok": True, "functions": list(worker.functions)})
+    except BaseException as exc:  # noqa: BLE001
+        _send({"ok": False, "error": _describe(exc, "loading the code", init.get("limits", {"memory_mb": "?"}))})
+        return 1
+    while True:
+        try:
+            header, payload = _receive()
+        except EOFError:
+            return 0
+        if header.get("op") == "close":
+            return 0
+        try:
+            reply, out = worker.call(header, payload)
+        except BaseException as exc:  # noqa: BLE001
+            reply, out = {"ok": False, "error": _describe(exc, header.get("name", "?"), worker.limits)}, []
+        worker.directive = None
+        _send(reply, out)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
