@@ -237,7 +237,7 @@ def test_runaway_loop_raises_a_clear_flow_error():
     assert err.looped == (2,)
     assert len(err.trace.visits) == 50 and not err.trace.completed
     message = str(err)
-    assert "50 transitions" in message and "stages 2 kept looping" in message
+    assert "50 transitions" in message and "stage 2 kept looping" in message
     assert "stage 2 ran 49 times" in message and "'c'" in message
     assert len(rec.contexts) == 50
 

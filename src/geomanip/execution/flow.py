@@ -12,7 +12,9 @@ flow                      meaning after the stage has executed
 :class:`Goto`             go to stage ``target`` unconditionally.
 :class:`RepeatN`          the body ``start .. this stage`` executes ``count`` times **in
                           total**, then go on. "repeat this stage 12 times" = 12 executions
-                          (the paper's orbit: 12 × 30° = 360°), not 1 + 12.
+                          (the paper's orbit: 12 × 30° = 360°), not 1 + 12
+                          (the paper's chapter-3 counter code, ``if CNT < N: CNT += 1;
+                          return i``, would run N + 1 times; we follow the orbit's sum).
 :class:`Branch`           ask ``condition``; go to ``if_true`` when it holds, ``if_false``
                           when not. A branch the note leaves out means the next stage.
 :class:`RepeatUntil`      ask ``condition``; when it holds go to ``exit`` (normally the next

@@ -210,8 +210,9 @@ def _runaway(
         else "; the loop has no condition that could end it (an unconditional goto cycle)"
     )
     message = (
-        f"the program did not finish within {max_transitions} transitions: stages "
-        f"{', '.join(map(str, looped))} kept looping ({per_stage}){hint}; raise max_transitions "
+        f"the program did not finish within {max_transitions} transitions: "
+        f"{'stage' if len(looped) == 1 else 'stages'} {', '.join(map(str, looped))} kept looping "
+        f"({per_stage}){hint}; raise max_transitions "
         "only if the loop is meant to be this long"
     )
     trace = MachineTrace(visits=tuple(visits), completed=False, message=message)
