@@ -1,1 +1,72 @@
-"""geomanip.program."""
+"""geomanip.program — the constraint-program language.
+
+* :mod:`~geomanip.program.ir` — the typed IR (``TaskProgram`` → ``Stage`` → ``Constraint`` →
+  ``GeometricRef``).
+* :mod:`~geomanip.program.text` — the paper's text form: :func:`parse_program`,
+  :func:`parse_programs`, :func:`print_program`.
+* :mod:`~geomanip.program.markdown` — :func:`extract_program` for Markdown-wrapped answers.
+* :mod:`~geomanip.program.refs` — :func:`parse_ref`, :func:`parse_part`.
+* :mod:`~geomanip.program.jsonform` — JSON form and its published JSON Schema.
+* :mod:`~geomanip.program.normalize`, :mod:`~geomanip.program.validate` — normalisation and
+  well-formedness.
+"""
+
+from geomanip.program.ir import (
+    DEFAULT_GEOMETRY,
+    DEFAULT_PART,
+    ROBOT_OBJECT,
+    Constraint,
+    ConstraintKind,
+    FlowConstraint,
+    GeometricRef,
+    PartRef,
+    Stage,
+    StageKind,
+    TaskProgram,
+)
+from geomanip.program.markdown import extract_program, extract_programs
+from geomanip.program.normalize import normalize_program, normalize_segment, normalize_text
+from geomanip.program.refs import (
+    GEOMETRY_WORDS,
+    is_canonical_part,
+    is_canonical_ref,
+    is_geometry_word,
+    parse_part,
+    parse_ref,
+)
+from geomanip.program.text import parse_program, parse_programs, print_program, print_programs
+from geomanip.program.validate import validate_program
+from geomanip.program.vocab import TUPLE_TYPES, TupleType, resolve_tuple_type
+
+__all__ = [
+    "DEFAULT_GEOMETRY",
+    "DEFAULT_PART",
+    "GEOMETRY_WORDS",
+    "ROBOT_OBJECT",
+    "TUPLE_TYPES",
+    "Constraint",
+    "ConstraintKind",
+    "FlowConstraint",
+    "GeometricRef",
+    "PartRef",
+    "Stage",
+    "StageKind",
+    "TaskProgram",
+    "TupleType",
+    "extract_program",
+    "extract_programs",
+    "is_canonical_part",
+    "is_canonical_ref",
+    "is_geometry_word",
+    "normalize_program",
+    "normalize_segment",
+    "normalize_text",
+    "parse_part",
+    "parse_program",
+    "parse_programs",
+    "parse_ref",
+    "print_program",
+    "print_programs",
+    "resolve_tuple_type",
+    "validate_program",
+]

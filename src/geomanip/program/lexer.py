@@ -1,0 +1,434 @@
+"""The lexer shared by the text parser and the Markdown extractor.
+
+The input is split into lines (``\\n``, ``\\r\\n`` or ``\\r``); every non-blank line becomes one
+item, except a tuple, which may continue over several lines between its elements:
+
+* **tuple** — ``<`` then a quoted string, e.g. ``- <"grasp", "the handle of the teapot">``.
+  Anything before the ``<`` on its line (a bullet, "1.", "Sub-goal 1:") is ignored. A tuple is
+  ``"<" string ("," string)* [","] ">"`` with whitespace (newlines included) allowed between
+  tokens. Several tuples may share a line, separated by spaces, ``,`` or ``;``. Text after the
+  last ``>`` of a line is the tuple's *note*: ``(remain from the previous constraints)`` is
+  stored without its parentheses; unparenthesised text is stored after dropping leading
+  ``, ; : -`` separators. A further ``>`` there is an error (unbalanced bracket).
+* **string** — opened by ``"``, ``'``, ``“`` or ``‘`` and closed by the matching quote (``"``
+  for ``“``, ``'`` for ``‘`` also accepted) *when that quote is followed by optional spaces and
+  then ``,``, ``>`` or the end of the line*. Any other quote inside is content, so the sloppy
+  ``"… above `the center of the carrot by 10 cm""`` reads as one string. A backslash escapes
+  a backslash or a quote (``\\"``, ``\\\\``); any other backslash is literal. A string never
+  spans lines.
+* **quoted header** — an optional bullet (``-``, ``*``, ``+``, ``•``, ``1.``, ``1)``), a quoted
+  name, then optionally the word ``stage``, a colon and ``(stage N)``, in that order:
+  ``- "grasp teapot" stage: (stage 1)``, ``- 'grasp the kitchen knife' stage:``,
+  ``- "hang the knife above the cucumber"``, ``- "pouring liquid …":``. The name runs to the
+  last quote that is followed by such a suffix.
+* **Markdown header** (Markdown mode only) — a ``#`` heading, a line that is only bold text, a
+  list item, or a line starting "Stage N:" / "Step N:"; "Task: …" lines are task headers.
+  Section labels whose text is a tuple type ("**Sub-goal constraints:**") are prose.
+* **prose** — anything else. In text mode a line starting with ``#`` is a comment.
+
+Lines that look like a broken tuple (a quoted tuple type followed by ``,`` or ``>`` without
+``<``; in text mode also ``<`` without a quote, or a quoted line that is not a header) raise
+:class:`~geomanip.errors.ProgramError` with the line, the column and what was expected.
+Columns are 1-based character offsets in the line as written.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, replace
+
+from geomanip.errors import ProgramError
+from geomanip.program.normalize import normalize_note, normalize_text
+from geomanip.program.vocab import VALID_TYPES_TEXT, TupleType, resolve_tuple_type
+
+OPENERS: dict[str, str] = {'"': '"', "'": "'", "“": '”"', "‘": "’'"}
+"""Opening quote → the characters that may close it."""
+
+ESCAPABLE = "\\\"'”’"
+
+RANK_LIST = 0
+RANK_BOLD = 1
+RANK_HEADING = 2
+RANK_QUOTED = 3
+RANK_MARKED = 4
+"""Header strength, weakest first: list item, bold line, ``#`` heading, quoted name (with or
+without "stage:"), and an unquoted Markdown header with a stage marker ("Stage 2: …")."""
+
+
+@dataclass(frozen=True)
+class Pos:
+    """A 1-based position in the input."""
+
+    line: int
+    column: int
+
+
+@dataclass(frozen=True)
+class StrTok:
+    """One string of a tuple, unescaped but not yet normalised."""
+
+    value: str
+    pos: Pos
+
+
+@dataclass(frozen=True)
+class TupleItem:
+    """A tuple: its type, its remaining strings, and the note after it."""
+
+    pos: Pos
+    indent: int
+    type: TupleType
+    type_text: str
+    args: tuple[StrTok, ...]
+    note: str | None = None
+
+
+@dataclass(frozen=True)
+class HeaderItem:
+    """A task or stage header (which one is decided by the builder)."""
+
+    pos: Pos
+    indent: int
+    name: str
+    rank: int
+    stage_marker: bool
+    task_marker: bool = False
+    quoted: bool = False
+    colon: bool = False
+
+
+@dataclass(frozen=True)
+class ProseItem:
+    """A line that is neither a tuple nor a header."""
+
+    pos: Pos
+    indent: int
+    text: str
+
+
+Item = TupleItem | HeaderItem | ProseItem
+
+_TUPLE_START = re.compile(r"<\s*[\"'“‘]")
+_BULLET = re.compile(r"(?:[-+•]\s*|\*\s+|\d+[.)]\s+)")
+_HEADER_SUFFIX = re.compile(
+    r"\s*(?P<stage>stage\b)?\s*(?P<c1>:)?\s*(?:\(\s*stage\s*(?P<num>\d+)\s*\))?\s*(?P<c2>:)?\s*",
+    re.IGNORECASE,
+)
+_MISSING_OPEN = re.compile(r"\s*[\"'“‘]([^\"'”’]*)[\"'”’]\s*[,>]")
+_HEADING = re.compile(r"(#{1,6})\s+(.*)")
+_BOLD_ONLY = re.compile(r"(\*\*|__)(.+?)\1\s*:?\s*")
+_MARK_AT_START = re.compile(r"(?:stage|step)\s*#?\s*\d+\s*(?:[:.)\-–—]|$)", re.IGNORECASE)
+_MARK_ANY = re.compile(
+    r"\b(?:stage|step)\s*#?\s*\d+\b|\bstage\s*:|\(\s*stage\s*\d+\s*\)", re.IGNORECASE
+)
+_TASK = re.compile(r"task\b\s*\d*\s*[:\-–—]\s*(.*)", re.IGNORECASE)
+_MD_NOISE = re.compile(r"\*\*|__|`")
+_NOTE_LEFT_MD = re.compile(r"^[\s*_`,;:\-–—]+")
+_NOTE_RIGHT_MD = re.compile(r"[\s*_`.,;]+$")
+_STAGE_PREFIX = re.compile(r"^(?:stage|step)\s*#?\s*\d+\s*[:.)\-–—]*\s*", re.IGNORECASE)
+_STAGE_PAREN = re.compile(r"\(\s*stage\s*\d+\s*\)", re.IGNORECASE)
+_STAGE_COLON = re.compile(r"\bstage\s*:?\s*$", re.IGNORECASE)
+_QUOTED_NAME = re.compile(r"[\"“]([^\"”]+)[\"”]")
+
+
+def unescape(text: str) -> str:
+    """Undo the printer's escaping: ``\\\\`` → ``\\``, ``\\"`` → ``"``; other backslashes stay."""
+    out: list[str] = []
+    i = 0
+    while i < len(text):
+        c = text[i]
+        if c == "\\" and i + 1 < len(text) and text[i + 1] in ESCAPABLE:
+            out.append(text[i + 1])
+            i += 2
+        else:
+            out.append(c)
+            i += 1
+    return "".join(out)
+
+
+def escape(text: str) -> str:
+    """The printer's escaping for a double-quoted string: backslash and ``"`` get a backslash."""
+    return text.replace("\\", "\\\\").replace('"', '\\"')
+
+
+def _indent(line: str) -> int:
+    lead = line[: len(line) - len(line.lstrip())]
+    return len(lead.expandtabs(4))
+
+
+def _escaped(line: str, k: int, start: int) -> bool:
+    n = 0
+    j = k - 1
+    while j >= start and line[j] == "\\":
+        n += 1
+        j -= 1
+    return n % 2 == 1
+
+
+def _content_start(line: str, col0: int) -> int:
+    m = _BULLET.match(line, col0)
+    return m.end() if m else col0
+
+
+def quoted_header(line: str, li: int, col0: int) -> HeaderItem | None:
+    """Read ``line`` as a quoted header, or ``None`` when it is not one."""
+    start = _content_start(line, col0)
+    if start >= len(line) or line[start] not in OPENERS:
+        return None
+    closers = OPENERS[line[start]]
+    for k in range(len(line) - 1, start, -1):
+        if line[k] not in closers or _escaped(line, k, start + 1):
+            continue
+        m = _HEADER_SUFFIX.fullmatch(line, k + 1)
+        if m is None:
+            continue
+        marker = bool(m.group("stage") or m.group("num"))
+        return HeaderItem(
+            pos=Pos(li + 1, col0 + 1),
+            indent=_indent(line),
+            name=normalize_text(unescape(line[start + 1 : k])),
+            rank=RANK_QUOTED,
+            stage_marker=marker,
+            quoted=True,
+            colon=bool(m.group("c1") or m.group("c2")),
+        )
+    return None
+
+
+def _skip_ws(lines: list[str], li: int, ci: int) -> tuple[int, int]:
+    while li < len(lines):
+        line = lines[li]
+        while ci < len(line) and line[ci].isspace():
+            ci += 1
+        if ci < len(line):
+            return li, ci
+        li, ci = li + 1, 0
+    return li, ci
+
+
+def _scan_string(line: str, li: int, ci: int) -> tuple[StrTok, int]:
+    closers = OPENERS[line[ci]]
+    i = ci + 1
+    buf: list[str] = []
+    while i < len(line):
+        c = line[i]
+        if c == "\\" and i + 1 < len(line) and line[i + 1] in ESCAPABLE:
+            buf.append(line[i + 1])
+            i += 2
+            continue
+        if c in closers:
+            j = i + 1
+            while j < len(line) and line[j] in " \t":
+                j += 1
+            if j == len(line) or line[j] in ",>":
+                return StrTok("".join(buf), Pos(li + 1, ci + 1)), i + 1
+        buf.append(c)
+        i += 1
+    raise ProgramError(
+        "unterminated string",
+        li + 1,
+        ci + 1,
+        expected=f"a closing {closers[0]} followed by ',' or '>' before the end of the line",
+    )
+
+
+def _scan_tuple(lines: list[str], li: int, ci: int, indent: int) -> tuple[TupleItem, int, int]:
+    start = Pos(li + 1, ci + 1)
+    opened = f"the tuple opened at line {start.line}, column {start.column}"
+    ci += 1
+    strs: list[StrTok] = []
+    while True:
+        li, ci = _skip_ws(lines, li, ci)
+        if li == len(lines):
+            raise ProgramError(f"{opened} is not closed", start.line, start.column, "'>'")
+        ch = lines[li][ci]
+        if ch == ">" and strs:
+            ci += 1
+            break
+        if ch not in OPENERS:
+            raise ProgramError(
+                f"{opened} has {ch!r} where a quoted string belongs",
+                li + 1,
+                ci + 1,
+                expected='a string in double quotes, e.g. "the handle of the teapot"',
+            )
+        tok, ci = _scan_string(lines[li], li, ci)
+        strs.append(tok)
+        end_li, end_ci = li, ci
+        li, ci = _skip_ws(lines, li, ci)
+        if li == len(lines):
+            raise ProgramError(f"{opened} is not closed", end_li + 1, end_ci + 1, "',' or '>'")
+        ch = lines[li][ci]
+        if ch == ",":
+            ci += 1
+            continue
+        if ch == ">":
+            ci += 1
+            break
+        where = (li, ci) if li == end_li else (end_li, end_ci)
+        raise ProgramError(
+            f"{opened} is not closed: found {ch!r} after a string",
+            where[0] + 1,
+            where[1] + 1,
+            expected="',' or '>'",
+        )
+    type_tok = strs[0]
+    ttype = resolve_tuple_type(type_tok.value)
+    if ttype is None:
+        raise ProgramError(
+            f"unknown tuple type {type_tok.value!r}",
+            type_tok.pos.line,
+            type_tok.pos.column,
+            expected=f"one of {VALID_TYPES_TEXT}",
+        )
+    item = TupleItem(start, indent, ttype, type_tok.value, tuple(strs[1:]))
+    return item, li, ci
+
+
+def _note(rest: str, markdown: bool) -> str | None:
+    r = rest.strip()
+    if markdown:
+        r = _NOTE_RIGHT_MD.sub("", _NOTE_LEFT_MD.sub("", r))
+    r = r.rstrip(" .,;")
+    inner = r[1:-1] if r.startswith("(") and r.endswith(")") else r.lstrip(" ,;:-–—")
+    return normalize_note(inner)
+
+
+def _lex_tuples(
+    lines: list[str], li: int, ci: int, indent: int, items: list[Item], markdown: bool
+) -> int:
+    skip = " \t,;*_`" if markdown else " \t,;"
+    while True:
+        item, li, ci = _scan_tuple(lines, li, ci, indent)
+        line = lines[li] if li < len(lines) else ""
+        j = ci
+        while j < len(line) and line[j] in skip:
+            j += 1
+        if _TUPLE_START.match(line, j):
+            items.append(item)
+            ci = j
+            continue
+        if line.startswith(">", j):
+            raise ProgramError("unbalanced '>' after a tuple", li + 1, j + 1, "a note or nothing")
+        items.append(replace(item, note=_note(line[ci:], markdown)))
+        return li + 1
+
+
+def _check_broken(line: str, li: int, col0: int, markdown: bool) -> None:
+    start = _content_start(line, col0)
+    content = line[start:]
+    m = _MISSING_OPEN.match(content)
+    if m and resolve_tuple_type(m.group(1)) is not None:
+        raise ProgramError(
+            "this line looks like a tuple without its opening '<'",
+            li + 1,
+            start + 1,
+            expected=f'<"{m.group(1).strip()}", …>',
+        )
+    if markdown:
+        return
+    if content.startswith("<"):
+        raise ProgramError(
+            "'<' must be followed by the quoted tuple type",
+            li + 1,
+            start + 1,
+            expected=f"one of {VALID_TYPES_TEXT} in double quotes",
+        )
+    if content[:1] in OPENERS:
+        raise ProgramError(
+            "a quoted line must be a header: a name in quotes, then optionally "
+            "'stage', ':' and '(stage N)' (or is a closing quote missing?)",
+            li + 1,
+            start + 1,
+            expected='a header like - "grasp the teapot" stage: (stage 1)',
+        )
+
+
+def _header_name(clean: str) -> str:
+    q = _QUOTED_NAME.search(clean)
+    if q:
+        return normalize_text(q.group(1))
+    n = _STAGE_PREFIX.sub("", clean)
+    n = _STAGE_PAREN.sub("", n)
+    n = _STAGE_COLON.sub("", n.strip().rstrip(":"))
+    return normalize_text(n.strip().rstrip(":"))
+
+
+def _is_label(name: str) -> bool:
+    text = name.rstrip(":").strip()
+    if not text:
+        return True
+    words = text.split(" ")
+    return resolve_tuple_type(text) is not None or words[-1] in ("constraint", "constraints")
+
+
+def markdown_header(line: str, li: int, col0: int) -> HeaderItem | None:
+    """Read ``line`` as a Markdown header (heading, bold line, list item, "Stage N:")."""
+    s = line.strip()
+    rank: int | None = None
+    heading = _HEADING.fullmatch(s)
+    if heading:
+        body = heading.group(2).strip().strip("#").strip()
+        rank = RANK_HEADING
+    else:
+        b = _BULLET.match(s)
+        body = s[b.end() :] if b else s
+        if _BOLD_ONLY.fullmatch(body):
+            rank = RANK_BOLD
+        elif b:
+            rank = RANK_LIST
+    clean = _MD_NOISE.sub("", body).strip()
+    inner_bullet = _BULLET.match(clean)
+    clean = clean[inner_bullet.end() :] if inner_bullet else clean
+    pos = Pos(li + 1, col0 + 1)
+    indent = _indent(line)
+    task = _TASK.match(clean)
+    if task and rank != RANK_LIST:
+        return HeaderItem(pos, indent, _header_name(task.group(1)), RANK_MARKED, False, True)
+    marked = bool(_MARK_AT_START.match(clean)) or (
+        rank in (RANK_HEADING, RANK_BOLD) and bool(_MARK_ANY.search(clean))
+    )
+    if marked:
+        rank = RANK_MARKED
+    if rank is None:
+        return None
+    name = _header_name(clean)
+    if rank < RANK_MARKED and _is_label(name):
+        return None
+    return HeaderItem(pos, indent, name, rank, marked, colon=clean.endswith(":"))
+
+
+def lex(text: str, markdown: bool) -> list[Item]:
+    """Split ``text`` into items; see the module docstring for the rules."""
+    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    items: list[Item] = []
+    li = 0
+    while li < len(lines):
+        line = lines[li]
+        s = line.strip()
+        if not s or (markdown and s.startswith(("```", "~~~"))) or (not markdown and s[0] == "#"):
+            li += 1
+            continue
+        col0 = len(line) - len(line.lstrip())
+        hdr = quoted_header(line, li, col0)
+        if hdr is None and markdown and _TUPLE_START.search(line) is None:
+            cleaned = _MD_NOISE.sub("", line)
+            hdr = quoted_header(cleaned, li, len(cleaned) - len(cleaned.lstrip()))
+        if hdr is not None:
+            items.append(hdr)
+            li += 1
+            continue
+        m = _TUPLE_START.search(line)
+        if m:
+            li = _lex_tuples(lines, li, m.start(), _indent(line), items, markdown)
+            continue
+        if markdown:
+            hdr = markdown_header(line, li, col0)
+            if hdr is not None:
+                items.append(hdr)
+                li += 1
+                continue
+        _check_broken(line, li, col0, markdown)
+        items.append(ProseItem(Pos(li + 1, col0 + 1), _indent(line), s))
+        li += 1
+    return items
