@@ -1,0 +1,525 @@
+"""The MetaWorld (v3) environment adapter.
+
+MetaWorld moves the Sawyer gripper by position only: an action ``a ∈ [−1, 1]⁴`` moves the
+mocap target by ``0.01 · a[:3]`` metres and ``a[3] = +1`` closes the fingers, ``−1`` opens them.
+The hand follows the mocap through a weld constraint, with lag and some ringing.
+
+Frames and conventions:
+
+* ``ee_pose.translation`` is the gripper centre: the hand body (``obs[0:3]``), which is the
+  centre of the finger pads — each pad spans ±4.5 cm vertically about it, so the fingertips
+  (MetaWorld's ``tcp_center``) are :data:`FINGERTIP_DEPTH_M` below it.
+  :meth:`MetaWorldEnv.execute` tracks this point.
+* ``ee_pose.rotation`` is fixed, :data:`GRIPPER_ROTATION`: approach (column 2) = −z world
+  (fingers point down), binormal (column 1) = +y world (the pads close along y).
+* ``gripper_opening`` is MetaWorld's ``obs[3]``: the pad distance / 0.1 m, clipped to [0, 1].
+
+Layouts: ``reset(seed)`` re-seeds the environment's generator and draws a fresh layout from
+it (``_freeze_rand_vec = False``, ``seeded_rand_vec = True``), so a seed always gives the same
+layout and the same actions give bit-identical trajectories. The goal is hidden from the
+observation vector (partially observable, as the benchmark).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+from numpy.typing import NDArray
+
+from geomanip.envs.base import BACKGROUND, CandidatePart, ExecutionReport, Observation
+from geomanip.envs.metaworld_scene import SCENES, SceneSpec
+from geomanip.envs.render import (
+    SceneRenderer,
+    camera_intrinsics,
+    camera_names,
+    camera_pose_cv,
+    mujoco,
+    upright,
+)
+from geomanip.errors import EnvError
+from geomanip.geometry.pose import Pose
+
+logger = logging.getLogger(__name__)
+
+TASKS: Mapping[str, str] = MappingProxyType({name: f"{name}-v3" for name in SCENES})
+"""Short task name → MetaWorld environment name."""
+
+GRIPPER_ROTATION = np.array([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])
+"""The fixed gripper rotation: columns (x, binormal = +y, approach = −z) in world."""
+
+FINGERTIP_DEPTH_M = 0.045
+"""The fingertips are this far below the gripper centre (along the approach, −z)."""
+
+ACTION_SCALE_M = 0.01
+"""Mocap displacement per unit action per step, metres."""
+
+EMPTY_CLOSED_OPENING = 0.29
+"""``gripper_opening`` after closing on nothing for ~20 steps (measured: 0.288–0.297)."""
+
+GRASP_MARGIN = 0.05
+"""A closed gripper whose opening exceeds the empty value by this much holds something
+(0.05 = 5 mm of extra pad distance)."""
+
+PERCEPTION_CAMERAS = ("corner", "corner2", "corner3", "corner4", "topview")
+"""Cameras for perception (``behindGripper`` sits inside the arm; ``gripperPOV`` moves)."""
+
+
+@dataclass(frozen=True)
+class _PartGeoms:
+    segment_id: int
+    label: str
+    geom_ids: tuple[int, ...]
+
+
+def _visual_geoms(model: mujoco.MjModel, body_id: int) -> list[int]:
+    """Geoms of one body that render with the default groups (0–2, alpha > 0)."""
+    start, count = int(model.body_geomadr[body_id]), int(model.body_geomnum[body_id])
+    if start < 0:
+        return []
+    return [
+        g
+        for g in range(start, start + count)
+        if int(model.geom_group[g]) <= 2 and float(model.geom_rgba[g][3]) > 0.0
+    ]
+
+
+def _geom_key_names(model: mujoco.MjModel, g: int) -> set[str]:
+    names = set()
+    gname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+    if gname:
+        names.add(gname)
+    if int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_MESH):
+        mname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_MESH, int(model.geom_dataid[g]))
+        if mname:
+            names.add(mname)
+    return names
+
+
+def _body_id(model: mujoco.MjModel, name: str) -> int:
+    bid = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name))
+    if bid < 0:
+        raise EnvError(f"scene spec names body {name!r}, which the model does not have")
+    return bid
+
+
+def _subtree(model: mujoco.MjModel, root: int) -> list[int]:
+    out = [root]
+    for b in range(root + 1, model.nbody):
+        if int(model.body_parentid[b]) in out:
+            out.append(b)
+    return out
+
+
+def resolve_parts(model: mujoco.MjModel, spec: SceneSpec) -> tuple[_PartGeoms, ...]:
+    """Map each :class:`ScenePart` of ``spec`` to its visual geom ids (segment id = index)."""
+    resolved: list[_PartGeoms] = []
+    claimed: dict[int, set[int]] = {}
+    for part in spec.parts:
+        if part.meshes:
+            bid = _body_id(model, part.body)
+            claimed.setdefault(bid, set())
+            for g in _visual_geoms(model, bid):
+                if _geom_key_names(model, g) & set(part.meshes):
+                    claimed[bid].add(g)
+    for index, part in enumerate(spec.parts):
+        bid = _body_id(model, part.body)
+        if part.subtree:
+            geoms = [g for b in _subtree(model, bid) for g in _visual_geoms(model, b)]
+        elif part.meshes:
+            geoms = [g for g in _visual_geoms(model, bid) if _geom_key_names(model, g) & set(part.meshes)]
+            if part.rest:
+                geoms += [g for g in _visual_geoms(model, bid) if g not in claimed.get(bid, set())]
+        elif part.rest:
+            geoms = [g for g in _visual_geoms(model, bid) if g not in claimed.get(bid, set())]
+        else:
+            geoms = _visual_geoms(model, bid)
+        if not geoms:
+            raise EnvError(f"scene part {part.label!r} (body {part.body!r}) selects no visual geom")
+        resolved.append(_PartGeoms(index, part.label, tuple(sorted(set(geoms)))))
+    return tuple(resolved)
+
+
+class MetaWorldGroundTruth:
+    """Simulator state, for TESTS AND SCORING ONLY — never for the planner or perception.
+
+    Read-only views of where things really are, to check what perception back-projected.
+    """
+
+    def __init__(self, env: MetaWorldEnv) -> None:
+        self._env = env
+
+    def body_position(self, body: str) -> NDArray[np.float64]:
+        """World position of a body's origin (not necessarily the object's centre)."""
+        data = self._env._mw.data
+        return np.array(data.xpos[_body_id(self._env._mw.model, body)], dtype=np.float64)
+
+    def object_positions(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """MetaWorld's ``obs[4:7]`` and ``obs[11:14]`` (first and second object)."""
+        pos = np.asarray(self._env._mw._get_pos_objects(), dtype=np.float64)
+        second = pos[3:6] if pos.size >= 6 else np.zeros(3)
+        return pos[0:3].copy(), np.array(second, copy=True)
+
+    def geom_position(self, label: str) -> NDArray[np.float64]:
+        """Mean world position of the geoms of candidate part ``label``."""
+        data = self._env._mw.data
+        part = self._env._part_by_label(label)
+        return np.asarray(data.geom_xpos[list(part.geom_ids)], dtype=np.float64).mean(axis=0)
+
+    def goal_position(self) -> NDArray[np.float64]:
+        """The task's hidden target position (``_target_pos``)."""
+        return np.array(self._env._mw._target_pos, dtype=np.float64)
+
+    def hand_position(self) -> NDArray[np.float64]:
+        return np.array(self._env._mw.data.body("hand").xpos, dtype=np.float64)
+
+
+class MetaWorldEnv:
+    """One MetaWorld task behind the :class:`~geomanip.envs.base.EnvAdapter` interface.
+
+    Args:
+        task: a short task name (see :data:`TASKS`), with or without ``-v3``.
+        camera_size: (width, height) of every rendered image, pixels.
+        max_steps: the episode's step budget (at most MetaWorld's 500).
+        record_video: render a display frame (upright) from ``video_camera`` every
+            ``video_every`` steps while executing; see :attr:`frames`.
+    """
+
+    translation_only = True
+
+    def __init__(
+        self,
+        task: str,
+        *,
+        camera_size: tuple[int, int] = (320, 240),
+        max_steps: int = 500,
+        record_video: bool = False,
+        video_camera: str = "corner",
+        video_every: int = 2,
+    ) -> None:
+        short = task.removesuffix("-v3")
+        if short not in TASKS:
+            raise EnvError(f"unknown MetaWorld task {task!r}; valid tasks: {', '.join(TASKS)}")
+        from metaworld.env_dict import ALL_V3_ENVIRONMENTS
+
+        self.name = short
+        self.spec: SceneSpec = SCENES[short]
+        self._mw = ALL_V3_ENVIRONMENTS[TASKS[short]]()
+        self._mw._set_task_called = True
+        self._mw._partially_observable = True
+        self._mw._freeze_rand_vec = False
+        self._mw.seeded_rand_vec = True
+        limit = int(self._mw.max_path_length)
+        if not 0 < max_steps <= limit:
+            raise EnvError(f"max_steps must be in 1..{limit} (MetaWorld's horizon), got {max_steps}")
+        self._max_steps = max_steps
+        model = self._mw.model
+        self.cameras: tuple[str, ...] = tuple(c for c in PERCEPTION_CAMERAS if c in camera_names(model))
+        width, height = camera_size
+        self._renderer = SceneRenderer(model, width, height)
+        self._width, self._height = width, height
+        self._parts = resolve_parts(model, self.spec)
+        self._geom_to_segment = np.full(model.ngeom + 1, BACKGROUND, dtype=np.int32)
+        for part in self._parts:
+            self._geom_to_segment[list(part.geom_ids)] = part.segment_id
+        robot_root = _body_id(model, "base")
+        self._robot_or_fixed_bodies = frozenset(
+            {0, _body_id(model, "tablelink"), *_subtree(model, robot_root)}
+        )
+        self._record = record_video
+        if record_video and video_camera not in camera_names(model):
+            raise EnvError(f"unknown video camera {video_camera!r}; valid: {', '.join(camera_names(model))}")
+        self._video_camera = video_camera
+        self._video_every = max(1, video_every)
+        self._frames: list[NDArray[np.uint8]] = []
+        self._success_seen = False
+        self._last_obs: NDArray[np.float64] | None = None
+        self._seed: int | None = None
+        self._closed = False
+        self.ground_truth = MetaWorldGroundTruth(self)
+        """Simulator state for tests and scoring only (not for the planner)."""
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, seed: int) -> None:
+        """Start an episode with the layout of ``seed``; clears frames and the success flag."""
+        self._check_open()
+        self._mw.seed(int(seed))
+        obs, _ = self._mw.reset()
+        self._last_obs = np.asarray(obs, dtype=np.float64)
+        self._seed = int(seed)
+        self._success_seen = False
+        self._frames = []
+        if self._record:
+            self._record_frame()
+
+    @property
+    def steps(self) -> int:
+        return int(self._mw.curr_path_length)
+
+    @property
+    def max_steps(self) -> int:
+        return self._max_steps
+
+    @property
+    def seed(self) -> int | None:
+        return self._seed
+
+    @property
+    def frames(self) -> tuple[NDArray[np.uint8], ...]:
+        """Recorded display frames (upright RGB) of this episode, when ``record_video``."""
+        return tuple(self._frames)
+
+    def success(self) -> bool:
+        return self._success_seen
+
+    def candidate_parts(self) -> tuple[CandidatePart, ...]:
+        """Every candidate this scene can show (segment id, label), seen or not."""
+        return tuple(CandidatePart(p.segment_id, p.label) for p in self._parts)
+
+    # ------------------------------------------------------------------ sensing
+    def observe(self, camera: str) -> Observation:
+        """Render RGB, depth and candidate segmentation of ``camera`` plus proprioception."""
+        self._check_episode()
+        if camera not in self.cameras:
+            raise EnvError(f"camera {camera!r} is not for perception; valid cameras: {', '.join(self.cameras)}")
+        model, data = self._mw.model, self._mw.data
+        view = self._renderer.render(data, camera)
+        seg = self._geom_to_segment[np.where(view.geom_ids >= 0, view.geom_ids, model.ngeom)]
+        present = set(np.unique(seg).tolist())
+        candidates = tuple(
+            CandidatePart(p.segment_id, p.label) for p in self._parts if p.segment_id in present
+        )
+        return Observation(
+            camera=camera,
+            rgb=view.rgb,
+            depth_m=view.depth_m,
+            segmentation=seg.astype(np.int32),
+            candidates=candidates,
+            intrinsics=camera_intrinsics(model, camera, self._width, self._height),
+            T_world_camera=camera_pose_cv(model, data, camera),
+            ee_pose=self.ee_pose(),
+            gripper_opening=self.gripper_opening(),
+            step=self.steps,
+        )
+
+    def ee_pose(self) -> Pose:
+        """The gripper pose: the pads' centre (the hand body) and the fixed downward rotation."""
+        return Pose(GRIPPER_ROTATION, self._centre())
+
+    def _centre(self) -> NDArray[np.float64]:
+        return np.array(self._mw.data.body("hand").xpos, dtype=np.float64)
+
+    def gripper_opening(self) -> float:
+        assert self._last_obs is not None
+        return float(self._last_obs[3])
+
+    def isolated_view(
+        self, camera: str, segment_ids: Sequence[int]
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float32]]:
+        """Ground-truth mask and depth of the given candidates rendered alone (nothing occludes
+        them), from ``camera`` at the current state.
+
+        This reads the simulator: it exists for the paper's fallback for parts too small or too
+        hidden to select, and every use is recorded by the caller.
+        """
+        self._check_episode()
+        geoms: list[int] = []
+        for sid in segment_ids:
+            geoms += list(self._part_by_segment(int(sid)).geom_ids)
+        view = self._renderer.render(self._mw.data, camera, rgb=False, only_geoms=geoms)
+        mask = np.isin(view.geom_ids, np.asarray(geoms)) & (view.depth_m > 0)
+        depth = np.where(mask, view.depth_m, 0.0).astype(np.float32)
+        return mask, depth
+
+    # ------------------------------------------------------------------ acting
+    def execute(
+        self,
+        waypoints: Sequence[Pose],
+        *,
+        gripper_closed: bool,
+        tolerance_m: float = 0.01,
+        final_tolerance_m: float | None = None,
+        max_steps_per_waypoint: int = 120,
+        stall_steps: int = 25,
+    ) -> ExecutionReport:
+        """Track the gripper centre through ``waypoints`` (their positions; rotations are
+        ignored — MetaWorld is translation-only).
+
+        Controller: the mocap target is steered at ≤ 1 cm per step towards
+        ``p_goal + c + b``, with ``c`` the mocap–centre offset measured before the move and ``b``
+        an integral correction (gain 0.3, ``‖b‖∞ ≤ 4 cm``) that takes out steady offsets once
+        the mocap has arrived (gravity, contact). A waypoint is reached when the TCP is within
+        ``tolerance_m`` (``final_tolerance_m`` for the last, default the same); a waypoint is
+        abandoned after ``max_steps_per_waypoint`` steps or when the error has not shrunk by
+        1 mm in ``stall_steps`` steps (pushing against something), and the report says so.
+        The gripper action (+1 closed, −1 open) is held throughout. Never exceeds the step
+        budget: when it runs out the report has ``truncated=True``.
+        """
+        self._check_episode()
+        final_tol = tolerance_m if final_tolerance_m is None else final_tolerance_m
+        grip = 1.0 if gripper_closed else -1.0
+        start = self.steps
+        notes: list[str] = []
+        errors_at_waypoints: list[float] = []
+        reached_last = False
+        truncated = False
+        data = self._mw.data
+        success_here = False
+        last_error = float("nan")
+        if not waypoints:
+            return ExecutionReport(steps=0, final_error_m=0.0, max_error_m=0.0, reached=True,
+                                   success_seen=False, notes=("no waypoints",))
+        for index, waypoint in enumerate(waypoints):
+            target = np.asarray(waypoint.translation, dtype=np.float64)
+            low, high = self._mw.mocap_low, self._mw.mocap_high
+            offset = np.array(data.mocap_pos[0]) - np.array(self._centre())
+            goal_mocap = target + offset
+            if np.any(goal_mocap < low - 1e-9) or np.any(goal_mocap > high + 1e-9):
+                notes.append(f"waypoint {index} is outside the reachable box; clipped")
+            tol = final_tol if index == len(waypoints) - 1 else tolerance_m
+            bias = np.zeros(3)
+            best = np.inf
+            best_step = 0
+            reached = False
+            for k in range(max_steps_per_waypoint):
+                if self.steps >= self._max_steps:
+                    truncated = True
+                    break
+                mocap_goal = target + offset + bias
+                delta = (mocap_goal - np.asarray(data.mocap_pos[0])) / ACTION_SCALE_M
+                success_here |= self._step(np.r_[np.clip(delta, -1.0, 1.0), grip])
+                error_vec = target - np.asarray(self._centre())
+                last_error = float(np.linalg.norm(error_vec))
+                if np.linalg.norm(mocap_goal - np.asarray(data.mocap_pos[0])) < 1e-3:
+                    bias = np.clip(bias + 0.3 * error_vec, -0.04, 0.04)
+                if last_error <= tol:
+                    reached = True
+                    break
+                if last_error < best - 1e-3:
+                    best, best_step = last_error, k
+                elif k - best_step >= stall_steps:
+                    notes.append(f"waypoint {index} stalled at {last_error * 100:.1f} cm")
+                    break
+            else:
+                notes.append(f"waypoint {index} not reached in {max_steps_per_waypoint} steps")
+            errors_at_waypoints.append(last_error)
+            if truncated:
+                notes.append(f"step budget of {self._max_steps} ran out at waypoint {index}")
+                break
+            reached_last = reached and index == len(waypoints) - 1
+        return ExecutionReport(
+            steps=self.steps - start,
+            final_error_m=float(np.linalg.norm(np.asarray(waypoints[-1].translation) - self._centre())),
+            max_error_m=float(max(errors_at_waypoints)) if errors_at_waypoints else 0.0,
+            reached=reached_last,
+            success_seen=success_here,
+            truncated=truncated,
+            notes=tuple(notes),
+        )
+
+    def hold(self, steps: int, *, gripper_closed: bool) -> int:
+        """Keep the mocap where it is for ``steps`` steps (fewer if the budget runs out)."""
+        self._check_episode()
+        grip = 1.0 if gripper_closed else -1.0
+        done = 0
+        for _ in range(steps):
+            if self.steps >= self._max_steps:
+                break
+            self._step(np.array([0.0, 0.0, 0.0, grip]))
+            done += 1
+        return done
+
+    def grasp(self, steps: int = 20) -> bool:
+        """Close the gripper for ``steps`` steps holding position; True when the fingers stopped
+        on something: the opening stays above the empty-closed value by :data:`GRASP_MARGIN`,
+        or both finger pads touch the same object (touch is proprioception; thin or small
+        objects such as the 4 cm cube stop the fingers only ~2 mm short of empty-closed).
+        False when the step budget ran out before the fingers had time to close."""
+        done = self.hold(steps, gripper_closed=True)
+        if done < steps:
+            logger.warning("grasp: only %d of %d closing steps fit in the budget", done, steps)
+            return False
+        if self.gripper_opening() > EMPTY_CLOSED_OPENING + GRASP_MARGIN:
+            return True
+        return self._pads_touch_same_object()
+
+    def _pads_touch_same_object(self) -> bool:
+        """Whether both finger pads are in contact with geoms of one non-robot, non-table body."""
+        model, data = self._mw.model, self._mw.data
+        touched: dict[str, set[int]] = {"leftpad_geom": set(), "rightpad_geom": set()}
+        pad_ids = {int(model.geom(name).id): name for name in touched}
+        for i in range(int(data.ncon)):
+            contact = data.contact[i]
+            g1, g2 = int(contact.geom1), int(contact.geom2)
+            for pad, other in ((g1, g2), (g2, g1)):
+                if pad in pad_ids and other not in pad_ids:
+                    body = int(model.geom_bodyid[other])
+                    if body not in self._robot_or_fixed_bodies:
+                        touched[pad_ids[pad]].add(int(model.body_rootid[body]))
+        return bool(touched["leftpad_geom"] & touched["rightpad_geom"])
+
+    def release(self, steps: int = 15) -> None:
+        """Open the gripper for ``steps`` steps holding position."""
+        self.hold(steps, gripper_closed=False)
+
+    def close(self) -> None:
+        """Free the renderer and the MetaWorld environment (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._renderer.close()
+        try:
+            self._mw.close()
+        except Exception:  # pragma: no cover - gymnasium cleanup best effort
+            logger.debug("metaworld close failed", exc_info=True)
+
+    def __enter__(self) -> MetaWorldEnv:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ internals
+    def _step(self, action: NDArray[np.float64]) -> bool:
+        """One environment step; returns this step's success flag."""
+        if self.steps >= self._max_steps:
+            raise EnvError(f"the episode's step budget of {self._max_steps} is spent; call reset(seed)")
+        obs, _reward, _terminated, _truncated, info = self._mw.step(action.astype(np.float64))
+        self._last_obs = np.asarray(obs, dtype=np.float64)
+        success = float(info.get("success", 0.0)) > 0.0
+        self._success_seen |= success
+        if self._record and self.steps % self._video_every == 0:
+            self._record_frame()
+        return success
+
+    def _record_frame(self) -> None:
+        model, data = self._mw.model, self._mw.data
+        view = self._renderer.render(data, self._video_camera)
+        frame = upright(view.rgb, camera_pose_cv(model, data, self._video_camera))
+        self._frames.append(np.asarray(frame, dtype=np.uint8))
+
+    def _part_by_segment(self, segment_id: int) -> _PartGeoms:
+        if not 0 <= segment_id < len(self._parts):
+            raise EnvError(
+                f"unknown segment id {segment_id}; valid ids: "
+                + ", ".join(f"{p.segment_id} ({p.label})" for p in self._parts)
+            )
+        return self._parts[segment_id]
+
+    def _part_by_label(self, label: str) -> _PartGeoms:
+        for p in self._parts:
+            if p.label == label:
+                return p
+        raise EnvError(f"unknown part label {label!r}; valid labels: {', '.join(p.label for p in self._parts)}")
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise EnvError("the environment is closed")
+
+    def _check_episode(self) -> None:
+        self._check_open()
+        if self._last_obs is None:
+            raise EnvError("call reset(seed) before using the environment")

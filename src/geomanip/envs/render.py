@@ -1,0 +1,224 @@
+"""Fast headless MuJoCo rendering: RGB, metric depth and per-geom segmentation of one camera.
+
+Importing this module picks the OpenGL back end before MuJoCo is imported: ``MUJOCO_GL=egl``
+unless the variable is already set, falling back to ``osmesa`` when no EGL library is found.
+
+Camera model (MuJoCo has no intrinsics of its own): a camera with vertical field of view
+``fovy`` rendering ``W × H`` pixels has ``f = 0.5 H / tan(fovy / 2)`` (square pixels) and its
+optical axis through the image centre, ``(W / 2, H / 2)`` in continuous image coordinates.
+In the OpenCV convention pixel (u, v) has its centre at integer (u, v), so the principal point
+is ``c = ((W − 1) / 2, (H − 1) / 2)``; with ``W / 2`` a back-projected sphere lands 3–8 mm off,
+with ``(W − 1) / 2`` within 0.2 mm. MuJoCo's camera frame has x right, y up and looks along −z; the OpenCV
+frame (x right, y down, z forward) is the MuJoCo frame turned by π about x, so
+``R_world_cv = R_world_mj · diag(1, −1, −1)``.
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import logging
+import os
+import sys
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from geomanip.envs.base import CameraIntrinsics
+from geomanip.errors import EnvError
+
+logger = logging.getLogger(__name__)
+
+
+_MUJOCO_IMPORTED_FIRST = "mujoco" in sys.modules and "MUJOCO_GL" not in os.environ
+
+
+def _choose_gl_backend() -> None:
+    """Set ``MUJOCO_GL`` (egl, else osmesa) unless the user already chose one."""
+    if "MUJOCO_GL" in os.environ:
+        return
+    if ctypes.util.find_library("EGL") is not None or ctypes.util.find_library("EGL_mesa"):
+        os.environ["MUJOCO_GL"] = "egl"
+    else:
+        os.environ["MUJOCO_GL"] = "osmesa"
+    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+
+_choose_gl_backend()
+
+import mujoco  # noqa: E402  (the GL back end must be chosen first)
+
+MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
+"""Rotation from the OpenCV camera frame to MuJoCo's camera frame (and back: it is its own
+inverse)."""
+
+GEOM_OBJTYPE = int(mujoco.mjtObj.mjOBJ_GEOM)
+
+
+@dataclass(frozen=True)
+class RenderedView:
+    """One camera's raw render.
+
+    Attributes:
+        rgb: (H, W, 3) uint8, natural camera orientation (row 0 is the camera's top).
+        depth_m: (H, W) float32, metres along the optical axis; 0 where nothing was hit.
+        geom_ids: (H, W) int32 geom id per pixel, −1 where no geom was hit.
+    """
+
+    rgb: NDArray[np.uint8]
+    depth_m: NDArray[np.float32]
+    geom_ids: NDArray[np.int32]
+
+
+def camera_id(model: mujoco.MjModel, camera: str) -> int:
+    """The id of ``camera``; raises :class:`EnvError` listing the model's cameras."""
+    cid = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera))
+    if cid < 0:
+        raise EnvError(f"unknown camera {camera!r}; valid cameras: {', '.join(camera_names(model))}")
+    return cid
+
+
+def camera_names(model: mujoco.MjModel) -> tuple[str, ...]:
+    """All named cameras of the model, in model order."""
+    names = (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam))
+    return tuple(n for n in names if n)
+
+
+def camera_intrinsics(model: mujoco.MjModel, camera: str, width: int, height: int) -> CameraIntrinsics:
+    """Pinhole intrinsics ``f = 0.5 H / tan(fovy / 2)``, ``c = ((W − 1) / 2, (H − 1) / 2)``
+    (OpenCV: integer pixel centres), in pixels."""
+    fovy_rad = np.deg2rad(float(model.cam_fovy[camera_id(model, camera)]))
+    f = 0.5 * height / np.tan(0.5 * fovy_rad)
+    return CameraIntrinsics(
+        fx=f, fy=f, cx=(width - 1) / 2.0, cy=(height - 1) / 2.0, width=width, height=height
+    )
+
+
+def camera_pose_cv(model: mujoco.MjModel, data: mujoco.MjData, camera: str) -> NDArray[np.float64]:
+    """``T_world_camera`` (4, 4) with the OpenCV camera frame, from ``cam_xpos``/``cam_xmat``."""
+    cid = camera_id(model, camera)
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(data.cam_xmat[cid], dtype=np.float64).reshape(3, 3) @ MJ_TO_CV
+    T[:3, 3] = data.cam_xpos[cid]
+    return T
+
+
+def is_upside_down(T_world_camera: NDArray[np.float64]) -> bool:
+    """True when the image's "down" (OpenCV +y) points up in the world (world +z).
+
+    Such a camera (MetaWorld's ``corner*``) shows the scene rotated by π; turn the image by
+    π (``np.rot90(img, 2)``) for display. The turn is a rotation, not a mirror, so left and
+    right in the turned image are left and right as a person would see them.
+    """
+    return bool(np.asarray(T_world_camera)[2, 1] > 0.0)
+
+
+def upright(image: NDArray[np.generic], T_world_camera: NDArray[np.float64]) -> NDArray[np.generic]:
+    """``image`` turned for display (by π when the camera is upside down); a copy."""
+    if is_upside_down(T_world_camera):
+        return np.ascontiguousarray(np.rot90(image, 2))
+    return np.array(image, copy=True)
+
+
+class SceneRenderer:
+    """A reusable ``mujoco.Renderer`` with the fast settings, for one model and image size.
+
+    Anti-aliasing samples (``offsamples``), shadows and reflections are turned off (about 5×
+    faster RGB on a software GL); sites are hidden, so goal markers never reach perception.
+    Use as a context manager or call :meth:`close`.
+    """
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int) -> None:
+        if width <= 0 or height <= 0:
+            raise EnvError(f"image size must be positive, got width={width}, height={height}")
+        model.vis.quality.offsamples = 0
+        if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
+            model.vis.global_.offwidth = max(width, int(model.vis.global_.offwidth))
+            model.vis.global_.offheight = max(height, int(model.vis.global_.offheight))
+        self.model = model
+        self.width = width
+        self.height = height
+        try:
+            self._renderer: mujoco.Renderer | None = mujoco.Renderer(model, height=height, width=width)
+        except Exception as exc:  # the GL back end could not start
+            raise EnvError(
+                f"could not create a MuJoCo renderer with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: "
+                f"{exc}; set MUJOCO_GL to egl or osmesa (osmesa needs libosmesa6)"
+                + (
+                    "; mujoco was imported before geomanip.envs.render could choose a back end:"
+                    " import geomanip's environments first or set MUJOCO_GL yourself"
+                    if _MUJOCO_IMPORTED_FIRST
+                    else ""
+                )
+            ) from exc
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        self._option = mujoco.MjvOption()
+        self._option.sitegroup[:] = 0
+
+    @property
+    def renderer(self) -> mujoco.Renderer:
+        if self._renderer is None:
+            raise EnvError("the renderer is closed")
+        return self._renderer
+
+    def render(
+        self,
+        data: mujoco.MjData,
+        camera: str,
+        *,
+        rgb: bool = True,
+        only_geoms: Iterable[int] | None = None,
+    ) -> RenderedView:
+        """Render ``camera``; with ``only_geoms``, every other geom is hidden for this render.
+
+        Hiding moves the other geoms to group 5 (not drawn) and restores their groups after.
+        Without RGB (``rgb=False``) the colour image is all zeros.
+        """
+        camera_id(self.model, camera)
+        r = self.renderer
+        saved_groups: NDArray[np.int32] | None = None
+        option = self._option
+        if only_geoms is not None:
+            keep = np.zeros(self.model.ngeom, dtype=bool)
+            keep[np.fromiter(only_geoms, dtype=np.int64)] = True
+            saved_groups = self.model.geom_group.copy()
+            self.model.geom_group[~keep] = 5
+            option = mujoco.MjvOption()
+            option.sitegroup[:] = 0
+            option.geomgroup[:] = 0
+            option.geomgroup[: 5] = 1
+            # Kept geoms may be collision geoms (group 3/4): draw every group but 5.
+        try:
+            if rgb:
+                r.update_scene(data, camera=camera, scene_option=option)
+                colour = np.asarray(r.render(), dtype=np.uint8).copy()
+            else:
+                colour = np.zeros((self.height, self.width, 3), dtype=np.uint8)
+            r.enable_depth_rendering()
+            r.update_scene(data, camera=camera, scene_option=option)
+            depth = np.asarray(r.render(), dtype=np.float32).copy()
+            r.disable_depth_rendering()
+            r.enable_segmentation_rendering()
+            r.update_scene(data, camera=camera, scene_option=option)
+            seg = np.asarray(r.render())
+            r.disable_segmentation_rendering()
+        finally:
+            if saved_groups is not None:
+                self.model.geom_group[:] = saved_groups
+        geom_ids = np.where(seg[..., 1] == GEOM_OBJTYPE, seg[..., 0], -1).astype(np.int32)
+        depth[geom_ids < 0] = 0.0
+        return RenderedView(rgb=colour, depth_m=depth, geom_ids=geom_ids)
+
+    def close(self) -> None:
+        """Free the GL context (idempotent)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> SceneRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
