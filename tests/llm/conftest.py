@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from geomanip.llm.config import LLMConfig
-from tests.llm.server import ScriptedServer
+from tests.llm.server import ScriptedServer, config_for
 
 
 @pytest.fixture
@@ -21,13 +21,4 @@ def llm_server() -> Iterator[ScriptedServer]:
 @pytest.fixture
 def llm_config(llm_server: ScriptedServer, tmp_path: Path) -> LLMConfig:
     """A config for the test server: no key, short timeout, tiny backoff, cache in tmp."""
-    return LLMConfig(
-        base_url=llm_server.base_url,
-        model="test-model",
-        api_key_env="",
-        timeout_s=5.0,
-        max_retries=2,
-        backoff_s=0.01,
-        backoff_max_s=0.05,
-        cache_dir=tmp_path / "cache",
-    )
+    return config_for(llm_server, tmp_path / "cache")

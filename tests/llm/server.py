@@ -15,7 +15,10 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
 from typing import Any
+
+from geomanip.llm.config import LLMConfig
 
 CHAT_PATH = "/v1/chat/completions"
 
@@ -197,3 +200,17 @@ class ScriptedServer:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+def config_for(server: ScriptedServer, cache_dir: Path) -> LLMConfig:
+    """A config for ``server``: no key, short timeouts, tiny backoff, cache in ``cache_dir``."""
+    return LLMConfig(
+        base_url=server.base_url,
+        model="test-model",
+        api_key_env="",
+        timeout_s=5.0,
+        max_retries=2,
+        backoff_s=0.01,
+        backoff_max_s=0.05,
+        cache_dir=cache_dir,
+    )

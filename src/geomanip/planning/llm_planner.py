@@ -110,17 +110,15 @@ def structured_response_format(schema: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def parse_text_answer(text: str) -> TaskProgram:
-    """A program from an answer in the paper's text format (Markdown tolerated)."""
-    from geomanip.program.text import parse_program
+def parse_text_answer(text: str, task: str | None = None) -> TaskProgram:
+    """A program from an answer in the paper's text format, Markdown and prose tolerated."""
+    from geomanip.program.markdown import extract_program
 
-    return parse_program(text)
+    return extract_program(text, task=task)
 
 
-def parse_json_answer(text: str) -> TaskProgram:
+def parse_json_answer(text: str, task: str | None = None) -> TaskProgram:
     """A program from an answer holding the JSON form (bare, or in a fenced block)."""
-    from geomanip.program.text import program_from_json
-
     body = text.strip()
     fenced = [b for lang, b in code_blocks(body) if lang in ("", "json")]
     if fenced:
@@ -132,7 +130,28 @@ def parse_json_answer(text: str) -> TaskProgram:
             f"the answer is not valid JSON: {exc.msg}", exc.lineno, exc.colno,
             "one JSON object following the program schema",
         ) from None
-    return program_from_json(value)
+    program = _program_from_json()(value)
+    if task is not None and not program.task:
+        program = dataclasses.replace(program, task=task)
+    return program
+
+
+def _program_from_json() -> Callable[[Any], TaskProgram]:
+    from geomanip.program.jsonform import program_from_json
+
+    return program_from_json
+
+
+def check_relations(program: TaskProgram) -> None:
+    """Every constraint's description maps to a supported relation (else RelationError)."""
+    from geomanip.constraints.relations import parse_relation
+
+    for number, stage in enumerate(program.stages, start=1):
+        for constraint in stage.constraints:
+            try:
+                parse_relation(constraint)
+            except GeomanipError as exc:
+                raise type(exc)(f"stage {number} ({stage.name!r}): {exc}") from exc
 
 
 class LLMPlanner:
@@ -144,8 +163,9 @@ class LLMPlanner:
             ``video_frames``); defaults to ``client.config``.
         run_dir: where attempt records are written (one sub-folder per question kind);
             None records nothing. Never point this into the source tree.
-        check: an extra check of a parsed program (e.g. that every relation is supported);
-            it raises GeomanipError, and its message goes back to the model.
+        check: a check of a parsed program that raises GeomanipError, whose message goes
+            back to the model; by default :func:`check_relations` (every description maps
+            to a supported relation); None checks nothing beyond parsing.
     """
 
     def __init__(
@@ -153,7 +173,7 @@ class LLMPlanner:
         client: LLMClient,
         config: LLMConfig | None = None,
         run_dir: str | Path | None = None,
-        check: Callable[[TaskProgram], None] | None = None,
+        check: Callable[[TaskProgram], None] | None = check_relations,
     ) -> None:
         self.client = client
         self.config = config or client.config
@@ -189,11 +209,9 @@ class LLMPlanner:
         parse = parse_json_answer if structured else parse_text_answer
 
         def validate(answer: str) -> TaskProgram:
-            program = parse(answer)
+            program = parse(answer, task.strip())
             if not program.stages:
                 raise ProgramError("the program has no stages; write at least one stage")
-            if not program.task:
-                program = dataclasses.replace(program, task=task.strip())
             if self.check is not None:
                 self.check(program)
             return program
