@@ -19,6 +19,7 @@ log = logging.getLogger("geomanip")
 
 COMMAND_MODULES: tuple[str, ...] = (
     "geomanip.commands.demo",
+    "geomanip.commands.plan",
     "geomanip.commands.bench_solver",
 )
 """Modules with a ``register(subparsers, bench_subparsers)`` function, in help order."""

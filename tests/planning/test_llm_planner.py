@@ -273,3 +273,41 @@ def test_structured_system_prompt_embeds_schema() -> None:
     assert json.dumps(schema, indent=1) in text
     with pytest.raises(ConfigError):
         prompts.planner_system_prompt(structured=True)
+
+
+# -- structured output -----------------------------------------------------------------
+
+
+def _json_answer() -> tuple[str, object]:
+    from geomanip.program.jsonform import program_to_json
+    from geomanip.program.markdown import extract_program
+
+    program = extract_program(TEXT_ANSWER, task=TASK)
+    return json.dumps(program_to_json(program)), program
+
+
+def test_structured_output_json_answer(llm_server: ScriptedServer, llm_config: LLMConfig) -> None:
+    """With structured_output the schema goes as response_format and JSON answers are read."""
+    import jsonschema
+
+    answer, expected = _json_answer()
+    bad = json.dumps({"task": TASK, "stages": [{"name": "x", "kind": "jump"}]})
+    llm_server.push(bad, answer)
+    result = _planner(llm_config.replace(structured_output=True)).plan(TASK, _image())
+    assert result.program == expected
+    assert "$.stages[0]" in (result.attempts[0].error or "")
+    fmt = llm_server.requests[0]["response_format"]
+    assert fmt["type"] == "json_schema"
+    assert fmt["json_schema"]["name"] == "task_program"
+    jsonschema.validate(json.loads(answer), fmt["json_schema"]["schema"])
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(json.loads(bad), fmt["json_schema"]["schema"])
+    assert "JSON" in llm_server.requests[0]["messages"][0]["content"]
+
+
+def test_structured_answer_in_a_fence(llm_server: ScriptedServer, llm_config: LLMConfig) -> None:
+    answer, expected = _json_answer()
+    llm_server.push("not json {", f"```json\n{answer}\n```")
+    result = _planner(llm_config.replace(structured_output=True)).plan(TASK)
+    assert result.program == expected
+    assert "not valid JSON" in (result.attempts[0].error or "")

@@ -21,7 +21,6 @@ import json
 import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -88,25 +87,24 @@ class MaskResult:
 
 
 def program_schema() -> dict[str, Any]:
-    """The JSON schema of the program IR (``geomanip/program/schema.json``)."""
-    try:
-        text = (resources.files("geomanip.program") / "schema.json").read_text("utf-8")
-    except FileNotFoundError:
-        raise LLMError(
-            "structured output needs geomanip/program/schema.json, which is missing;"
-            " set structured_output = false"
-        ) from None
-    schema = json.loads(text)
-    if not isinstance(schema, dict):
-        raise LLMError("geomanip/program/schema.json must hold a JSON object")
+    """The program JSON schema as sent for structured output.
+
+    The core schema (:func:`geomanip.program.jsonform.program_schema`) without its
+    ``$schema`` / ``$id`` metadata, which chat endpoints do not need.
+    """
+    from geomanip.program.jsonform import program_schema as core_schema
+
+    schema = dict(core_schema())
+    schema.pop("$schema", None)
+    schema.pop("$id", None)
     return schema
 
 
 def structured_response_format(schema: dict[str, Any]) -> dict[str, Any]:
-    """The ``response_format`` that asks for JSON following ``schema``."""
+    """The ``response_format`` that asks for JSON following ``schema`` (strict mode)."""
     return {
         "type": "json_schema",
-        "json_schema": {"name": "task_program", "schema": schema, "strict": False},
+        "json_schema": {"name": "task_program", "schema": schema, "strict": True},
     }
 
 
@@ -136,7 +134,7 @@ def parse_json_answer(text: str, task: str | None = None) -> TaskProgram:
     return program
 
 
-def _program_from_json() -> Callable[[Any], TaskProgram]:
+def _program_from_json() -> Callable[[object], TaskProgram]:
     from geomanip.program.jsonform import program_from_json
 
     return program_from_json
