@@ -311,3 +311,53 @@ def test_structured_answer_in_a_fence(llm_server: ScriptedServer, llm_config: LL
     result = _planner(llm_config.replace(structured_output=True)).plan(TASK)
     assert result.program == expected
     assert "not valid JSON" in (result.attempts[0].error or "")
+
+
+# -- the extracted code runs in the sandbox (never in this process) ---------------------
+
+
+def test_cost_code_runs_in_sandbox(llm_server: ScriptedServer, llm_config: LLMConfig) -> None:
+    """The extracted cost is 0 where the ball is 10 cm directly above the rim, > 0 elsewhere."""
+    from geomanip.sandbox.costcode import CostCodeSession
+    from geomanip.sandbox.module import CloudData
+
+    llm_server.push(COST_CODE_ANSWER)
+    code = _planner(llm_config).cost_code(TASK, "...").code
+    rng = np.random.default_rng(0)
+    ball0 = np.array([0.1, 0.6, 0.05])
+    rim = np.array([0.0, 0.8, 0.3])
+    ball = ball0 + rng.normal(scale=0.01, size=(50, 3))
+    ball -= ball.mean(axis=0) - ball0
+    ring = rim + np.c_[0.1 * np.cos(np.linspace(0, 6.28, 40)), 0.1 * np.sin(np.linspace(0, 6.28, 40)), np.zeros(40)]
+    ring -= ring.mean(axis=0) - rim
+    clouds = CloudData(
+        {"the body of the basketball": {-1: ball}, "the rim of the hoop": {-1: ring}},
+        moving=frozenset({"the body of the basketball"}), R0=np.eye(3), t0=ball0,
+    )
+    with CostCodeSession(code.source, clouds) as session:
+        target = np.r_[rim + [0.0, 0.0, 0.10], 0.0, 0.0, 0.0]
+        off = np.r_[rim + [0.05, 0.0, 0.10], 0.0, 0.0, 0.0]
+        costs = session.evaluate("stage_3_subgoal_constraint1", np.stack([target, off]))
+        directive = session.directive("stage_1_subgoal_constraint1")
+    assert costs[0] == pytest.approx(0.0, abs=1e-9)
+    assert costs[1] == pytest.approx(0.05, abs=1e-9)
+    assert directive is not None and directive.kind == "grasp"
+
+
+def test_mask_code_runs_in_sandbox(llm_server: ScriptedServer, llm_config: LLMConfig) -> None:
+    """The extracted segment_object keeps the leftmost pixel of every row of the mask."""
+    from geomanip.sandbox.mask import run_mask_function
+
+    answer = (
+        "```python\ndef segment_object(mask):\n    out = np.zeros_like(mask)\n"
+        "    rows = np.nonzero(mask.any(axis=1))[0]\n    cols = np.argmax(mask, axis=1)\n"
+        "    out[rows, cols[rows]] = True\n    return out\n```"
+    )
+    llm_server.push(answer)
+    mask = np.zeros((6, 8), bool)
+    mask[1:5, 3:7] = True
+    code = _planner(llm_config).mask_code("hinge", "door", 0, "left edge", mask).code
+    out = run_mask_function(code.source, mask)
+    expected = np.zeros_like(mask)
+    expected[1:5, 3] = True
+    np.testing.assert_array_equal(out, expected)

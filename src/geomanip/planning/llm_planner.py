@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from geomanip.errors import GeomanipError, LLMError, ProgramError
+from geomanip.errors import GeomanipError, ProgramError
 from geomanip.llm.answers import (
     ExtractedCode,
     MaskChoice,
@@ -40,13 +40,15 @@ from geomanip.llm.config import LLMConfig
 from geomanip.llm.repair import Attempt, ask_until_valid
 from geomanip.planning import prompts
 from geomanip.program.ir import TaskProgram
+from geomanip.sandbox.check import check_code
+from geomanip.sandbox.module import CLOUD_API
 
 log = logging.getLogger(__name__)
 
 COST_FUNCTION_PATTERN = r"stage_\d+_(subgoal|path)_constraint\d+"
 """Names of the cost functions code mode asks for."""
 
-COST_CODE_PROVIDED: tuple[str, ...] = ("get_point_cloud", "grasp", "release")
+COST_CODE_PROVIDED: tuple[str, ...] = CLOUD_API
 """Functions the cost-code worker provides to model-written code."""
 
 
@@ -283,17 +285,5 @@ class LLMPlanner:
 
 
 def _static_check(source: str, provided: Sequence[str]) -> None:
-    """The sandbox's static check, when the sandbox is installed (it raises SandboxError)."""
-    try:
-        from geomanip.sandbox.check import check_code
-    except ImportError:  # pragma: no cover - the sandbox ships with the package
-        log.warning("geomanip.sandbox.check is unavailable; model code was only parsed")
-        return
-    try:
-        check_code(source, provided=provided)
-    except GeomanipError:
-        raise
-    except Exception as exc:  # pragma: no cover - a checker bug must not hide the answer
-        raise LLMError(f"the static check of the code failed: {exc}") from exc
-
-
+    """The sandbox's static allow-list check (raises SandboxError listing what it refused)."""
+    check_code(source, provided=provided)
