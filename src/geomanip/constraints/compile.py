@@ -1,0 +1,527 @@
+"""Stage → cost terms: each constraint's relation becomes one cost of the gripper pose.
+
+``compile_stage(stage, clouds, start_pose, grasped)`` parses every constraint of the stage
+(:func:`~geomanip.constraints.relations.parse_relation`), computes the features it needs
+once, and returns a :class:`CompiledStage` whose terms follow the
+:class:`~geomanip.constraints.term.CostTerm` protocol over ``x = [t, w]``,
+``R = exp([w]×) R0``, ``(R0, t0) = start_pose``.
+
+**What moves.** The robot's own parts (object "robot") and every part of the grasped object
+(``grasped.obj``) move rigidly with the gripper; everything else stands still. A moving part's
+feature is computed once from its current cloud (t = −1, observed at ``start_pose``) and
+stored in the gripper frame (``p_g = R0ᵀ(p − t0)``, ``d_g = R0ᵀ d``). Robot features come from
+the pose: the gripper centre is ``t``; "approach" (also "the heading direction / axis of the
+gripper") is ``R[:, 2]``; "binormal" is ``R[:, 1]``; "the normal of the gripper" is ``R[:, 0]``.
+
+**Which geometry a role uses.** A reference's geometry word gives a feature
+(:func:`~geomanip.geometry.features.compute_feature`). Where a relation needs a direction and
+the word names a point ("the surface of the table" → "area"), the part's plane (its normal) is
+used; where it needs a line (rotation axis, colinear) and the word names a point ("its
+hinge"), the part's axis through its centre is used.
+
+**Stage-start quantities** (the rotation axis, "its initial position", "remains unchanged",
+move towards / away, rotate / orbit targets) come from the t = −2 clouds (``PartClouds``
+falls back to t = −1 for parts it has no t = −2 cloud for); the robot's initial features
+come from ``start_pose``.
+
+**Grasp stages** get one extra sub-goal term first: the gripper centre reaches the centre of
+the grasp target's cloud (``grasp_reach=False`` leaves it out). Release stages have no terms.
+
+Cost formulas: :mod:`~geomanip.constraints.angle`, :mod:`~geomanip.constraints.position`,
+:mod:`~geomanip.constraints.motion`; smoothing: :mod:`~geomanip.constraints.smooth`.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from geomanip.constraints.angle import ANGLE_TOLERANCE, WORLD_UP, angle_fn
+from geomanip.constraints.kinematics import GeometricTerm, Kinematics, ResidualFn, Source, Vec
+from geomanip.constraints.motion import (
+    DEFAULT_AWAY_M,
+    MOTION_TOLERANCE,
+    kabsch_rotation,
+    keypoint_fn,
+    keypoints,
+    move_direction,
+    move_fn,
+    rotate_about_line,
+)
+from geomanip.constraints.position import (
+    DISTANCE_TOLERANCE_M,
+    coincide_points,
+    colinear_fn,
+    distance_fn,
+    point_on_plane,
+    side_fn,
+)
+from geomanip.constraints.relation_types import (
+    AngleKind,
+    Angular,
+    Coincide,
+    Colinear,
+    Distance,
+    Intersect,
+    Move,
+    Orbit,
+    Positional,
+    Relation,
+    Remains,
+    Rotate,
+    relation_refs,
+)
+from geomanip.constraints.relations import GRIPPER_CENTER, is_robot_part, parse_relation
+from geomanip.constraints.units import Band
+from geomanip.errors import GeometryError, PerceptionError, RelationError
+from geomanip.geometry.clouds import CURRENT, INITIAL, PartClouds
+from geomanip.geometry.features import Feature, FeatureKind, compute_feature, geometry_kind
+from geomanip.geometry.pose import APPROACH_AXIS, BINORMAL_AXIS, Pose
+from geomanip.program.ir import (
+    ROBOT_OBJECT,
+    Constraint,
+    ConstraintKind,
+    GeometricRef,
+    PartRef,
+    Stage,
+    StageKind,
+)
+
+log = logging.getLogger(__name__)
+
+NORMAL_AXIS = 0
+"""Column of the gripper rotation that "the normal of the gripper" names."""
+
+
+@dataclass(frozen=True)
+class CompiledStage:
+    """A stage's constraints as cost terms of the gripper pose.
+
+    Attributes:
+        stage: the stage compiled.
+        subgoal: sub-goal terms (a grasp stage's reach term first), aligned with
+            ``subgoal_relations``.
+        path: path terms, aligned with ``path_relations``.
+        start_pose: the gripper pose at the stage start (``R0``, ``t0``).
+        moving_parts: the parts that move with the gripper (robot parts referenced and every
+            part of the grasped object with a cloud), sorted.
+        subgoal_relations: the typed relation of each sub-goal term.
+        path_relations: the typed relation of each path term.
+        grasped: the part held during the stage, if any.
+    """
+
+    stage: Stage
+    subgoal: tuple[GeometricTerm, ...]
+    path: tuple[GeometricTerm, ...]
+    start_pose: Pose
+    moving_parts: tuple[PartRef, ...]
+    subgoal_relations: tuple[Relation, ...]
+    path_relations: tuple[Relation, ...]
+    grasped: PartRef | None = None
+
+    @property
+    def relations(self) -> tuple[Relation, ...]:
+        """Sub-goal then path relations (aligned with ``terms``)."""
+        return self.subgoal_relations + self.path_relations
+
+    @property
+    def terms(self) -> tuple[GeometricTerm, ...]:
+        """Sub-goal then path terms."""
+        return self.subgoal + self.path
+
+    @property
+    def R0(self) -> NDArray[np.float64]:
+        return self.start_pose.rotation
+
+    @property
+    def x0(self) -> NDArray[np.float64]:
+        """The decision vector of the start pose: ``[t0, 0, 0, 0]``."""
+        return np.concatenate([self.start_pose.translation, np.zeros(3)])
+
+    def costs(self, x: NDArray[np.float64], which: str = "all") -> dict[str, float]:
+        """Each term's cost at ``x`` by name (``which``: "subgoal", "path" or "all")."""
+        terms = {"subgoal": self.subgoal, "path": self.path, "all": self.terms}[which]
+        return {t.name: t.value(x) for t in terms}
+
+
+# --------------------------------------------------------------------------- resolution
+
+def _robot_axis(ref: GeometricRef) -> int:
+    words = f"{ref.geometry} {ref.part}"
+    if "binormal" in words:
+        return BINORMAL_AXIS
+    if ref.geometry in ("normal", "normal direction", "normal vector"):
+        return NORMAL_AXIS
+    return APPROACH_AXIS
+
+
+def _is_robot(ref: GeometricRef) -> bool:
+    return ref.obj == ROBOT_OBJECT and is_robot_part(ref)
+
+
+def _kind(ref: GeometricRef) -> FeatureKind:
+    return geometry_kind(ref.geometry)
+
+
+class _Resolver:
+    """Turns references into term sources; caches features per (part, word, timestamp)."""
+
+    def __init__(
+        self, clouds: PartClouds, start_pose: Pose, grasped: PartRef | None, kin: Kinematics
+    ) -> None:
+        self.clouds = clouds
+        self.pose = start_pose
+        self.grasped = grasped
+        self.kin = kin
+        self._cache: dict[tuple[PartRef, str, int], Feature] = {}
+        self.used_robot: set[PartRef] = set()
+
+    def moving(self, ref: GeometricRef) -> bool:
+        if _is_robot(ref):
+            return True
+        return self.grasped is not None and ref.obj == self.grasped.obj
+
+    def cloud(self, part: PartRef, ts: int) -> NDArray[np.float64]:
+        try:
+            return self.clouds.get(part, ts)
+        except PerceptionError as exc:
+            known = ", ".join(sorted(p.key for p in self.clouds.current)) or "(none)"
+            raise RelationError(
+                f"no point cloud for {part.key!r}; the parts perceived are: {known}"
+            ) from exc
+
+    def feature(self, ref: GeometricRef, word: str, ts: int) -> Feature:
+        key = (ref.part_ref, word, ts)
+        f = self._cache.get(key)
+        if f is None:
+            f = compute_feature(self.cloud(ref.part_ref, ts), word)
+            self._cache[key] = f
+        return f
+
+    # -- roles ---------------------------------------------------------------------------
+
+    def point_world(self, ref: GeometricRef, ts: int = CURRENT) -> Vec:
+        """The reference's point in the world (robot: the gripper centre at the start)."""
+        if _is_robot(ref):
+            return self.pose.translation.copy()
+        return self.feature(ref, ref.geometry, ts).point
+
+    def point(self, ref: GeometricRef) -> Source:
+        """The reference's point now (moving or fixed)."""
+        if _is_robot(ref):
+            self.used_robot.add(ref.part_ref)
+            return Source.moving_point(np.zeros(3))
+        p = self.point_world(ref)
+        if self.moving(ref):
+            return Source.moving_point(self.kin.to_gripper_point(p, self.pose.translation))
+        return Source.fixed_point(p)
+
+    def _direction_word(self, ref: GeometricRef) -> str:
+        return ref.geometry if _kind(ref) is not FeatureKind.POINT else "plane"
+
+    def direction(self, ref: GeometricRef) -> tuple[Source, bool]:
+        """The reference's unit direction now, and whether it is a plane's normal."""
+        if _is_robot(ref):
+            self.used_robot.add(ref.part_ref)
+            e = np.zeros(3)
+            e[_robot_axis(ref)] = 1.0
+            return Source.moving_direction(e), False
+        word = self._direction_word(ref)
+        f = self.feature(ref, word, CURRENT)
+        assert f.direction is not None
+        is_plane = f.kind is FeatureKind.PLANE
+        if self.moving(ref):
+            return Source.moving_direction(self.kin.to_gripper_direction(f.direction)), is_plane
+        return Source.fixed_direction(f.direction), is_plane
+
+    def line_world(self, ref: GeometricRef, ts: int) -> tuple[Vec, Vec]:
+        """``(anchor, unit direction)`` of the reference's line in the world at ``ts``."""
+        if _is_robot(ref):
+            return self.pose.translation.copy(), self.pose.rotation[:, _robot_axis(ref)].copy()
+        word = ref.geometry if _kind(ref) is not FeatureKind.POINT else "axis"
+        f = self.feature(ref, word, ts)
+        assert f.direction is not None
+        return f.point, f.direction
+
+    def line(self, ref: GeometricRef) -> tuple[Source, Source, bool]:
+        """The line now as (anchor, direction) sources and whether its sign is meaningful."""
+        if _is_robot(ref):
+            d, _ = self.direction(ref)
+            return self.point(ref), d, True
+        c, u = self.line_world(ref, CURRENT)
+        if self.moving(ref):
+            t0 = self.pose.translation
+            return (
+                Source.moving_point(self.kin.to_gripper_point(c, t0)),
+                Source.moving_direction(self.kin.to_gripper_direction(u)),
+                False,
+            )
+        return Source.fixed_point(c), Source.fixed_direction(u), False
+
+    def plane(self, ref: GeometricRef) -> tuple[Source, Source]:
+        """The plane now as (point, normal) sources."""
+        if _is_robot(ref):
+            d, _ = self.direction(ref)
+            return self.point(ref), d
+        word = ref.geometry if _kind(ref) is FeatureKind.PLANE else "plane"
+        f = self.feature(ref, word, CURRENT)
+        assert f.direction is not None
+        if self.moving(ref):
+            t0 = self.pose.translation
+            return (
+                Source.moving_point(self.kin.to_gripper_point(f.point, t0)),
+                Source.moving_direction(self.kin.to_gripper_direction(f.direction)),
+            )
+        return Source.fixed_point(f.point), Source.fixed_direction(f.direction)
+
+
+def _is_plane_ref(ref: GeometricRef) -> bool:
+    return not _is_robot(ref) and _kind(ref) is FeatureKind.PLANE
+
+
+def _is_line_ref(ref: GeometricRef) -> bool:
+    return _is_robot(ref) and ref.geometry not in ("center", "centre", "area", "point") or (
+        not _is_robot(ref) and _kind(ref) is FeatureKind.DIRECTION
+    )
+
+
+# --------------------------------------------------------------------------- compile
+
+@dataclass(frozen=True)
+class _Built:
+    sources: tuple[Source, ...]
+    fn: ResidualFn
+    tolerance: float
+    info: dict[str, object]
+
+
+def _build(rel: Relation, rs: _Resolver) -> _Built:
+    if isinstance(rel, Remains):
+        return _build(rel.inner, rs)
+    if isinstance(rel, Angular):
+        sa, pa = rs.direction(rel.a)
+        if rel.b is None:
+            sb, pb = Source.fixed_direction(WORLD_UP), False
+        else:
+            sb, pb = rs.direction(rel.b)
+        want_aligned = (rel.kind is AngleKind.PARALLEL) ^ pa ^ pb
+        return _Built((sa, sb), angle_fn(want_aligned), ANGLE_TOLERANCE, {"aligned": want_aligned})
+    if isinstance(rel, Positional):
+        qa = rs.point(rel.a)
+        if rel.b_initial:
+            qb = Source.fixed_point(rs.point_world(rel.a, INITIAL))
+        else:
+            qb = rs.point(rel.b)
+        fn = side_fn(rel.side.vector, rel.band, rel.directly)
+        return _Built((qa, qb), fn, DISTANCE_TOLERANCE_M, {})
+    if isinstance(rel, Distance):
+        band = rel.band
+        if band is None:
+            d0 = float(np.linalg.norm(rs.point_world(rel.a, INITIAL) - rs.point_world(rel.b, INITIAL)))
+            band = Band.exactly(d0)
+        return _Built(
+            (rs.point(rel.a), rs.point(rel.b)), distance_fn(band), DISTANCE_TOLERANCE_M,
+            {"band": band},
+        )
+    if isinstance(rel, Coincide):
+        return _coincide(rel.a, rel.b, rs)
+    if isinstance(rel, Intersect):
+        if _is_plane_ref(rel.b):
+            return _on_plane(rel.a, rel.b, rs)
+        if _is_plane_ref(rel.a):
+            return _on_plane(rel.b, rel.a, rs)
+        if _is_line_ref(rel.a):
+            return _colinear(Colinear(rel.a, rel.b), rs)
+        if _is_line_ref(rel.b):
+            return _colinear(Colinear(rel.b, rel.a), rs)
+        return _Built((rs.point(rel.a), rs.point(rel.b)), coincide_points, DISTANCE_TOLERANCE_M, {})
+    if isinstance(rel, Colinear):
+        return _colinear(rel, rs)
+    if isinstance(rel, Rotate | Orbit):
+        return _turn(rel, rs)
+    if isinstance(rel, Move):
+        if rel.band is None and rel.toward:
+            return _coincide(rel.a, rel.b, rs)
+        band = rel.band if rel.band is not None else Band.more_than(DEFAULT_AWAY_M)
+        a0 = rs.point_world(rel.a, INITIAL)
+        b0 = rs.point_world(rel.b, INITIAL)
+        u = move_direction(a0, b0, rel.toward)
+        return _Built((rs.point(rel.a),), move_fn(a0, u, band), DISTANCE_TOLERANCE_M, {"direction": u})
+    raise RelationError(f"no cost for relation {rel!r}")  # pragma: no cover
+
+
+def _coincide(a: GeometricRef, b: GeometricRef, rs: _Resolver) -> _Built:
+    if _is_plane_ref(b) and not _is_plane_ref(a):
+        return _on_plane(a, b, rs)
+    if _is_plane_ref(a) and not _is_plane_ref(b):
+        return _on_plane(b, a, rs)
+    return _Built((rs.point(a), rs.point(b)), coincide_points, DISTANCE_TOLERANCE_M, {})
+
+
+def _on_plane(p: GeometricRef, plane: GeometricRef, rs: _Resolver) -> _Built:
+    q, n = rs.plane(plane)
+    return _Built((rs.point(p), q, n), point_on_plane, DISTANCE_TOLERANCE_M, {})
+
+
+def _colinear(rel: Colinear, rs: _Resolver) -> _Built:
+    c, u, signed = rs.line(rel.line)
+    return _Built((c, u, rs.point(rel.point)), colinear_fn(rel.band, signed), DISTANCE_TOLERANCE_M, {})
+
+
+def _turn(rel: Rotate | Orbit, rs: _Resolver) -> _Built:
+    R0, t0 = rs.pose.rotation, rs.pose.translation
+    a = rel.a
+    if _is_robot(a):
+        rs.used_robot.add(a.part_ref)
+        anchor_cur = anchor_init = t0.copy()
+        Q = np.eye(3)
+    else:
+        anchor_cur = rs.point_world(a, CURRENT)
+        anchor_init = rs.point_world(a, INITIAL)
+        Q = kabsch_rotation(rs.cloud(a.part_ref, CURRENT), rs.cloud(a.part_ref, INITIAL))
+    k_cur = keypoints(anchor_cur, R0)
+    k_init = keypoints(anchor_init, Q @ R0)
+    if isinstance(rel, Rotate):
+        c, u = rs.line_world(rel.axis, INITIAL)
+        targets = [rotate_about_line(k, c, u, rel.angle_rad) for k in k_init]
+    else:
+        ref = rel.center
+        if _is_robot(ref) or _kind(ref) is not FeatureKind.POINT:
+            c, u = rs.line_world(ref, INITIAL)
+        else:
+            c, u = rs.point_world(ref, INITIAL), WORLD_UP.copy()
+        new_anchor = rotate_about_line(anchor_init, c, u, rel.angle_rad)
+        targets = [k + (new_anchor - anchor_init) for k in k_init]
+    if rs.moving(a):
+        sources = tuple(Source.moving_point(rs.kin.to_gripper_point(k, t0)) for k in k_cur)
+    else:
+        log.warning(
+            "%s: %s does not move with the gripper, so this cost is constant",
+            type(rel).__name__, a.text,
+        )
+        sources = tuple(Source.fixed_point(k) for k in k_cur)
+    return _Built(
+        sources, keypoint_fn(targets), MOTION_TOLERANCE,
+        {"targets": tuple(targets), "axis_point": c, "axis_direction": u},
+    )
+
+
+def compile_relation(
+    rel: Relation,
+    clouds: PartClouds,
+    start_pose: Pose,
+    grasped: PartRef | None,
+    *,
+    name: str | None = None,
+    kind: str = "sub-goal",
+    kinematics: Kinematics | None = None,
+) -> GeometricTerm:
+    """One relation as a cost term (``compile_stage`` calls this for each constraint)."""
+    kin = kinematics if kinematics is not None else Kinematics(start_pose.rotation)
+    rs = _Resolver(clouds, start_pose, grasped, kin)
+    built = _build(rel, rs)
+    return GeometricTerm(
+        name=name if name is not None else rel.describe(),
+        tolerance=built.tolerance,
+        kinematics=kin,
+        sources=built.sources,
+        fn=built.fn,
+        relation=rel,
+        kind=kind,
+        info=dict(built.info),
+    )
+
+
+def _compile_constraint(
+    c: Constraint, rs_args: tuple[PartClouds, Pose, PartRef | None], kin: Kinematics
+) -> tuple[GeometricTerm, Relation]:
+    rel = parse_relation(c)
+    kind = "path" if c.kind is ConstraintKind.PATH else "sub-goal"
+    try:
+        term = compile_relation(rel, *rs_args, name=c.description, kind=kind, kinematics=kin)
+    except GeometryError as exc:
+        raise GeometryError(f"constraint {c.description!r}: {exc}") from exc
+    except RelationError as exc:
+        raise RelationError(f"constraint {c.description!r}: {exc}") from exc
+    return term, rel
+
+
+def compile_stage(
+    stage: Stage,
+    clouds: PartClouds,
+    start_pose: Pose,
+    grasped: PartRef | None,
+    *,
+    path_only: bool = False,
+    grasp_reach: bool = True,
+) -> CompiledStage:
+    """Compile a stage's constraints into cost terms (see the module docstring).
+
+    Args:
+        stage: the stage.
+        clouds: part clouds now (t = −1) and at the stage start (t = −2).
+        start_pose: the gripper pose at the stage start (``R0``, ``t0`` of ``x``).
+        grasped: the part held during the stage (its whole object moves with the gripper).
+        path_only: compile only the path constraints (``subgoal`` is empty).
+        grasp_reach: add the "gripper centre reaches the grasp target" term to grasp stages.
+
+    Raises:
+        RelationError: a description maps to no relation, or names a part with no cloud.
+        GeometryError: a cloud is degenerate for the feature a relation needs.
+    """
+    kin = Kinematics(start_pose.rotation)
+    args = (clouds, start_pose, grasped)
+    sub_terms: list[GeometricTerm] = []
+    sub_rels: list[Relation] = []
+    path_terms: list[GeometricTerm] = []
+    path_rels: list[Relation] = []
+    if stage.kind is StageKind.RELEASE:
+        log.debug("release stage %r: no cost terms", stage.name)
+    else:
+        if not path_only:
+            if stage.kind is StageKind.GRASP and stage.grasp_target is not None and grasp_reach:
+                target = stage.grasp_target
+                rel: Relation = Coincide(GRIPPER_CENTER, GeometricRef("center", target.part, target.obj))
+                term = compile_relation(
+                    rel, clouds, start_pose, grasped,
+                    name=f"grasp {target.key}", kind="sub-goal", kinematics=kin,
+                )
+                sub_terms.append(term)
+                sub_rels.append(rel)
+            for c in stage.subgoals:
+                term, rel = _compile_constraint(c, args, kin)
+                sub_terms.append(term)
+                sub_rels.append(rel)
+        for c in stage.paths:
+            term, rel = _compile_constraint(c, args, kin)
+            path_terms.append(term)
+            path_rels.append(rel)
+    moving = _moving_parts(sub_rels + path_rels, clouds, grasped)
+    return CompiledStage(
+        stage=stage,
+        subgoal=tuple(sub_terms),
+        path=tuple(path_terms),
+        start_pose=start_pose,
+        moving_parts=moving,
+        subgoal_relations=tuple(sub_rels),
+        path_relations=tuple(path_rels),
+        grasped=grasped,
+    )
+
+
+def _moving_parts(
+    rels: Sequence[Relation], clouds: PartClouds, grasped: PartRef | None
+) -> tuple[PartRef, ...]:
+    found: set[PartRef] = set()
+    if grasped is not None:
+        found.add(grasped)
+        found.update(p for p in clouds.current if p.obj == grasped.obj)
+    for rel in rels:
+        for ref in relation_refs(rel):
+            if _is_robot(ref) or (grasped is not None and ref.obj == grasped.obj):
+                found.add(ref.part_ref)
+    return tuple(sorted(found))

@@ -1,0 +1,112 @@
+"""Costs of positional relations between points, lines and planes (metres).
+
+Notation: ``o = p_a − p_b``; ``u`` a unit world direction; ``|·|_ε``, ``‖·‖_ε``, ``b(s)`` the
+smoothed absolute value, norm and band distance of :mod:`geomanip.constraints.smooth`.
+
+* **side** ("A is [directly] above B by band"): ``s = o · u`` (u the side: +z above, −z below,
+  −x left, +x right, +y front, −y behind); ``c = b(s) + [directly] ‖o − s u‖_ε``. Without a
+  distance the band is ``s ≥ MIN_SEPARATION_M``. Plain "above" leaves the horizontal offset
+  free; "directly above" also asks it to be 0 (the paper's cost).
+* **distance**: ``c = b(‖o‖_ε)``.
+* **coincide** ("reaches"): ``c = ‖o‖_ε``; when B is a plane with normal n:
+  ``c = |o · n|_ε`` (A on B's plane).
+* **colinear** (point p on the line through c along u): with ``q = p − c``, ``s = q · u``:
+  ``c = ‖q − s u‖_ε + band term`` where the band term is ``b(s)`` for a signed line (the
+  gripper's own directions) — default ``s ≥ 0``, the point ahead of the gripper — and
+  ``b(|s|_ε)`` for an unsigned one (perceived axes; no band term without a distance).
+* **intersect**: B a plane → A's point on B's plane; A a plane → B's point on A's plane; A a
+  line → B's point on A's line; B a line → A's point on B's line; else the points coincide.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from geomanip.constraints.kinematics import ResidualFn, Vec
+from geomanip.constraints.smooth import band_cost, smooth_abs, smooth_norm
+from geomanip.constraints.units import Band
+
+MIN_SEPARATION_M = 0.01
+"""Offset a side relation without a distance asks for ("A is above B": at least 1 cm)."""
+DISTANCE_TOLERANCE_M = 0.01
+"""Tolerance of a length term: 1 cm."""
+
+
+def side_fn(u: Vec, band: Band | None, directly: bool) -> ResidualFn:
+    """Residual over ``(p_a, p_b)`` of "A is [directly] on side u of B within band"."""
+    u = np.asarray(u, dtype=np.float64) / np.linalg.norm(u)
+    bd = band if band is not None else Band.more_than(MIN_SEPARATION_M)
+
+    def fn(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
+        pa, pb = world
+        o = pa - pb
+        s = float(o @ u)
+        c, ds = band_cost(s, bd)
+        go = ds * u
+        if directly:
+            perp = o - s * u
+            cn, gp = smooth_norm(perp)
+            c += cn
+            go = go + gp - float(gp @ u) * u
+        return c, (go, -go)
+
+    return fn
+
+
+def distance_fn(band: Band) -> ResidualFn:
+    """Residual over ``(p_a, p_b)`` of "‖p_a − p_b‖ within band"."""
+
+    def fn(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
+        pa, pb = world
+        d, gd = smooth_norm(pa - pb)
+        c, dc = band_cost(d, band)
+        go = dc * gd
+        return c, (go, -go)
+
+    return fn
+
+
+def coincide_points(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
+    """``‖p_a − p_b‖_ε`` over ``(p_a, p_b)``."""
+    pa, pb = world
+    c, g = smooth_norm(pa - pb)
+    return c, (g, -g)
+
+
+def point_on_plane(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
+    """``|(p − q) · n|_ε`` over ``(p, q, n)``: point p on the plane through q with normal n."""
+    p, q, n = world
+    o = p - q
+    c, s = smooth_abs(float(o @ n))
+    return c, (s * n, -s * n, s * o)
+
+
+def colinear_fn(band: Band | None, signed: bool) -> ResidualFn:
+    """Residual over ``(c, u, p)``: point p on the line through c along unit u."""
+
+    def fn(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
+        c0, u, p = world
+        q = p - c0
+        s = float(q @ u)
+        perp = q - s * u
+        cost, gp = smooth_norm(perp)
+        gpu = float(gp @ u)
+        gq = gp - gpu * u
+        gu = -gpu * q - s * gp
+        ds = 0.0
+        if signed:
+            bd = band if band is not None else Band.more_than(0.0)
+            cb, ds = band_cost(s, bd)
+            cost += cb
+        elif band is not None:
+            a, da = smooth_abs(s)
+            cb, db = band_cost(a, band)
+            cost += cb
+            ds = db * da
+        gq = gq + ds * u
+        gu = gu + ds * q
+        return cost, (-gq, gu, gq)
+
+    return fn

@@ -1,0 +1,559 @@
+"""Constraint description → typed relation (:mod:`geomanip.constraints.relation_types`).
+
+The parser reads one description in four steps:
+
+1. **normalise**: lower case, single spaces, no trailing full stop; "remains / stays / keeps"
+   become "is" and mark the relation as a path form (:class:`Remains`).
+2. **family**: the first matching keyword family, in this order — distance ("the distance
+   between"), rotate, orbit, move (towards / away / backwards / up / down …), colinear,
+   parallel / perpendicular / vertical / horizontal, positional (above, below, to the left /
+   right of, in front of, behind), intersect, reach (reaches, coincides with, touches, is at).
+3. **quantity**: the first number with a unit is cut out of the text
+   (:mod:`geomanip.constraints.units`): a length for positional, distance, colinear and move
+   relations, an angle for rotate and orbit.
+4. **references**: the text around the keyword is split into the subject and the other
+   reference(s), each read with :func:`geomanip.program.refs.parse_ref` ("its hinge" is "the
+   hinge of" the subject's object; "its initial position" is the subject at the stage start).
+
+Each reference read from the words is then **matched to the tuple's references** (the
+constraint's ``refs``), because descriptions are sloppy: a tuple reference with the same part
+and object wins (the description's geometry word is kept when it is a known one — "parallel to
+the normal of the surface" with the tuple's "the plane of the surface" — else the tuple's);
+failing that, one whose part is named anywhere in the words ("the hinge of the body of the
+door" → "the axis of the hinge of the door"), or one with the same part. An unmatched
+reference is kept as written. A missing subject ("orbit the center of B by 30 degrees") is the
+first tuple reference the words do not name, else the gripper centre.
+
+A description that maps to no relation raises :class:`~geomanip.errors.RelationError` listing
+the supported forms (:data:`SUPPORTED_FORMS`), so a repair loop can feed it back to a model.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from geomanip.constraints.relation_types import (
+    AngleKind,
+    Angular,
+    Coincide,
+    Colinear,
+    Distance,
+    Intersect,
+    Move,
+    Orbit,
+    Positional,
+    Relation,
+    Remains,
+    Rotate,
+)
+from geomanip.constraints.units import Band, Dimension, find_quantity
+from geomanip.errors import GeometryError, ProgramError, RelationError
+from geomanip.geometry.features import FeatureKind, Side, geometry_kind
+from geomanip.program.ir import DEFAULT_GEOMETRY, ROBOT_OBJECT, Constraint, GeometricRef
+
+log = logging.getLogger(__name__)
+
+SUPPORTED_FORMS = """supported relations (A, B are "the <geometry> of the <part> of the <object>"):
+  A is parallel to B | A is perpendicular to B | A is vertical | A is horizontal
+  A is [directly] above | below | to the left of | to the right of | in front of | behind B
+      [by 10 cm | around 10 cm | more than 10 cm | less than 10 cm | between 10 and 20 cm]
+  A is above its initial position by 20 cm | A moves up | down | left | right | forward | backward by 10 cm
+  the distance between A and B is around 20 cm | the distance between A and B remains unchanged
+  A is colinear with B [by 10 cm]   (one of A, B an axis, normal or heading direction)
+  A reaches | coincides with | touches | is at B
+  A intersects B
+  A rotates around B by 30 degrees   (B an axis or normal; "clockwise" negates)
+  A orbits B by 30 degrees
+  A moves towards | away from B [by 30 cm]
+  A remains <any of the above>   (the path form)"""
+
+GRIPPER_CENTER = GeometricRef("center", "gripper", ROBOT_OBJECT)
+"""The default subject of an imperative description with no subject."""
+
+
+# --------------------------------------------------------------------------- references
+
+def _private_split_ref(text: str) -> GeometricRef:
+    """Fallback reader "the g of the p of the o" (used only if the program parser is absent)."""
+    pieces = [re.sub(r"^(?:the\s+)+", "", p.strip()) for p in re.split(r"\bof\b", text)]
+    pieces = [p for p in pieces if p]
+    if not pieces:
+        raise RelationError(f"empty reference in {text!r}")
+    if len(pieces) >= 3:
+        return GeometricRef(pieces[0], " of ".join(pieces[1:-1]), pieces[-1])
+    if len(pieces) == 2:
+        try:
+            kind_known = geometry_kind(pieces[0]) is not None
+        except GeometryError:
+            kind_known = False
+        if kind_known and pieces[0] not in ("surface", "face", "edge", "tip", "handle", "body"):
+            return GeometricRef(pieces[0], "body", pieces[1])
+        return GeometricRef(DEFAULT_GEOMETRY, pieces[0], pieces[1])
+    return GeometricRef(DEFAULT_GEOMETRY, "body", pieces[0])
+
+
+def read_ref(text: str) -> GeometricRef:
+    """A reference from words, with the program's reference parser."""
+    text = text.strip().strip(",;:").strip()
+    if not text:
+        raise RelationError("a reference is missing\n" + SUPPORTED_FORMS)
+    try:
+        from geomanip.program.refs import parse_ref
+    except ImportError:  # pragma: no cover - the program parser ships with the package
+        return _private_split_ref(text)
+    try:
+        return parse_ref(text)
+    except ProgramError as exc:
+        # The program parser drops articles, so a one-letter object "a" vanishes ("the
+        # center of a"); the plain splitter keeps it. Anything else is a real problem.
+        try:
+            return _private_split_ref(text)
+        except RelationError:
+            raise RelationError(f"cannot read the reference {text!r}: {exc}") from exc
+
+
+def _is_direction_like(ref: GeometricRef) -> bool:
+    """True for references that denote a direction or a plane (usable as a line)."""
+    try:
+        return geometry_kind(ref.geometry) is not FeatureKind.POINT
+    except GeometryError:
+        return False
+
+
+def _known_geometry(word: str) -> bool:
+    try:
+        geometry_kind(word)
+    except GeometryError:
+        return False
+    return True
+
+
+def _match_score(ref: GeometricRef, cand: GeometricRef) -> int:
+    if ref == cand:
+        return 100
+    if ref.part == cand.part and ref.obj == cand.obj:
+        return 60
+    if is_robot_part(ref):
+        return 0  # the robot's own parts need no cloud: never re-matched
+    words = f" {ref.geometry} {ref.part} {ref.obj} "
+    named = f" {cand.part} " in words
+    if ref.obj == cand.obj and named:
+        return 50
+    if ref.obj == cand.obj and cand.part == "body" and ref.part == "body":
+        return 45
+    if named and cand.part != "body":
+        return 30
+    if ref.part == cand.part and cand.part != "body":
+        return 20
+    if ref.obj == cand.obj and set(ref.part.split()) & set(cand.part.split()):
+        return 15
+    return 0
+
+
+def is_robot_part(ref: GeometricRef) -> bool:
+    """True for the robot's own parts: object "robot" and a part naming the gripper."""
+    return ref.obj == ROBOT_OBJECT and any(
+        w in ref.part for w in ("gripper", "approach", "binormal", "hand", "end effector", "finger")
+    )
+
+
+def resolve_ref(ref: GeometricRef, tuple_refs: Sequence[GeometricRef]) -> GeometricRef:
+    """``ref`` matched to the tuple's references (see the module docstring)."""
+    best, best_score = None, 0
+    for cand in tuple_refs:
+        s = _match_score(ref, cand)
+        if s > best_score:
+            best, best_score = cand, s
+    if best is None:
+        return ref
+    geometry = ref.geometry
+    keep_words = _known_geometry(ref.geometry) and not (
+        ref.geometry == DEFAULT_GEOMETRY and best.geometry != DEFAULT_GEOMETRY
+    )
+    if not keep_words:
+        geometry = best.geometry
+    if best_score < 60 and not _known_geometry(ref.geometry):
+        geometry = best.geometry
+    return GeometricRef(geometry, best.part, best.obj)
+
+
+# --------------------------------------------------------------------------- parsing
+
+@dataclass(frozen=True)
+class _Text:
+    """A normalised description and whether it is a path ("remains") form."""
+
+    text: str
+    remains: bool
+
+
+_REMAINS = re.compile(r"\b(?:remains?|remained|stays?|stayed|keeps?(?: being)?|kept|maintains?|continues? to be)\b")
+_FILLER_HEAD = re.compile(r"^(?:(?:is|are|be|being|should be|must be|will be|to|with|from|and|,)\s+)+")
+_FILLER_TAIL = re.compile(r"(?:\s+(?:is|are|be|should be|must be|will be|should|must|which|that|,))+$")
+
+
+def normalize_description(description: str) -> _Text:
+    """Lower case, single spaces, no end punctuation; "remains" → "is" (path form)."""
+    text = " ".join(description.replace("`", "").replace("’", "'").lower().split())
+    text = text.strip(" .;:!\"'")
+    text = re.sub(r"\bco-?llinear\b|\bco-linear\b", "colinear", text)
+    text = re.sub(r"\s*°", "°", text)
+    remains = False
+    m = _REMAINS.search(text)
+    if m:
+        remains = True
+        text = text[: m.start()] + "is" + text[m.end() :]
+        text = re.sub(r"\bis (?:to be|being) ", "is ", text)
+    return _Text(text, remains)
+
+
+def _clean(chunk: str) -> str:
+    chunk = chunk.strip(" ,;:")
+    chunk = _FILLER_HEAD.sub("", chunk + " ").strip()
+    chunk = _FILLER_TAIL.sub("", " " + chunk).strip()
+    return chunk.strip(" ,;:")
+
+
+def _cut_quantity(text: str, dim: Dimension | None) -> tuple[str, Band | None]:
+    q = find_quantity(text, dim)
+    if q is None:
+        return text, None
+    rest = (text[: q.start] + " " + text[q.end :]).strip()
+    return " ".join(rest.split()), q.band
+
+
+_INITIAL = re.compile(
+    r"^(?:its|the|their|his|her)?\s*(?:own\s+)?(?:initial|original|previous|starting|start|old|former)"
+    r"\s+(?:position|pose|location|place|height)(?:\s+of\s+.+)?$|^where it (?:was|started)$"
+)
+
+
+class _Reader:
+    """Reads the references of one description and resolves them against the tuple."""
+
+    def __init__(self, tuple_refs: Sequence[GeometricRef]) -> None:
+        self.tuple_refs = tuple(tuple_refs)
+
+    def ref(self, chunk: str, subject: GeometricRef | None = None) -> GeometricRef:
+        chunk = _clean(chunk)
+        if subject is not None:
+            if chunk in ("it", "itself"):
+                return subject
+            m = re.match(r"^(?:its|their)\s+(.+)$", chunk)
+            if m:
+                chunk = f"the {m.group(1)} of the {subject.obj}"
+        return resolve_ref(read_ref(chunk), self.tuple_refs)
+
+    def subject(self, chunk: str, others: Sequence[GeometricRef]) -> GeometricRef:
+        chunk = _clean(chunk)
+        if chunk:
+            return self.ref(chunk)
+        used = {o.part_ref for o in others}
+        for r in self.tuple_refs:
+            if r.part_ref not in used:
+                return r
+        return GRIPPER_CENTER
+
+
+_SIDE_PATTERNS: tuple[tuple[re.Pattern[str], Side], ...] = tuple(
+    (re.compile(p), s)
+    for p, s in (
+        (r"\b(?:on top of|above|over|higher than|atop)\b", Side.TOP),
+        (r"\b(?:below|beneath|underneath|under|lower than)\b", Side.BOTTOM),
+        (r"\b(?:to the|on the|at the)\s+left(?:\s+side)?\s+of\b|(?<=\bis )left of\b", Side.LEFT),
+        (r"\b(?:to the|on the|at the)\s+right(?:\s+side)?\s+of\b|(?<=\bis )right of\b", Side.RIGHT),
+        (r"\bin front of\b|(?<=\bis )front of\b", Side.FRONT),
+        (r"\bbehind\b|\bin back of\b|\bat the back of\b", Side.BACK),
+    )
+)
+_DIRECTLY = re.compile(
+    r"(?:\b(?:directly|exactly|right|straight|vertically|immediately|precisely|just)\s+)$"
+)
+_MOVE_SIDE = {
+    "up": Side.TOP, "upward": Side.TOP, "upwards": Side.TOP, "higher": Side.TOP,
+    "down": Side.BOTTOM, "downward": Side.BOTTOM, "downwards": Side.BOTTOM, "lower": Side.BOTTOM,
+    "left": Side.LEFT, "leftward": Side.LEFT, "leftwards": Side.LEFT,
+    "right": Side.RIGHT, "rightward": Side.RIGHT, "rightwards": Side.RIGHT,
+    "forward": Side.FRONT, "forwards": Side.FRONT, "front": Side.FRONT,
+    "backward": Side.BACK, "backwards": Side.BACK, "back": Side.BACK,
+}  # fmt: skip
+
+_ROTATE = re.compile(r"\b(?:rotates?|rotated|rotating|turns?|turned|turning|tilts?|tilted|tilting|spins?|spun|twists?|twisted)\b")
+_ORBIT = re.compile(r"\b(?:orbits?|orbited|orbiting|revolves?|revolved|circles?)\b")
+_MOVE = re.compile(r"\b(?:moves?|moved|moving|shifts?|shifted|goes|go|slides?|slid|translates?|translated|pulls?|pulled|pushes?|pushed|lifts?|lifted|lowers?|lowered|raises?|raised|brings?|brought)\b")
+_MOVE_HOW = re.compile(
+    r"\b(?P<toward>towards?|closer to|nearer to|in the direction of)\b|"
+    r"\b(?P<away>away from|further from|farther from|apart from|back from|backwards? from|against|backwards?|opposite to)\b"
+)
+_MOVE_DIR = re.compile(r"\b(" + "|".join(sorted(_MOVE_SIDE, key=len, reverse=True)) + r")\b")
+_COLINEAR = re.compile(r"\b(?:colinear|aligned|in line|in a line|on the same line)(?:\s+(?:with|to))?\b|\bpoints? (?:at|to|towards)\b")
+_ANGULAR = re.compile(r"\b(parallel|perpendicular|orthogonal|normal)\s+(?:to|with)\b")
+_UPRIGHT = re.compile(r"\b(vertical|vertically|upright|horizontal|horizontally|level|flat)\s*$")
+_INTERSECT = re.compile(r"\b(?:intersects?|intersected|intersecting|crosses|crossing|pierces?|passes through|goes through|cuts? through|cuts? into|penetrates?)(?:\s+with)?\b")
+_REACH = re.compile(
+    r"\b(?:reach(?:es|ed)?|coincides?(?: with)?|coincident with|touch(?:es|ed)?|contacts?|meets?|"
+    r"arrives? at|aligns? to|is at|are at|is on|rests? on|lands? on)\b"
+)
+_DISTANCE = re.compile(
+    r"^(?:the\s+)?distance\s+(?:between|from)\s+(?P<a>.+?)\s+(?:and|to)\s+(?P<b>.+?)"
+    r"(?:\s+(?:is|are|should be|must be|be|equals?|stays?)(?P<rest>.*))?$"
+)
+_DISTANCE_FROM = re.compile(r"^(?P<a>.+?)\s+(?:is|are|be|stays?)\s+(?:away\s+)?from\s+(?P<b>.+)$")
+_UNCHANGED = re.compile(r"\b(?:unchanged|the same|same|constant|fixed|unchanging|as before|invariant)\b")
+_PREP_AXIS = re.compile(r"\b(?:around|about|along|on|with respect to|relative to|w\.r\.t\.)\b")
+_CLOCKWISE = re.compile(r"\b(counter-?clockwise|anti-?clockwise|clockwise|ccw|cw)\b")
+
+
+def _error(description: str, why: str) -> RelationError:
+    return RelationError(f"cannot read the constraint {description!r}: {why}\n{SUPPORTED_FORMS}")
+
+
+def _family(text: str) -> str:
+    """The keyword family of a normalised description (see the module docstring)."""
+    if re.match(r"^(?:the\s+)?distance\s+(?:between|from)\b", text):
+        return "distance"
+    if _ROTATE.search(text):
+        return "rotate"
+    if _ORBIT.search(text):
+        return "orbit"
+    if _MOVE.search(text) and (_MOVE_HOW.search(text) or _MOVE_DIR.search(text)):
+        return "move"
+    if _COLINEAR.search(text):
+        return "colinear"
+    if _ANGULAR.search(text) or _UPRIGHT.search(text):
+        return "angular"
+    if any(p.search(text) for p, _ in _SIDE_PATTERNS):
+        return "positional"
+    if _INTERSECT.search(text):
+        return "intersect"
+    if _REACH.search(text) or re.search(r"\bat\b", text):
+        return "reach"
+    try:
+        bare, _ = _cut_quantity(text, None)
+    except RelationError:
+        bare = text
+    if _DISTANCE_FROM.match(bare):
+        return "distance"
+    return ""
+
+
+def parse_description(description: str, refs: Sequence[GeometricRef] = ()) -> Relation:
+    """The typed relation of ``description``; ``refs`` are the tuple's references.
+
+    Raises:
+        RelationError: the words map to no supported relation, a needed quantity or reference
+            is missing, or a unit is unknown; the message lists the supported forms.
+    """
+    norm = normalize_description(description)
+    text = norm.text
+    family = _family(text)
+    reader = _Reader(refs)
+    try:
+        rel = _PARSERS[family](text, reader) if family else None
+    except GeometryError as exc:
+        raise _error(description, str(exc)) from exc
+    except RelationError as exc:
+        if SUPPORTED_FORMS in str(exc):
+            raise
+        raise _error(description, str(exc)) from exc
+    if rel is None:
+        raise _error(description, "no relation keyword found")
+    return Remains(rel) if norm.remains and not isinstance(rel, Remains) else rel
+
+
+def parse_relation(constraint: Constraint) -> Relation:
+    """The typed relation of a constraint tuple (its description, matched to its refs)."""
+    return parse_description(constraint.description, constraint.refs)
+
+
+# --------------------------------------------------------------------------- per family
+
+def _split(text: str, m: re.Match[str]) -> tuple[str, str]:
+    return text[: m.start()], text[m.end() :]
+
+
+def _parse_distance(text: str, rd: _Reader) -> Relation:
+    body, band = _cut_quantity(text, Dimension.LENGTH)
+    m = _DISTANCE.match(body)
+    if m:
+        a = rd.ref(m.group("a"))
+        b = rd.ref(m.group("b"), a)
+        rest = m.group("rest") or ""
+    else:
+        m2 = _DISTANCE_FROM.match(body)
+        if m2 is None:
+            raise RelationError("expected 'the distance between A and B is …'")
+        a = rd.ref(m2.group("a"))
+        b = rd.ref(m2.group("b"), a)
+        rest = ""
+    if band is None and not _UNCHANGED.search(rest) and rest.strip():
+        raise RelationError("a distance needs a quantity ('around 20 cm') or 'unchanged'")
+    return Distance(a, b, band)
+
+
+def _angle_sign(text: str) -> tuple[str, float]:
+    m = _CLOCKWISE.search(text)
+    if m is None:
+        return text, 1.0
+    word = m.group(1)
+    sign = -1.0 if word in ("clockwise", "cw") else 1.0
+    return " ".join((text[: m.start()] + " " + text[m.end() :]).split()), sign
+
+
+def _parse_turn(text: str, rd: _Reader, verb: re.Pattern[str], orbit: bool) -> Relation:
+    body, band = _cut_quantity(text, Dimension.ANGLE)
+    body, sign = _angle_sign(body)
+    m = verb.search(body)
+    assert m is not None
+    before, after = _split(body, m)
+    before = _clean(before)
+    p = _PREP_AXIS.search(after)
+    if before:
+        other_text = after[p.end() :] if p else after
+        subj_text = before
+    elif p is not None and _clean(after[: p.start()]):
+        subj_text, other_text = after[: p.start()], after[p.end() :]
+    else:
+        subj_text, other_text = "", (after[p.end() :] if p else after)
+    if band is None:
+        if not orbit:
+            raise RelationError("a rotation needs an angle ('by 30 degrees')")
+        band = Band.exactly(math.radians(30.0), Dimension.ANGLE)
+        log.info("orbit without an angle: using the paper's 30 degrees")
+    if band.dimension is not Dimension.ANGLE:
+        raise RelationError("a rotation needs an angle, not a length ('by 30 degrees')")
+    if not _clean(other_text):
+        raise RelationError("a rotation needs an axis ('around the axis of the hinge of the door')")
+    angle = sign * band.nominal
+    if subj_text.strip():
+        a = rd.ref(subj_text)
+        other = rd.ref(other_text, a)
+    else:
+        other = rd.ref(other_text)
+        a = rd.subject("", [other])
+    return Orbit(a, other, angle) if orbit else Rotate(a, other, angle)
+
+
+def _parse_rotate(text: str, rd: _Reader) -> Relation:
+    return _parse_turn(text, rd, _ROTATE, orbit=False)
+
+
+def _parse_orbit(text: str, rd: _Reader) -> Relation:
+    return _parse_turn(text, rd, _ORBIT, orbit=True)
+
+
+def _parse_move(text: str, rd: _Reader) -> Relation:
+    body, band = _cut_quantity(text, Dimension.LENGTH)
+    m = _MOVE.search(body)
+    assert m is not None
+    before, after = _split(body, m)
+    how = _MOVE_HOW.search(after)
+    if how is not None:
+        subj_text = before if _clean(before) else after[: how.start()]
+        other_text = after[how.end() :]
+        if _clean(other_text):
+            toward = how.group("toward") is not None
+            if _clean(subj_text):
+                a = rd.ref(subj_text)
+                b = rd.ref(other_text, a)
+            else:
+                b = rd.ref(other_text)
+                a = rd.subject("", [b])
+            return Move(a, b, toward, band)
+    d = _MOVE_DIR.search(after)
+    if d is None:
+        raise RelationError("a move needs 'towards B', 'away from B' or a direction (up, left, …)")
+    subj_text = before if _clean(before) else after[: d.start()]
+    a = rd.subject(subj_text, [])
+    return Positional(a, a, _MOVE_SIDE[d.group(1)], band, directly=True, b_initial=True)
+
+
+def _parse_colinear(text: str, rd: _Reader) -> Relation:
+    body, band = _cut_quantity(text, Dimension.LENGTH)
+    m = _COLINEAR.search(body)
+    assert m is not None
+    before, after = _split(body, m)
+    a = rd.ref(before)
+    b = rd.ref(after, a)
+    if _is_direction_like(b):
+        return Colinear(b, a, band)
+    if _is_direction_like(a):
+        return Colinear(a, b, band)
+    if a.obj == ROBOT_OBJECT:
+        return Colinear(a, b, band)
+    raise RelationError(
+        "colinear needs an axis, normal or heading direction on one side "
+        "('the heading direction of the gripper approach of the robot is colinear with …')"
+    )
+
+
+def _parse_angular(text: str, rd: _Reader) -> Relation:
+    m = _ANGULAR.search(text)
+    if m is not None:
+        word = m.group(1)
+        kind = AngleKind.PARALLEL if word == "parallel" else AngleKind.PERPENDICULAR
+        before, after = _split(text, m)
+        a = rd.ref(before)
+        return Angular(kind, a, rd.ref(after, a))
+    u = _UPRIGHT.search(text)
+    assert u is not None
+    word = u.group(1)
+    kind = AngleKind.PARALLEL if word.startswith(("vertical", "upright")) else AngleKind.PERPENDICULAR
+    return Angular(kind, rd.ref(text[: u.start()]), None)
+
+
+def _parse_positional(text: str, rd: _Reader) -> Relation:
+    body, band = _cut_quantity(text, Dimension.LENGTH)
+    found: tuple[re.Match[str], Side] | None = None
+    for pat, side in _SIDE_PATTERNS:
+        m = pat.search(body)
+        if m is not None and (found is None or m.start() < found[0].start()):
+            found = (m, side)
+    if found is None:
+        raise RelationError("no side word (above, below, to the left of, …)")
+    m, side = found
+    before, after = _split(body, m)
+    before = re.sub(r"\b(?:is|are|be|moves?|moved|goes)\s*$", "", before.rstrip()).rstrip() + " "
+    directly = False
+    dm = _DIRECTLY.search(before)
+    if dm is not None:
+        directly = True
+        before = before[: dm.start()]
+    a = rd.ref(before)
+    other = _clean(after)
+    if not other or _INITIAL.match(other):
+        return Positional(a, a, side, band, directly, b_initial=True)
+    return Positional(a, rd.ref(other, a), side, band, directly)
+
+
+def _parse_intersect(text: str, rd: _Reader) -> Relation:
+    m = _INTERSECT.search(text)
+    assert m is not None
+    before, after = _split(text, m)
+    a = rd.ref(before)
+    return Intersect(a, rd.ref(after, a))
+
+
+def _parse_reach(text: str, rd: _Reader) -> Relation:
+    m = _REACH.search(text) or re.search(r"\bat\b", text)
+    assert m is not None
+    before, after = _split(text, m)
+    a = rd.ref(before)
+    return Coincide(a, rd.ref(after, a))
+
+
+_PARSERS = {
+    "distance": _parse_distance,
+    "rotate": _parse_rotate,
+    "orbit": _parse_orbit,
+    "move": _parse_move,
+    "colinear": _parse_colinear,
+    "angular": _parse_angular,
+    "positional": _parse_positional,
+    "intersect": _parse_intersect,
+    "reach": _parse_reach,
+}

@@ -1,0 +1,311 @@
+"""Geometric features of a part's point cloud: centre, axis, normal, binormal, plane, extremes.
+
+All inputs are world-frame point clouds ``points (N, 3)`` in metres. The principal directions
+come from the eigen-decomposition of the covariance ``C = (P − c)ᵀ (P − c) / N`` (``c`` the
+mean), as in the paper:
+
+* **axis** / heading direction — eigenvector of the largest eigenvalue (long objects);
+* **normal** — eigenvector of the smallest eigenvalue (flat objects, surfaces);
+* **binormal** — eigenvector of the middle eigenvalue (± ``axis × normal``).
+
+Sign rule (the paper's): a direction is flipped so that its largest-magnitude component is
+positive (ties go to the first such component, x before y before z). Directions are unit.
+
+Extreme points (``left`` −x, ``right`` +x, ``front`` +y, ``back`` −y, ``top`` +z, ``bottom``
+−z) are the **mean of the points within a band** of the extreme along that world axis. The
+band is ``max(EXTREME_BAND_FRACTION · extent, EXTREME_BAND_MIN_M)`` wide, ``extent`` the
+cloud's spread along the axis. The mean (rather than the single extreme point) is robust to
+one stray depth pixel and does not depend on point order.
+
+Degenerate inputs raise :class:`~geomanip.errors.GeometryError`: empty or non-(N, 3) arrays,
+NaN/inf, fewer than :data:`MIN_POINTS_DIRECTION` points for any direction, all points at one
+place for an axis, all points on one line for a normal/binormal/plane.
+
+Geometry words (``GeometricRef.geometry``) map to a :class:`FeatureKind` with
+:func:`geometry_kind`; :func:`compute_feature` evaluates a word on a cloud.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from geomanip.errors import GeometryError
+
+MIN_POINTS_DIRECTION = 3
+"""Fewest points for an axis, normal, binormal or plane."""
+EXTREME_BAND_FRACTION = 0.1
+"""Width of the extreme-point band as a fraction of the cloud's extent along the axis."""
+EXTREME_BAND_MIN_M = 0.002
+"""Smallest extreme-point band, metres."""
+_REL_EIG_TOL = 1e-10
+"""An eigenvalue below this fraction of the largest counts as zero (degenerate spread)."""
+
+
+class FeatureKind(enum.Enum):
+    """What a geometry word denotes."""
+
+    POINT = "point"
+    DIRECTION = "direction"
+    PLANE = "plane"
+
+
+class Side(enum.Enum):
+    """A world direction (paper convention: +x right, +y front, +z up)."""
+
+    LEFT = "left"
+    RIGHT = "right"
+    FRONT = "front"
+    BACK = "back"
+    TOP = "top"
+    BOTTOM = "bottom"
+
+    @property
+    def vector(self) -> NDArray[np.float64]:
+        """The unit world vector of this side."""
+        return np.array(_SIDE_VECTORS[self], dtype=np.float64)
+
+
+_SIDE_VECTORS: dict[Side, tuple[float, float, float]] = {
+    Side.LEFT: (-1.0, 0.0, 0.0),
+    Side.RIGHT: (1.0, 0.0, 0.0),
+    Side.FRONT: (0.0, 1.0, 0.0),
+    Side.BACK: (0.0, -1.0, 0.0),
+    Side.TOP: (0.0, 0.0, 1.0),
+    Side.BOTTOM: (0.0, 0.0, -1.0),
+}
+
+
+@dataclass(frozen=True)
+class Feature:
+    """A geometric feature of a cloud.
+
+    Attributes:
+        kind: point, direction or plane.
+        point: (3,) metres: the point itself (POINT), or the anchor the direction passes
+            through (the cloud centre) for DIRECTION and PLANE.
+        direction: (3,) unit vector for DIRECTION (the direction) and PLANE (its normal);
+            ``None`` for POINT.
+    """
+
+    kind: FeatureKind
+    point: NDArray[np.float64]
+    direction: NDArray[np.float64] | None = None
+
+
+def check_cloud(points: NDArray[np.float64], min_points: int = 1) -> NDArray[np.float64]:
+    """``points`` as a float (N, 3) array; raise GeometryError when it is unusable."""
+    arr = np.asarray(points, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise GeometryError(f"a point cloud must have shape (N, 3), got {arr.shape}")
+    if arr.shape[0] == 0:
+        raise GeometryError("the point cloud is empty; a feature needs at least one point")
+    if arr.shape[0] < min_points:
+        raise GeometryError(
+            f"the point cloud has {arr.shape[0]} point(s); this feature needs at least {min_points}"
+        )
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.count_nonzero(~np.all(np.isfinite(arr), axis=1)))
+        raise GeometryError(f"the point cloud has {bad} point(s) with NaN or inf coordinates")
+    return arr
+
+
+def apply_sign_rule(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``v`` normalised and flipped so that its largest-magnitude component is positive."""
+    v = np.asarray(v, dtype=np.float64)
+    n = float(np.linalg.norm(v))
+    if not np.isfinite(n) or n == 0.0:
+        raise GeometryError("cannot apply the sign rule to a zero or non-finite vector")
+    v = v / n
+    k = int(np.argmax(np.abs(v)))
+    return -v if v[k] < 0 else v
+
+
+def center(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The mean of the points, metres."""
+    return check_cloud(points).mean(axis=0)
+
+
+def _principal(points: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Eigenvalues (ascending) and eigenvectors (columns) of the cloud's covariance."""
+    P = check_cloud(points, MIN_POINTS_DIRECTION)
+    Q = P - P.mean(axis=0)
+    C = Q.T @ Q / P.shape[0]
+    vals, vecs = np.linalg.eigh(C)
+    return vals, vecs
+
+
+def axis(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit eigenvector of the largest covariance eigenvalue (sign rule applied)."""
+    vals, vecs = _principal(points)
+    if vals[2] <= 1e-24:
+        raise GeometryError("all points coincide; an axis needs points spread along a line")
+    return apply_sign_rule(vecs[:, 2])
+
+
+def _check_not_collinear(vals: NDArray[np.float64], what: str) -> None:
+    if vals[2] <= 1e-24 or vals[1] <= _REL_EIG_TOL * vals[2]:
+        raise GeometryError(
+            f"the points are collinear (or coincide); a {what} needs points spread over a surface"
+        )
+
+
+def normal(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit eigenvector of the smallest covariance eigenvalue (sign rule applied)."""
+    vals, vecs = _principal(points)
+    _check_not_collinear(vals, "normal")
+    return apply_sign_rule(vecs[:, 0])
+
+
+def binormal(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit eigenvector of the middle covariance eigenvalue, ±(axis × normal) (sign rule)."""
+    vals, vecs = _principal(points)
+    _check_not_collinear(vals, "binormal")
+    return apply_sign_rule(vecs[:, 1])
+
+
+@dataclass(frozen=True)
+class Plane:
+    """A plane through ``point`` with unit ``normal`` (metres)."""
+
+    point: NDArray[np.float64]
+    normal: NDArray[np.float64]
+
+
+def plane(points: NDArray[np.float64]) -> Plane:
+    """The least-squares plane: through the centre, normal = :func:`normal`."""
+    return Plane(center(points), normal(points))
+
+
+def extreme_point(points: NDArray[np.float64], side: Side) -> NDArray[np.float64]:
+    """Mean of the points within the extreme band on ``side`` (see module docstring)."""
+    P = check_cloud(points)
+    u = side.vector
+    s = P @ u
+    hi = float(s.max())
+    extent = hi - float(s.min())
+    band = max(EXTREME_BAND_FRACTION * extent, EXTREME_BAND_MIN_M)
+    return P[s >= hi - band].mean(axis=0)
+
+
+# --------------------------------------------------------------------------- geometry words
+
+_CENTER_WORDS = (
+    "center", "centre", "center point", "centre point", "centroid", "middle", "middle point",
+    "area", "point", "position", "location", "edge", "tip", "end", "rim", "hole", "opening",
+    "body", "part", "handle", "region", "spot", "mass center", "center of mass",
+)  # fmt: skip
+_AXIS_WORDS = (
+    "axis", "heading direction", "heading", "direction", "long axis", "main axis",
+    "principal axis", "axis of rotation", "rotation axis", "line", "orientation",
+)  # fmt: skip
+_NORMAL_WORDS = ("normal", "normal direction", "normal vector", "surface normal")
+_BINORMAL_WORDS = ("binormal", "binormal direction")
+_PLANE_WORDS = ("plane", "surface", "face", "flat surface")
+_SIDE_ALIASES: dict[str, Side] = {
+    "left": Side.LEFT, "leftmost": Side.LEFT, "right": Side.RIGHT, "rightmost": Side.RIGHT,
+    "front": Side.FRONT, "frontmost": Side.FRONT, "back": Side.BACK, "rear": Side.BACK,
+    "top": Side.TOP, "topmost": Side.TOP, "upper": Side.TOP, "highest": Side.TOP,
+    "bottom": Side.BOTTOM, "lower": Side.BOTTOM, "lowest": Side.BOTTOM,
+}  # fmt: skip
+_SIDE_NOUNS = ("", "edge", "point", "area", "side", "end", "corner", "part", "tip", "region")
+
+
+class _Extract(enum.Enum):
+    CENTER = "center"
+    AXIS = "axis"
+    NORMAL = "normal"
+    BINORMAL = "binormal"
+    PLANE = "plane"
+
+
+def _build_vocabulary() -> dict[str, tuple[FeatureKind, _Extract | Side]]:
+    vocab: dict[str, tuple[FeatureKind, _Extract | Side]] = {}
+    for w in _CENTER_WORDS:
+        vocab[w] = (FeatureKind.POINT, _Extract.CENTER)
+    for w in _AXIS_WORDS:
+        vocab[w] = (FeatureKind.DIRECTION, _Extract.AXIS)
+    for w in _NORMAL_WORDS:
+        vocab[w] = (FeatureKind.DIRECTION, _Extract.NORMAL)
+    for w in _BINORMAL_WORDS:
+        vocab[w] = (FeatureKind.DIRECTION, _Extract.BINORMAL)
+    for w in _PLANE_WORDS:
+        vocab[w] = (FeatureKind.PLANE, _Extract.PLANE)
+    for adj, side in _SIDE_ALIASES.items():
+        for noun in _SIDE_NOUNS:
+            vocab[f"{adj} {noun}".strip()] = (FeatureKind.POINT, side)
+    return vocab
+
+
+GEOMETRY_WORDS: dict[str, tuple[FeatureKind, _Extract | Side]] = _build_vocabulary()
+"""Every known geometry word → (kind, how it is computed)."""
+
+
+def normalize_geometry_word(word: str) -> str:
+    """Lower case, single spaces, no leading article, ``-most``/``'s`` kept as written."""
+    w = " ".join(word.lower().replace("-", " ").split())
+    for art in ("the ", "a ", "an "):
+        if w.startswith(art):
+            w = w[len(art) :]
+    return w
+
+
+def known_geometry_words() -> tuple[str, ...]:
+    """The geometry words :func:`geometry_kind` accepts, sorted."""
+    return tuple(sorted(GEOMETRY_WORDS))
+
+
+def _lookup(word: str) -> tuple[FeatureKind, _Extract | Side]:
+    w = normalize_geometry_word(word)
+    found = GEOMETRY_WORDS.get(w)
+    if found is None and w.endswith("s") and w[:-1] in GEOMETRY_WORDS:
+        found = GEOMETRY_WORDS[w[:-1]]
+    if found is None:
+        raise GeometryError(
+            f"unknown geometry word {word!r}; known words are: " + ", ".join(known_geometry_words())
+        )
+    return found
+
+
+def is_geometry_word(word: str) -> bool:
+    """True when :func:`geometry_kind` knows ``word``."""
+    try:
+        _lookup(word)
+    except GeometryError:
+        return False
+    return True
+
+
+def geometry_kind(word: str) -> FeatureKind:
+    """The feature kind of a geometry word; raises GeometryError listing the known words."""
+    return _lookup(word)[0]
+
+
+def geometry_side(word: str) -> Side | None:
+    """The extreme side a geometry word names ("left edge" → LEFT), or ``None``."""
+    how = _lookup(word)[1]
+    return how if isinstance(how, Side) else None
+
+
+def compute_feature(points: NDArray[np.float64], word: str) -> Feature:
+    """Evaluate geometry ``word`` on ``points``.
+
+    POINT words give the centre or an extreme point; DIRECTION words give the direction with
+    the cloud centre as anchor; PLANE words give the centre and the normal.
+    """
+    kind, how = _lookup(word)
+    if isinstance(how, Side):
+        return Feature(FeatureKind.POINT, extreme_point(points, how))
+    c = center(points)
+    if how is _Extract.CENTER:
+        return Feature(FeatureKind.POINT, c)
+    if how is _Extract.AXIS:
+        return Feature(FeatureKind.DIRECTION, c, axis(points))
+    if how is _Extract.NORMAL:
+        return Feature(FeatureKind.DIRECTION, c, normal(points))
+    if how is _Extract.BINORMAL:
+        return Feature(FeatureKind.DIRECTION, c, binormal(points))
+    return Feature(kind, c, normal(points))
