@@ -24,6 +24,14 @@ from geomanip.program.ir import (
     StageKind,
     TaskProgram,
 )
+from geomanip.program.jsonform import (
+    check_json,
+    from_json_text,
+    program_from_json,
+    program_schema,
+    program_to_json,
+    to_json_text,
+)
 from geomanip.program.markdown import extract_program, extract_programs
 from geomanip.program.normalize import normalize_program, normalize_segment, normalize_text
 from geomanip.program.refs import (
@@ -53,8 +61,10 @@ __all__ = [
     "StageKind",
     "TaskProgram",
     "TupleType",
+    "check_json",
     "extract_program",
     "extract_programs",
+    "from_json_text",
     "is_canonical_part",
     "is_canonical_ref",
     "is_geometry_word",
@@ -66,7 +76,11 @@ __all__ = [
     "parse_programs",
     "parse_ref",
     "print_program",
+    "program_from_json",
+    "program_schema",
+    "program_to_json",
     "print_programs",
     "resolve_tuple_type",
+    "to_json_text",
     "validate_program",
 ]

@@ -275,14 +275,19 @@ def _scan_tuple(lines: list[str], li: int, ci: int, indent: int) -> tuple[TupleI
     type_tok = strs[0]
     ttype = resolve_tuple_type(type_tok.value)
     if ttype is None:
+        hint = " (is a comma missing between two strings?)" if _has_quote(type_tok.value) else ""
         raise ProgramError(
-            f"unknown tuple type {type_tok.value!r}",
+            f"unknown tuple type {type_tok.value!r}{hint}",
             type_tok.pos.line,
             type_tok.pos.column,
             expected=f"one of {VALID_TYPES_TEXT}",
         )
     item = TupleItem(start, indent, ttype, type_tok.value, tuple(strs[1:]))
     return item, li, ci
+
+
+def _has_quote(text: str) -> bool:
+    return any(q in text for q in "\"'“”‘’")
 
 
 def _note(rest: str, markdown: bool) -> str | None:
