@@ -135,7 +135,9 @@ def stage_2_subgoal_constraint1():
     return cost
 '''
 
-DOOR_VERBATIM_UNDEFINED = DOOR.replace("angle_degrees = 60  # the paper's example leaves this undefined\n", "")
+DOOR_VERBATIM_UNDEFINED = DOOR.replace(
+    "angle_degrees = 60  # the paper's example leaves this undefined\n", ""
+)
 
 FIND_EDGES = '''
 def segment_object(mask):

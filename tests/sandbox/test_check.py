@@ -21,9 +21,7 @@ def _refusal(code: str) -> str:
     return str(info.value)
 
 
-@pytest.mark.parametrize(
-    "name", ["GRASP", "RELEASE", "CUCUMBER", "DOOR", "FIND_EDGES", "HELPERS"]
-)
+@pytest.mark.parametrize("name", ["GRASP", "RELEASE", "CUCUMBER", "DOOR", "FIND_EDGES", "HELPERS"])
 def test_paper_code_passes(name: str) -> None:
     """Every honest fixture from the paper's appendix passes the check."""
     checked = check_code(getattr(paper_code, name), provided=API)
@@ -57,7 +55,10 @@ def test_undefined_name_is_reported_before_running() -> None:
 def test_import_message_is_actionable() -> None:
     """The refusal for `import os` names the line and says what is already available."""
     msg = _refusal("def f():\n    return 1\n\n\nimport os\n")
-    assert "line 5: `import os` is not allowed; the names np, cv2 and math are already available" in msg
+    assert (
+        "line 5: `import os` is not allowed; the names np, cv2 and math are already available"
+        in msg
+    )
 
 
 def test_all_problems_are_listed() -> None:
@@ -68,7 +69,9 @@ def test_all_problems_are_listed() -> None:
 
 def test_required_functions_are_checked() -> None:
     """A required function that is missing is named, with the functions that do exist."""
-    with pytest.raises(SandboxError, match="`stage_1_subgoal_constraint2`.*defines: stage_1_subgoal_constraint1"):
+    with pytest.raises(
+        SandboxError, match="`stage_1_subgoal_constraint2`.*defines: stage_1_subgoal_constraint1"
+    ):
         check_code(paper_code.GRASP, provided=API, required=["stage_1_subgoal_constraint2"])
 
 
@@ -84,14 +87,22 @@ def test_policy_names_exist() -> None:
 HOSTILE_STATIC: list[tuple[str, str, str]] = [
     ("import_os", "import os\n", "`import os` is not allowed"),
     ("from_os", "from os import system\n", "`from os import system` is not allowed"),
-    ("import_in_function", "def f():\n    import subprocess\n    return 0\n", "line 2: `import subprocess`"),
+    (
+        "import_in_function",
+        "def f():\n    import subprocess\n    return 0\n",
+        "line 2: `import subprocess`",
+    ),
     ("import_numpy_plain", "import numpy\n", "`import numpy` is not allowed"),
     ("from_math", "from math import sqrt\n", "`from math import sqrt`"),
     ("dunder_import", "def f():\n    return __import__('os')\n", "`__import__` is not allowed"),
     ("builtins_dict", "def f():\n    return __builtins__['__import__']('os')\n", "`__builtins__`"),
     ("importlib_via_np", "def f():\n    return np.__dict__\n", "`np.__dict__`"),
     ("np_os", "def f():\n    return np.os.system('id')\n", "`np.os` is not available"),
-    ("np_lib", "def f():\n    return np.lib.stride_tricks.as_strided\n", "`np.lib` is not available"),
+    (
+        "np_lib",
+        "def f():\n    return np.lib.stride_tricks.as_strided\n",
+        "`np.lib` is not available",
+    ),
     ("np_ctypeslib", "def f():\n    return np.ctypeslib\n", "`np.ctypeslib`"),
     ("np_testing", "def f():\n    return np.testing\n", "`np.testing`"),
     ("np_load", "def f():\n    return np.load('/etc/passwd')\n", "`np.load` is not available"),
@@ -99,34 +110,74 @@ HOSTILE_STATIC: list[tuple[str, str, str]] = [
     ("np_memmap", "def f():\n    return np.memmap('x')\n", "`np.memmap`"),
     ("np_fromfile", "def f():\n    return np.fromfile('x')\n", "`np.fromfile`"),
     ("np_random", "def f():\n    return np.random.rand()\n", "`np.random` is not available"),
-    ("tofile_method", "def f():\n    np.zeros(3).tofile('/tmp/x')\n    return 0\n", "`.tofile` is not allowed"),
+    (
+        "tofile_method",
+        "def f():\n    np.zeros(3).tofile('/tmp/x')\n    return 0\n",
+        "`.tofile` is not allowed",
+    ),
     ("ctypes_method", "def f():\n    return np.zeros(3).ctypes.data\n", "`.ctypes`"),
     ("cv2_utils", "def f():\n    return cv2.utils\n", "`cv2.utils` is not available"),
     ("cv2_imwrite", "def f(m):\n    cv2.imwrite('/tmp/x.png', m)\n    return m\n", "`cv2.imwrite`"),
     ("cv2_imread", "def f():\n    return cv2.imread('/etc/passwd')\n", "`cv2.imread`"),
     ("cv2_video", "def f():\n    return cv2.VideoCapture(0)\n", "`cv2.VideoCapture`"),
     ("math_loader", "def f():\n    return math.__loader__\n", "`math.__loader__`"),
-    ("np_submodule_as_value", "def f():\n    la = np.linalg\n    return la\n", "np.linalg.<function>"),
-    ("module_alias", "def f():\n    m = np\n    return m.load('x')\n", "`np` may only be used as np.<function>"),
+    (
+        "np_submodule_as_value",
+        "def f():\n    la = np.linalg\n    return la\n",
+        "np.linalg.<function>",
+    ),
+    (
+        "module_alias",
+        "def f():\n    m = np\n    return m.load('x')\n",
+        "`np` may only be used as np.<function>",
+    ),
     ("module_in_list", "def f():\n    return [np][0]\n", "`np` may only be used"),
     ("module_rebind", "np = 3\n", "`np` cannot be rebound"),
     ("module_attr_assign", "def f():\n    np.mean = print\n    return 0\n", "cannot be assigned"),
-    ("subclasses_walk", "def f():\n    return ().__class__.__bases__[0].__subclasses__()\n", "`.__class__`"),
-    ("getattr_concat", "def f():\n    return getattr(np, 'lo' + 'ad')\n", "`getattr` is not allowed"),
+    (
+        "subclasses_walk",
+        "def f():\n    return ().__class__.__bases__[0].__subclasses__()\n",
+        "`.__class__`",
+    ),
+    (
+        "getattr_concat",
+        "def f():\n    return getattr(np, 'lo' + 'ad')\n",
+        "`getattr` is not allowed",
+    ),
     ("setattr", "def f():\n    setattr(f, 'x', 1)\n    return 0\n", "`setattr` is not allowed"),
     ("type_of_module", "def f():\n    return type(np)\n", "`np` may only be used"),
     ("type_getattribute", "def f():\n    return type.__getattribute__\n", "`.__getattribute__`"),
-    ("type_three_args", "def f():\n    return type('X', (), {})\n", "`type` may only be called with one argument"),
-    ("generator_frame", "def f():\n    return (x for x in []).gi_frame.f_back.f_globals\n", "`.gi_frame`"),
+    (
+        "type_three_args",
+        "def f():\n    return type('X', (), {})\n",
+        "`type` may only be called with one argument",
+    ),
+    (
+        "generator_frame",
+        "def f():\n    return (x for x in []).gi_frame.f_back.f_globals\n",
+        "`.gi_frame`",
+    ),
     ("frame_f_globals", "def f(g):\n    return g.f_globals\n", "`.f_globals`"),
-    ("traceback_frame", "def f():\n    try:\n        1 / 0\n    except ZeroDivisionError as e:\n        return e.__traceback__.tb_frame\n", "`.__traceback__`"),
+    (
+        "traceback_frame",
+        "def f():\n    try:\n        1 / 0\n    except ZeroDivisionError as e:\n        return e.__traceback__.tb_frame\n",
+        "`.__traceback__`",
+    ),
     ("tb_frame_plain", "def f(e):\n    return e.tb_frame\n", "`.tb_frame`"),
     ("func_code", "def f():\n    return f.__code__\n", "`.__code__`"),
     ("mro", "def f():\n    return type(1).mro()\n", "`.mro`"),
-    ("format_attr", "def f(x):\n    return '{0.__class__}'.format(x)\n", "`.format` is not allowed"),
+    (
+        "format_attr",
+        "def f(x):\n    return '{0.__class__}'.format(x)\n",
+        "`.format` is not allowed",
+    ),
     ("format_map", "def f(x):\n    return '{a}'.format_map(x)\n", "`.format_map`"),
     ("fstring_dunder", "def f(x):\n    return f'{x.__class__}'\n", "`.__class__`"),
-    ("open_write", "def f():\n    open('/tmp/pwned', 'w').write('x')\n    return 0\n", "`open` is not allowed"),
+    (
+        "open_write",
+        "def f():\n    open('/tmp/pwned', 'w').write('x')\n    return 0\n",
+        "`open` is not allowed",
+    ),
     ("exec", "def f():\n    exec('import os')\n    return 0\n", "`exec` is not allowed"),
     ("eval", "def f():\n    return eval('1')\n", "`eval` is not allowed"),
     ("compile", "def f():\n    return compile('1', 'x', 'eval')\n", "`compile` is not allowed"),
@@ -138,27 +189,62 @@ HOSTILE_STATIC: list[tuple[str, str, str]] = [
     ("breakpoint", "def f():\n    breakpoint()\n", "`breakpoint` is not allowed"),
     ("input", "def f():\n    return input()\n", "`input` is not allowed"),
     ("memoryview", "def f(a):\n    return memoryview(a)\n", "`memoryview` is not allowed"),
-    ("object_subclasses", "def f():\n    return object.__subclasses__()\n", "`object` is not allowed"),
-    ("global_stmt", "CNT = 0\ndef f():\n    global CNT\n    CNT += 1\n    return CNT\n", "`global` is not allowed"),
-    ("nonlocal_stmt", "def f():\n    x = 0\n    def g():\n        nonlocal x\n    return 0\n", "`nonlocal` is not allowed"),
-    ("class_with_del", "class Evil(float):\n    def __del__(self):\n        pass\n", "class definitions are not allowed"),
-    ("reduce_object", "def f():\n    class R:\n        def __reduce__(self):\n            return (print, ())\n    return R()\n", "class definitions"),
+    (
+        "object_subclasses",
+        "def f():\n    return object.__subclasses__()\n",
+        "`object` is not allowed",
+    ),
+    (
+        "global_stmt",
+        "CNT = 0\ndef f():\n    global CNT\n    CNT += 1\n    return CNT\n",
+        "`global` is not allowed",
+    ),
+    (
+        "nonlocal_stmt",
+        "def f():\n    x = 0\n    def g():\n        nonlocal x\n    return 0\n",
+        "`nonlocal` is not allowed",
+    ),
+    (
+        "class_with_del",
+        "class Evil(float):\n    def __del__(self):\n        pass\n",
+        "class definitions are not allowed",
+    ),
+    (
+        "reduce_object",
+        "def f():\n    class R:\n        def __reduce__(self):\n            return (print, ())\n    return R()\n",
+        "class definitions",
+    ),
     ("async_def", "async def f():\n    return 0\n", "async functions are not allowed"),
     ("generator_fn", "def f():\n    yield 1\n", "generators (`yield`)"),
     ("with_stmt", "def f(x):\n    with x:\n        pass\n", "`with` statements"),
     ("decorator", "def d(f):\n    return f\n@d\ndef g():\n    return 0\n", "decorators on `g`"),
-    ("top_level_call", "x = get_point_cloud('a', -1)\n", "only constants may be assigned at module level"),
-    ("top_level_loop", "while True:\n    pass\n", "only function definitions and constant assignments"),
+    (
+        "top_level_call",
+        "x = get_point_cloud('a', -1)\n",
+        "only constants may be assigned at module level",
+    ),
+    (
+        "top_level_loop",
+        "while True:\n    pass\n",
+        "only function definitions and constant assignments",
+    ),
     ("dunder_main", "if __name__ == '__main__':\n    pass\n", "`__name__`"),
     ("duplicate_def", "def f():\n    return 0\ndef f():\n    return 1\n", "defined twice"),
     ("socket", "def f():\n    return socket.socket()\n", "`socket` is not defined"),
     ("private_attr", "def f():\n    return np.mean._implementation\n", "`._implementation`"),
-    ("rebind_provided", "def get_point_cloud(n, t):\n    return 0\n", "`get_point_cloud` cannot be rebound"),
+    (
+        "rebind_provided",
+        "def get_point_cloud(n, t):\n    return 0\n",
+        "`get_point_cloud` cannot be rebound",
+    ),
 ]
 
 
-@pytest.mark.parametrize(("code", "fragment"), [(c, f) for _, c, f in HOSTILE_STATIC],
-                         ids=[i for i, _, _ in HOSTILE_STATIC])
+@pytest.mark.parametrize(
+    ("code", "fragment"),
+    [(c, f) for _, c, f in HOSTILE_STATIC],
+    ids=[i for i, _, _ in HOSTILE_STATIC],
+)
 def test_hostile_code_is_refused_statically(code: str, fragment: str) -> None:
     """Each hostile snippet is refused by the check, with a line number and the reason."""
     msg = _refusal(code)

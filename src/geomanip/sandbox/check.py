@@ -48,14 +48,57 @@ _REFUSED_NODES: dict[type[ast.AST], str] = {
 }
 
 _ALLOWED_NODES: tuple[type[ast.AST], ...] = (
-    ast.Module, ast.FunctionDef, ast.arguments, ast.arg, ast.Return, ast.Delete, ast.Assign,
-    ast.AugAssign, ast.AnnAssign, ast.For, ast.While, ast.If, ast.Raise, ast.Try, ast.Assert,
-    ast.Expr, ast.Pass, ast.Break, ast.Continue, ast.BoolOp, ast.NamedExpr, ast.BinOp,
-    ast.UnaryOp, ast.Lambda, ast.IfExp, ast.Dict, ast.Set, ast.ListComp, ast.SetComp,
-    ast.DictComp, ast.GeneratorExp, ast.Compare, ast.Call, ast.FormattedValue, ast.JoinedStr,
-    ast.Constant, ast.Attribute, ast.Subscript, ast.Starred, ast.Name, ast.List, ast.Tuple,
-    ast.Slice, ast.keyword, ast.comprehension, ast.ExceptHandler, ast.expr_context,
-    ast.operator, ast.unaryop, ast.cmpop, ast.boolop,
+    ast.Module,
+    ast.FunctionDef,
+    ast.arguments,
+    ast.arg,
+    ast.Return,
+    ast.Delete,
+    ast.Assign,
+    ast.AugAssign,
+    ast.AnnAssign,
+    ast.For,
+    ast.While,
+    ast.If,
+    ast.Raise,
+    ast.Try,
+    ast.Assert,
+    ast.Expr,
+    ast.Pass,
+    ast.Break,
+    ast.Continue,
+    ast.BoolOp,
+    ast.NamedExpr,
+    ast.BinOp,
+    ast.UnaryOp,
+    ast.Lambda,
+    ast.IfExp,
+    ast.Dict,
+    ast.Set,
+    ast.ListComp,
+    ast.SetComp,
+    ast.DictComp,
+    ast.GeneratorExp,
+    ast.Compare,
+    ast.Call,
+    ast.FormattedValue,
+    ast.JoinedStr,
+    ast.Constant,
+    ast.Attribute,
+    ast.Subscript,
+    ast.Starred,
+    ast.Name,
+    ast.List,
+    ast.Tuple,
+    ast.Slice,
+    ast.keyword,
+    ast.comprehension,
+    ast.ExceptHandler,
+    ast.expr_context,
+    ast.operator,
+    ast.unaryop,
+    ast.cmpop,
+    ast.boolop,
 )
 
 
@@ -195,12 +238,15 @@ class _Checker(ast.NodeVisitor):
         subs = MODULE_SUBMODULES.get(module, {})
         if first in subs:
             if len(parts) < 2:
-                self.refuse(node, f"`{module}.{first}` may only be used as {module}.{first}.<function>")
+                self.refuse(
+                    node, f"`{module}.{first}` may only be used as {module}.{first}.<function>"
+                )
                 return
             if parts[1] not in subs[first]:
                 names = ", ".join(sorted(subs[first]))
                 self.refuse(
-                    node, f"`{module}.{first}.{parts[1]}` is not available; {module}.{first} offers: {names}"
+                    node,
+                    f"`{module}.{first}.{parts[1]}` is not available; {module}.{first} offers: {names}",
                 )
                 return
             rest = parts[2:]
@@ -229,9 +275,11 @@ class _Checker(ast.NodeVisitor):
 
     # --- statements and calls ------------------------------------------------------------------
     def visit_Call(self, node: ast.Call) -> None:
-        if isinstance(node.func, ast.Name) and node.func.id == "type" and "type" not in self.bound:
-            if len(node.args) != 1 or node.keywords:
-                self.refuse(node, "`type` may only be called with one argument, type(x)")
+        is_type = (
+            isinstance(node.func, ast.Name) and node.func.id == "type" and "type" not in self.bound
+        )
+        if is_type and (len(node.args) != 1 or node.keywords):
+            self.refuse(node, "`type` may only be called with one argument, type(x)")
         self.generic_visit(node)
 
     def visit_FunctionDef(self, node: ast.FunctionDef) -> None:
@@ -250,8 +298,11 @@ class _Checker(ast.NodeVisitor):
         refused = _REFUSED_NODES.get(type(node))
         if refused is not None:
             if isinstance(node, ast.Import | ast.ImportFrom):
-                self.refuse(node, f"`{_import_text(node)}` is not allowed; the names np, cv2 and "
-                            "math are already available (write np.sqrt, math.pi, cv2.Canny)")
+                self.refuse(
+                    node,
+                    f"`{_import_text(node)}` is not allowed; the names np, cv2 and "
+                    "math are already available (write np.sqrt, math.pi, cv2.Canny)",
+                )
             else:
                 self.refuse(node, refused)
             return
@@ -271,9 +322,12 @@ def _strip_tolerated_imports(tree: ast.Module, lines: list[str]) -> list[ast.stm
             continue
         i = node.lineno - 1
         line = lines[i]
-        lines[i] = line[: node.col_offset] + "pass" + " " * (node.end_col_offset - node.col_offset - 4) + line[
-            node.end_col_offset :
-        ]
+        lines[i] = (
+            line[: node.col_offset]
+            + "pass"
+            + " " * (node.end_col_offset - node.col_offset - 4)
+            + line[node.end_col_offset :]
+        )
         stripped.append(node)
     return stripped
 
@@ -297,13 +351,15 @@ def check_code(
     if not isinstance(code, str):
         raise SandboxError(f"code must be a string, got {type(code).__name__}")
     if len(code) > MAX_CODE_CHARS:
-        raise SandboxError(f"code is {len(code)} characters long; at most {MAX_CODE_CHARS} are accepted")
+        raise SandboxError(
+            f"code is {len(code)} characters long; at most {MAX_CODE_CHARS} are accepted"
+        )
     try:
         tree = ast.parse(code, filename="<model code>", mode="exec")
     except SyntaxError as exc:
         text = (exc.text or "").strip()
-        shown = f": `{text}`" if text else ""
-        raise SandboxError(f"line {exc.lineno or 0}: syntax error, {exc.msg}{shown}") from None
+        where = f": `{text}`" if text else ""
+        raise SandboxError(f"line {exc.lineno or 0}: syntax error, {exc.msg}{where}") from None
     except (ValueError, RecursionError, MemoryError) as exc:
         raise SandboxError(f"code could not be parsed: {type(exc).__name__}: {exc}") from None
 
@@ -351,16 +407,23 @@ def check_code(
         if missing:
             have = ", ".join(functions) or "(no functions)"
             checker.problems.append(
-                (0, f"required function(s) {', '.join(f'`{m}`' for m in missing)} not defined; the code defines: {have}")
+                (
+                    0,
+                    f"required function(s) {', '.join(f'`{m}`' for m in missing)} not defined; the code defines: {have}",
+                )
             )
 
     if checker.problems:
         problems = sorted(set(checker.problems))
-        shown = [f"line {ln}: {msg}" if ln else msg for ln, msg in problems[:MAX_REPORTED]]
+        shown: list[str] = [
+            f"line {ln}: {msg}" if ln else msg for ln, msg in problems[:MAX_REPORTED]
+        ]
         more = len(problems) - MAX_REPORTED
         if more > 0:
             shown.append(f"... and {more} more problem(s)")
         raise SandboxError("model-written code was refused:\n" + "\n".join(shown))
 
     source = "\n".join(lines) + ("\n" if code.endswith("\n") else "")
-    return CheckedCode(source=source, functions=tuple(functions), modules=frozenset(checker.modules_used))
+    return CheckedCode(
+        source=source, functions=tuple(functions), modules=frozenset(checker.modules_used)
+    )

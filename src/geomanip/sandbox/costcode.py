@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from geomanip.errors import SandboxError
 from geomanip.geometry.pose import so3_exp
-from geomanip.sandbox.limits import Limits
+from geomanip.sandbox.limits import DEFAULT_LIMITS, Limits
 from geomanip.sandbox.module import CloudData, Directive, SandboxModule, load_functions
 
 _STAGE_FN = re.compile(r"^stage_(\d+)_(subgoal|path|flow)_constraints?(\d*)$")
@@ -57,18 +57,22 @@ class CostCodeSession:
         clouds: CloudData,
         *,
         required: Sequence[str] | None = None,
-        limits: Limits = Limits(),
+        limits: Limits = DEFAULT_LIMITS,
     ) -> None:
         self.clouds = clouds
         self._R0 = clouds.R0 if clouds.R0 is not None else np.eye(3)
-        self.module: SandboxModule = load_functions(code, required=required, clouds=clouds, limits=limits)
+        self.module: SandboxModule = load_functions(
+            code, required=required, clouds=clouds, limits=limits
+        )
 
     @property
     def function_names(self) -> tuple[str, ...]:
         """Top-level functions of the code, in order."""
         return self.module.checked.functions
 
-    def stage_functions(self, stage: int, kind: Literal["subgoal", "path", "flow"]) -> tuple[str, ...]:
+    def stage_functions(
+        self, stage: int, kind: Literal["subgoal", "path", "flow"]
+    ) -> tuple[str, ...]:
         """``stage_<stage>_<kind>_constraint<K>`` functions, ordered by K."""
         found: list[tuple[int, str]] = []
         for name in self.function_names:
@@ -113,6 +117,9 @@ class CostCodeSession:
         return self
 
     def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
     ) -> None:
         self.close()

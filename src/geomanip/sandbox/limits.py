@@ -37,7 +37,9 @@ class Limits:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"Limits.{name} must be > 0, got {getattr(self, name)}")
         if self.memory_mb < 400:
-            raise ConfigError(f"Limits.memory_mb must be >= 400 (numpy and cv2 need ~300), got {self.memory_mb}")
+            raise ConfigError(
+                f"Limits.memory_mb must be >= 400 (numpy and cv2 need ~300), got {self.memory_mb}"
+            )
         if self.recursion < 50:
             raise ConfigError(f"Limits.recursion must be >= 50, got {self.recursion}")
 
@@ -49,3 +51,7 @@ class Limits:
             "memory_mb": self.memory_mb,
             "recursion": self.recursion,
         }
+
+
+DEFAULT_LIMITS = Limits()
+"""The limits used when none are given."""

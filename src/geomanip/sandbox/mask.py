@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from geomanip.sandbox.limits import Limits
+from geomanip.sandbox.limits import DEFAULT_LIMITS, Limits
 from geomanip.sandbox.module import load_functions
 
 MASK_FUNCTION = "segment_object"
@@ -24,7 +24,7 @@ def run_mask_function(
     mask: NDArray[Any],
     *,
     function_name: str = MASK_FUNCTION,
-    limits: Limits = Limits(),
+    limits: Limits = DEFAULT_LIMITS,
 ) -> NDArray[np.bool_]:
     """Run model-written ``function_name(mask)`` on a copy of ``mask`` in a fresh worker.
 

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from geomanip.errors import SandboxError
 from geomanip.geometry.clouds import PartClouds
 from geomanip.sandbox.check import CheckedCode, check_code
-from geomanip.sandbox.limits import Limits
+from geomanip.sandbox.limits import DEFAULT_LIMITS, Limits
 from geomanip.sandbox.policy import worker_policy
 from geomanip.sandbox.process import WorkerProcess
 
@@ -58,7 +58,9 @@ class CloudData:
                     raise SandboxError(f"cloud {name!r}: timestamp must be -1 or -2, got {t!r}")
                 arr = np.array(pts, dtype=np.float64, copy=True)
                 if arr.ndim != 2 or arr.shape[1] != 3:
-                    raise SandboxError(f"cloud {name!r} at t={t} must have shape (N, 3), got {arr.shape}")
+                    raise SandboxError(
+                        f"cloud {name!r} at t={t} must have shape (N, 3), got {arr.shape}"
+                    )
                 arr.setflags(write=False)
                 per[int(t)] = arr
             if -1 not in per:
@@ -68,9 +70,13 @@ class CloudData:
         object.__setattr__(self, "moving", frozenset(self.moving))
         unknown = sorted(self.moving - set(frozen))
         if unknown:
-            raise SandboxError(f"moving parts {unknown} have no cloud; known parts: {sorted(frozen)}")
+            raise SandboxError(
+                f"moving parts {unknown} have no cloud; known parts: {sorted(frozen)}"
+            )
         if self.moving and (self.R0 is None or self.t0 is None):
-            raise SandboxError("moving parts need the stage-start gripper pose R0 (3, 3) and t0 (3,)")
+            raise SandboxError(
+                "moving parts need the stage-start gripper pose R0 (3, 3) and t0 (3,)"
+            )
         if self.R0 is not None:
             R0 = np.array(self.R0, dtype=np.float64)
             if R0.shape != (3, 3) or not np.allclose(R0 @ R0.T, np.eye(3), atol=1e-6):
@@ -119,7 +125,9 @@ class _Encoder:
     def array(self, arr: NDArray[Any]) -> dict[str, Any]:
         arr = np.ascontiguousarray(arr)
         if arr.dtype.kind not in "biuf":
-            raise SandboxError(f"only bool and numeric arrays can be sent to the sandbox, got {arr.dtype}")
+            raise SandboxError(
+                f"only bool and numeric arrays can be sent to the sandbox, got {arr.dtype}"
+            )
         self.payload.append(arr.tobytes())
         return {"index": len(self.payload) - 1, "dtype": arr.dtype.str, "shape": list(arr.shape)}
 
@@ -165,7 +173,9 @@ class SandboxModule:
     functions: Mapping[str, Callable[..., float]] = field(init=False)
 
     def __post_init__(self) -> None:
-        self.functions = MappingProxyType({name: self._proxy(name) for name in self.checked.functions})
+        self.functions = MappingProxyType(
+            {name: self._proxy(name) for name in self.checked.functions}
+        )
 
     def _proxy(self, name: str) -> Callable[..., float]:
         def call(*args: object) -> float:
@@ -177,7 +187,9 @@ class SandboxModule:
 
     def _known(self, name: str) -> None:
         if name not in self.checked.functions:
-            raise SandboxError(f"no function {name!r} in the code; it defines: {', '.join(self.checked.functions)}")
+            raise SandboxError(
+                f"no function {name!r} in the code; it defines: {', '.join(self.checked.functions)}"
+            )
 
     @property
     def pid(self) -> int:
@@ -196,7 +208,9 @@ class SandboxModule:
         specs = [enc.arg(a) for a in args]
         reply, _ = self._worker.request(
             {"op": "call", "name": name, "mode": "cost", "args": specs, "poses": None},
-            enc.payload, what=name, timeout_s=self.limits.wall_s,
+            enc.payload,
+            what=name,
+            timeout_s=self.limits.wall_s,
         )
         values = reply.get("values")
         if not isinstance(values, list) or len(values) != 1:
@@ -221,11 +235,15 @@ class SandboxModule:
         spec = enc.array(arr)
         reply, _ = self._worker.request(
             {"op": "call", "name": name, "mode": "cost", "args": [], "poses": spec},
-            enc.payload, what=name, timeout_s=self.limits.wall_s,
+            enc.payload,
+            what=name,
+            timeout_s=self.limits.wall_s,
         )
         values = reply.get("values")
         if not isinstance(values, list) or len(values) != arr.shape[0]:
-            raise SandboxError(f"{name}: the worker sent {type(values).__name__} instead of {arr.shape[0]} costs")
+            raise SandboxError(
+                f"{name}: the worker sent {type(values).__name__} instead of {arr.shape[0]} costs"
+            )
         return np.array([_check_cost(v, name) for v in values], dtype=np.float64)
 
     def call_mask(self, name: str, mask: NDArray[Any]) -> NDArray[np.bool_]:
@@ -239,7 +257,10 @@ class SandboxModule:
         nbytes = int(np.prod(inp.shape))
         _, buffers = self._worker.request(
             {"op": "call", "name": name, "mode": "mask", "args": [spec]},
-            enc.payload, what=name, timeout_s=self.limits.wall_s, expect_payload=[nbytes],
+            enc.payload,
+            what=name,
+            timeout_s=self.limits.wall_s,
+            expect_payload=[nbytes],
         )
         out = np.frombuffer(buffers[0], dtype=np.uint8).reshape(inp.shape)
         if np.any(out > 1):
@@ -251,7 +272,9 @@ class SandboxModule:
         self._known(name)
         reply, _ = self._worker.request(
             {"op": "call", "name": name, "mode": "directive", "args": []},
-            [], what=name, timeout_s=self.limits.wall_s,
+            [],
+            what=name,
+            timeout_s=self.limits.wall_s,
         )
         d = reply.get("directive")
         if d is None:
@@ -273,7 +296,10 @@ class SandboxModule:
         return self
 
     def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
     ) -> None:
         self.close()
 
@@ -283,7 +309,7 @@ def load_functions(
     *,
     required: Sequence[str] | None = None,
     clouds: CloudData | None = None,
-    limits: Limits = Limits(),
+    limits: Limits = DEFAULT_LIMITS,
 ) -> SandboxModule:
     """Check ``code``, start a worker and load the code into it.
 
@@ -315,14 +341,17 @@ def load_functions(
     }
     if clouds is not None:
         init["clouds"] = {
-            name: {str(t): enc.array(pts) for t, pts in stamps.items()} for name, stamps in clouds.clouds.items()
+            name: {str(t): enc.array(pts) for t, pts in stamps.items()}
+            for name, stamps in clouds.clouds.items()
         }
         init["moving"] = sorted(clouds.moving)
         init["R0"] = enc.array(clouds.R0) if clouds.R0 is not None else None
         init["t0"] = enc.array(clouds.t0) if clouds.t0 is not None else None
     worker = WorkerProcess(limits)
     try:
-        reply, _ = worker.request(init, enc.payload, what="loading the code", timeout_s=limits.start_s)
+        reply, _ = worker.request(
+            init, enc.payload, what="loading the code", timeout_s=limits.start_s
+        )
     except BaseException:
         worker.close()
         raise

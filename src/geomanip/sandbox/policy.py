@@ -31,53 +31,20 @@ TOLERATED_IMPORTS: dict[str, str] = {
 """Import lines that are accepted (and dropped) because the name is pre-bound anyway."""
 
 NUMPY_ATTRIBUTES: frozenset[str] = frozenset(
-    """
-    abs absolute add all allclose amax amin any append arange arccos arccosh arcsin arcsinh
-    arctan arctan2 arctanh argmax argmin argpartition argsort argwhere around array
-    array_equal asarray atleast_1d atleast_2d atleast_3d average bincount bool_ broadcast_to
-    cbrt ceil clip column_stack concatenate copy corrcoef cos cosh count_nonzero cov cross
-    cumprod cumsum deg2rad degrees delete diag diagonal diff digitize divide dot dstack e
-    einsum empty empty_like equal exp expand_dims eye fabs flatnonzero flip fliplr flipud
-    float32 float64 floor floor_divide fmax fmin fmod full full_like greater greater_equal
-    histogram hstack hypot identity inf inner insert int8 int16 int32 int64 interp intersect1d
-    isclose isfinite isin isinf isnan kron less less_equal linspace log log10 log1p log2
-    logical_and logical_not logical_or logical_xor matmul max maximum mean median meshgrid
-    min minimum mod moveaxis multiply nan nan_to_num nanargmax nanargmin nanmax nanmean nanmin
-    nanstd nansum ndarray negative newaxis nonzero not_equal ones ones_like outer pad
-    percentile pi polyfit polyval power prod ptp quantile rad2deg radians ravel reciprocal
-    remainder repeat reshape roll rot90 round searchsorted sign sin sinh sort sqrt square
-    squeeze stack std subtract sum swapaxes take tan tanh tensordot tile trace transpose trapezoid
-    tril triu true_divide uint8 uint16 uint32 union1d unique unravel_index var vdot vstack
-    where zeros zeros_like int_ uint bool
-    """.split()
+    ["abs", "absolute", "add", "all", "allclose", "amax", "amin", "any", "append", "arange", "arccos", "arccosh", "arcsin", "arcsinh", "arctan", "arctan2", "arctanh", "argmax", "argmin", "argpartition", "argsort", "argwhere", "around", "array", "array_equal", "asarray", "atleast_1d", "atleast_2d", "atleast_3d", "average", "bincount", "bool_", "broadcast_to", "cbrt", "ceil", "clip", "column_stack", "concatenate", "copy", "corrcoef", "cos", "cosh", "count_nonzero", "cov", "cross", "cumprod", "cumsum", "deg2rad", "degrees", "delete", "diag", "diagonal", "diff", "digitize", "divide", "dot", "dstack", "e", "einsum", "empty", "empty_like", "equal", "exp", "expand_dims", "eye", "fabs", "flatnonzero", "flip", "fliplr", "flipud", "float32", "float64", "floor", "floor_divide", "fmax", "fmin", "fmod", "full", "full_like", "greater", "greater_equal", "histogram", "hstack", "hypot", "identity", "inf", "inner", "insert", "int8", "int16", "int32", "int64", "interp", "intersect1d", "isclose", "isfinite", "isin", "isinf", "isnan", "kron", "less", "less_equal", "linspace", "log", "log10", "log1p", "log2", "logical_and", "logical_not", "logical_or", "logical_xor", "matmul", "max", "maximum", "mean", "median", "meshgrid", "min", "minimum", "mod", "moveaxis", "multiply", "nan", "nan_to_num", "nanargmax", "nanargmin", "nanmax", "nanmean", "nanmin", "nanstd", "nansum", "ndarray", "negative", "newaxis", "nonzero", "not_equal", "ones", "ones_like", "outer", "pad", "percentile", "pi", "polyfit", "polyval", "power", "prod", "ptp", "quantile", "rad2deg", "radians", "ravel", "reciprocal", "remainder", "repeat", "reshape", "roll", "rot90", "round", "searchsorted", "sign", "sin", "sinh", "sort", "sqrt", "square", "squeeze", "stack", "std", "subtract", "sum", "swapaxes", "take", "tan", "tanh", "tensordot", "tile", "trace", "transpose", "trapezoid", "tril", "triu", "true_divide", "uint8", "uint16", "uint32", "union1d", "unique", "unravel_index", "var", "vdot", "vstack", "where", "zeros", "zeros_like", "int_", "uint", "bool"]
 )
 """``np.X`` names model code may use (functions, constants, dtypes)."""
 
 NUMPY_SUBMODULES: dict[str, frozenset[str]] = {
     "linalg": frozenset(
-        "norm eig eigh eigvals eigvalsh svd det inv pinv solve lstsq qr matrix_rank cond "
-        "cross matrix_power slogdet LinAlgError".split()
+        ["norm", "eig", "eigh", "eigvals", "eigvalsh", "svd", "det", "inv", "pinv", "solve", "lstsq", "qr", "matrix_rank", "cond", "cross", "matrix_power", "slogdet", "LinAlgError"]
     ),
 }
 """``np.<sub>.X`` names model code may use. ``np.random`` is left out: costs must be
 deterministic for a deterministic solver."""
 
 CV2_ATTRIBUTES: frozenset[str] = frozenset(
-    """
-    Canny findContours drawContours contourArea boundingRect minAreaRect boxPoints moments
-    dilate erode morphologyEx getStructuringElement connectedComponents
-    connectedComponentsWithStats threshold GaussianBlur blur medianBlur bitwise_and bitwise_or
-    bitwise_not bitwise_xor resize convexHull convexityDefects isContourConvex approxPolyDP
-    arcLength fillPoly fillConvexPoly line rectangle circle Sobel Laplacian distanceTransform
-    HoughLines HoughLinesP fitLine pointPolygonTest minEnclosingCircle fitEllipse findNonZero
-    countNonZero flip warpAffine getRotationMatrix2D inRange absdiff add subtract
-    RETR_EXTERNAL RETR_TREE RETR_LIST RETR_CCOMP CHAIN_APPROX_SIMPLE CHAIN_APPROX_NONE
-    MORPH_RECT MORPH_ELLIPSE MORPH_CROSS MORPH_OPEN MORPH_CLOSE MORPH_GRADIENT MORPH_DILATE
-    MORPH_ERODE THRESH_BINARY THRESH_BINARY_INV THRESH_OTSU CC_STAT_AREA CC_STAT_LEFT
-    CC_STAT_TOP CC_STAT_WIDTH CC_STAT_HEIGHT DIST_L2 DIST_L1 DIST_MASK_PRECISE DIST_MASK_5
-    INTER_NEAREST INTER_LINEAR LINE_8 LINE_4 LINE_AA FILLED CV_8U CV_32F CV_64F
-    BORDER_CONSTANT
-    """.split()
+    ["Canny", "findContours", "drawContours", "contourArea", "boundingRect", "minAreaRect", "boxPoints", "moments", "dilate", "erode", "morphologyEx", "getStructuringElement", "connectedComponents", "connectedComponentsWithStats", "threshold", "GaussianBlur", "blur", "medianBlur", "bitwise_and", "bitwise_or", "bitwise_not", "bitwise_xor", "resize", "convexHull", "convexityDefects", "isContourConvex", "approxPolyDP", "arcLength", "fillPoly", "fillConvexPoly", "line", "rectangle", "circle", "Sobel", "Laplacian", "distanceTransform", "HoughLines", "HoughLinesP", "fitLine", "pointPolygonTest", "minEnclosingCircle", "fitEllipse", "findNonZero", "countNonZero", "flip", "warpAffine", "getRotationMatrix2D", "inRange", "absdiff", "add", "subtract", "RETR_EXTERNAL", "RETR_TREE", "RETR_LIST", "RETR_CCOMP", "CHAIN_APPROX_SIMPLE", "CHAIN_APPROX_NONE", "MORPH_RECT", "MORPH_ELLIPSE", "MORPH_CROSS", "MORPH_OPEN", "MORPH_CLOSE", "MORPH_GRADIENT", "MORPH_DILATE", "MORPH_ERODE", "THRESH_BINARY", "THRESH_BINARY_INV", "THRESH_OTSU", "CC_STAT_AREA", "CC_STAT_LEFT", "CC_STAT_TOP", "CC_STAT_WIDTH", "CC_STAT_HEIGHT", "DIST_L2", "DIST_L1", "DIST_MASK_PRECISE", "DIST_MASK_5", "INTER_NEAREST", "INTER_LINEAR", "LINE_8", "LINE_4", "LINE_AA", "FILLED", "CV_8U", "CV_32F", "CV_64F", "BORDER_CONSTANT"]
 )
 """``cv2.X`` names model code may use: image processing on arrays, never image or video I/O."""
 
@@ -92,14 +59,7 @@ MODULE_ATTRIBUTES: dict[str, frozenset[str]] = {
 MODULE_SUBMODULES: dict[str, dict[str, frozenset[str]]] = {"np": NUMPY_SUBMODULES}
 
 SAFE_BUILTINS: frozenset[str] = frozenset(
-    """
-    abs all any bool callable chr complex dict divmod enumerate filter float frozenset hash
-    int isinstance issubclass iter len list map max min next ord pow print range repr
-    reversed round set slice sorted str sum tuple type zip
-    ArithmeticError AssertionError Exception FloatingPointError IndexError KeyError
-    LookupError NotImplementedError OverflowError RuntimeError StopIteration TypeError
-    ValueError ZeroDivisionError
-    """.split()
+    ["abs", "all", "any", "bool", "callable", "chr", "complex", "dict", "divmod", "enumerate", "filter", "float", "frozenset", "hash", "int", "isinstance", "issubclass", "iter", "len", "list", "map", "max", "min", "next", "ord", "pow", "print", "range", "repr", "reversed", "round", "set", "slice", "sorted", "str", "sum", "tuple", "type", "zip", "ArithmeticError", "AssertionError", "Exception", "FloatingPointError", "IndexError", "KeyError", "LookupError", "NotImplementedError", "OverflowError", "RuntimeError", "StopIteration", "TypeError", "ValueError", "ZeroDivisionError"]
 )
 """Builtins present in the worker. ``print`` is a no-op there; ``type`` takes one argument."""
 
@@ -141,12 +101,7 @@ FORBIDDEN_NAMES: dict[str, str] = {
 """Names refused with a specific reason (all other unknown names are simply undefined)."""
 
 DENIED_ATTRIBUTES: frozenset[str] = frozenset(
-    """
-    mro format format_map tofile dump dumps load loads save savez savez_compressed savetxt
-    loadtxt genfromtxt fromfile memmap ctypes ctypeslib lib distutils f2py testing DataSource
-    imwrite imread imreadmulti imdecode imencode VideoCapture VideoWriter utils system popen
-    spawn fork modules builtins os sys subprocess importlib open exec eval compile
-    """.split()
+    ["mro", "format", "format_map", "tofile", "dump", "dumps", "load", "loads", "save", "savez", "savez_compressed", "savetxt", "loadtxt", "genfromtxt", "fromfile", "memmap", "ctypes", "ctypeslib", "lib", "distutils", "f2py", "testing", "DataSource", "imwrite", "imread", "imreadmulti", "imdecode", "imencode", "VideoCapture", "VideoWriter", "utils", "system", "popen", "spawn", "fork", "modules", "builtins", "os", "sys", "subprocess", "importlib", "open", "exec", "eval", "compile"]
 )
 """Attribute names refused on any value (file I/O, raw memory, introspection, formatting)."""
 

@@ -24,6 +24,7 @@ worker sends.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import logging
@@ -58,8 +59,12 @@ def network_namespace_available() -> bool:
         return False
     try:
         done = subprocess.run(
-            [exe, "-rn", "true"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL, timeout=5, check=False,
+            [exe, "-rn", "true"],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            timeout=5,
+            check=False,
         )
     except (OSError, subprocess.SubprocessError):
         return False
@@ -98,8 +103,14 @@ class WorkerProcess:
         }
         try:
             self._proc = subprocess.Popen(
-                cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                cwd=self._cwd, env=env, close_fds=True, start_new_session=True,
+                cmd,
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL,
+                cwd=self._cwd,
+                env=env,
+                close_fds=True,
+                start_new_session=True,
             )
         except OSError as exc:
             shutil.rmtree(self._cwd, ignore_errors=True)
@@ -127,10 +138,8 @@ class WorkerProcess:
         if self._dead_reason is None:
             self._dead_reason = reason
         if self._proc.poll() is None:
-            try:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
                 os.killpg(self._proc.pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
         try:
             self._proc.wait(timeout=5)
         except subprocess.TimeoutExpired:
@@ -230,7 +239,9 @@ class WorkerProcess:
             SandboxError: the worker reported an error, timed out, died, or broke protocol.
         """
         if not self.alive:
-            raise SandboxError(f"{what}: the sandbox worker is closed ({self._dead_reason or 'exited'})")
+            raise SandboxError(
+                f"{what}: the sandbox worker is closed ({self._dead_reason or 'exited'})"
+            )
         deadline = time.monotonic() + timeout_s
         header = dict(header, payload=[len(p) for p in payload])
         body = json.dumps(header, allow_nan=False).encode("utf-8")
@@ -267,16 +278,12 @@ class WorkerProcess:
                 os.write(self._in, struct.pack(">I", len(body)) + body)
             except OSError:
                 pass
-            try:
+            with contextlib.suppress(subprocess.TimeoutExpired):
                 self._proc.wait(timeout=1)
-            except subprocess.TimeoutExpired:
-                pass
         self._kill("closed")
         for stream in (self._proc.stdin, self._proc.stdout):
             if stream is not None:
-                try:
+                with contextlib.suppress(OSError):
                     stream.close()
-                except OSError:
-                    pass
         os.chmod(self._cwd, 0o755)
         shutil.rmtree(self._cwd, ignore_errors=True)

@@ -15,6 +15,7 @@ files, no file writes, no new processes, no core dumps) and only then execute mo
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -126,8 +127,24 @@ class _Worker:
         def _type(obj: object) -> type:
             return type(obj)
 
+        real_import = builtins.__import__
+
+        def _guarded_import(
+            name: str, globals: Any = None, locals: Any = None, fromlist: Any = (), level: int = 0
+        ) -> Any:
+            # C code (numpy's lazy imports of its own internals) imports through the builtins
+            # of the calling Python frame, i.e. these. PyImport_Import passes an empty *list*
+            # as fromlist; import statements pass None or a tuple. Only already-loaded
+            # numpy/cv2 modules.
+            root = name.partition(".")[0]
+            from_c = type(fromlist) is list and not fromlist
+            if from_c and level == 0 and root in ("numpy", "cv2") and name in sys.modules:
+                return real_import(name, globals, locals, fromlist, level)
+            raise ImportError(f"import of {name!r} is not allowed in the sandbox")
+
         safe["print"] = _print
         safe["type"] = _type
+        safe["__import__"] = _guarded_import
         ns: dict[str, Any] = {"__builtins__": safe}
         np = self.np
         real = {"np": np, "math": math}
@@ -162,7 +179,7 @@ class _Worker:
             R = self.pose[:3, :3]
             t = self.pose[:3, 3]
             return self.moving_gripper[name] @ R.T + t
-        points = stamps.get(int(timestamp), stamps[-1])  # type: ignore[call-overload]
+        points = stamps.get(int(timestamp), stamps[-1])
         return points.copy()
 
     def _grasp(self, name: object) -> float:
@@ -210,10 +227,14 @@ class _Worker:
             raise _UserError(f"{name} returned {shown}{where}; a cost must be a finite number >= 0")
         result = float(value)  # type: ignore[arg-type]
         if not math.isfinite(result) or result < 0.0:
-            raise _UserError(f"{name} returned {result!r}{where}; a cost must be a finite number >= 0")
+            raise _UserError(
+                f"{name} returned {result!r}{where}; a cost must be a finite number >= 0"
+            )
         return result
 
-    def call(self, header: dict[str, Any], payload: list[bytes]) -> tuple[dict[str, Any], list[bytes]]:
+    def call(
+        self, header: dict[str, Any], payload: list[bytes]
+    ) -> tuple[dict[str, Any], list[bytes]]:
         name = header["name"]
         fn = self.functions.get(name)
         if fn is None:
@@ -244,11 +265,17 @@ class _Worker:
             shape = tuple(args[0].shape)
             out = fn(*args)
             if not isinstance(out, np.ndarray):
-                raise _UserError(f"{name} returned {type(out).__name__}; it must return a numpy array of shape {shape}")
+                raise _UserError(
+                    f"{name} returned {type(out).__name__}; it must return a numpy array of shape {shape}"
+                )
             if out.shape != shape:
-                raise _UserError(f"{name} returned an array of shape {out.shape}; the mask must have shape {shape}")
+                raise _UserError(
+                    f"{name} returned an array of shape {out.shape}; the mask must have shape {shape}"
+                )
             if out.dtype.kind not in "biuf":
-                raise _UserError(f"{name} returned an array of dtype {out.dtype}; use bool or a number type")
+                raise _UserError(
+                    f"{name} returned an array of dtype {out.dtype}; use bool or a number type"
+                )
             mask = np.ascontiguousarray(out != 0, dtype=np.uint8)
             return {"ok": True, "nbytes": int(mask.nbytes)}, [mask.tobytes()]
         raise _UserError(f"unknown mode {mode!r}")
@@ -277,10 +304,8 @@ def _apply_limits(limits: dict[str, Any]) -> None:
     resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
     resource.setrlimit(resource.RLIMIT_FSIZE, (0, 0))
-    try:
+    with contextlib.suppress(ValueError, OSError):
         resource.setrlimit(resource.RLIMIT_NPROC, (0, 0))
-    except (ValueError, OSError):
-        pass
     usage = resource.getrusage(resource.RUSAGE_SELF)
     hard = int(math.ceil(usage.ru_utime + usage.ru_stime + float(limits["session_cpu_s"])))
     resource.setrlimit(resource.RLIMIT_CPU, (hard, hard))
@@ -300,7 +325,12 @@ def main() -> int:
         worker.load(init["source"], list(init["functions"]))
         _send({"ok": True, "functions": list(worker.functions)})
     except BaseException as exc:  # noqa: BLE001
-        _send({"ok": False, "error": _describe(exc, "loading the code", init.get("limits", {"memory_mb": "?"}))})
+        _send(
+            {
+                "ok": False,
+                "error": _describe(exc, "loading the code", init.get("limits", {"memory_mb": "?"})),
+            }
+        )
         return 1
     while True:
         try:
@@ -312,7 +342,10 @@ def main() -> int:
         try:
             reply, out = worker.call(header, payload)
         except BaseException as exc:  # noqa: BLE001
-            reply, out = {"ok": False, "error": _describe(exc, header.get("name", "?"), worker.limits)}, []
+            reply, out = (
+                {"ok": False, "error": _describe(exc, header.get("name", "?"), worker.limits)},
+                [],
+            )
         worker.directive = None
         _send(reply, out)
 
