@@ -73,6 +73,9 @@ class _PartGeoms:
     segment_id: int
     label: str
     geom_ids: tuple[int, ...]
+    body: int = 0
+    carve_from: int | None = None
+    region: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
 
 def _visual_geoms(model: mujoco.MjModel, body_id: int) -> list[int]:
@@ -127,6 +130,12 @@ def resolve_parts(model: mujoco.MjModel, spec: SceneSpec) -> tuple[_PartGeoms, .
                     claimed[bid].add(g)
     for index, part in enumerate(spec.parts):
         bid = _body_id(model, part.body)
+        if part.carve_from is not None:
+            source = next((p for p in resolved if p.label == part.carve_from), None)
+            if source is None or part.region is None:
+                raise EnvError(f"part {part.label!r} carves from {part.carve_from!r}, which is not an earlier part")
+            resolved.append(_PartGeoms(index, part.label, source.geom_ids, bid, source.segment_id, part.region))
+            continue
         if part.subtree:
             geoms = [g for b in _subtree(model, bid) for g in _visual_geoms(model, b)]
         elif part.meshes:
@@ -139,7 +148,7 @@ def resolve_parts(model: mujoco.MjModel, spec: SceneSpec) -> tuple[_PartGeoms, .
             geoms = _visual_geoms(model, bid)
         if not geoms:
             raise EnvError(f"scene part {part.label!r} (body {part.body!r}) selects no visual geom")
-        resolved.append(_PartGeoms(index, part.label, tuple(sorted(set(geoms)))))
+        resolved.append(_PartGeoms(index, part.label, tuple(sorted(set(geoms))), bid))
     return tuple(resolved)
 
 
@@ -224,7 +233,8 @@ class MetaWorldEnv:
         self._parts = resolve_parts(model, self.spec)
         self._geom_to_segment = np.full(model.ngeom + 1, BACKGROUND, dtype=np.int32)
         for part in self._parts:
-            self._geom_to_segment[list(part.geom_ids)] = part.segment_id
+            if part.carve_from is None:
+                self._geom_to_segment[list(part.geom_ids)] = part.segment_id
         robot_root = _body_id(model, "base")
         self._robot_or_fixed_bodies = frozenset(
             {0, _body_id(model, "tablelink"), *_subtree(model, robot_root)}
@@ -288,6 +298,7 @@ class MetaWorldEnv:
         model, data = self._mw.model, self._mw.data
         view = self._renderer.render(data, camera)
         seg = self._geom_to_segment[np.where(view.geom_ids >= 0, view.geom_ids, model.ngeom)]
+        seg = self._carve(seg, view.depth_m, camera)
         present = set(np.unique(seg).tolist())
         candidates = tuple(
             CandidatePart(p.segment_id, p.label) for p in self._parts if p.segment_id in present
@@ -330,7 +341,10 @@ class MetaWorldEnv:
         for sid in segment_ids:
             geoms += list(self._part_by_segment(int(sid)).geom_ids)
         view = self._renderer.render(self._mw.data, camera, rgb=False, only_geoms=geoms)
-        mask = np.isin(view.geom_ids, np.asarray(geoms)) & (view.depth_m > 0)
+        model = self._mw.model
+        seg = self._geom_to_segment[np.where(view.geom_ids >= 0, view.geom_ids, model.ngeom)]
+        seg = self._carve(seg, view.depth_m, camera)
+        mask = np.isin(seg, np.asarray(list(segment_ids))) & (view.depth_m > 0)
         depth = np.where(mask, view.depth_m, 0.0).astype(np.float32)
         return mask, depth
 
@@ -500,6 +514,34 @@ class MetaWorldEnv:
         view = self._renderer.render(data, self._video_camera)
         frame = upright(view.rgb, camera_pose_cv(model, data, self._video_camera))
         self._frames.append(np.asarray(frame, dtype=np.uint8))
+
+    def _carve(self, seg: NDArray[np.int32], depth_m: NDArray[np.float32], camera: str) -> NDArray[np.int32]:
+        """Give carved parts the pixels of their source part whose surface point lies in their
+        region (a box in the part body's frame)."""
+        carved = [p for p in self._parts if p.carve_from is not None]
+        if not carved:
+            return seg
+        from geomanip.perception.backproject import backproject
+
+        model, data = self._mw.model, self._mw.data
+        K = camera_intrinsics(model, camera, self._width, self._height)
+        T = camera_pose_cv(model, data, camera)
+        out = seg.copy()
+        for part in carved:
+            assert part.region is not None and part.carve_from is not None
+            source = seg == part.carve_from
+            if not source.any():
+                continue
+            rows, cols = np.nonzero(source & (depth_m > 0))
+            only = np.zeros_like(source)
+            only[rows, cols] = True
+            points = backproject(only, depth_m, K, T)
+            R = np.asarray(data.xmat[part.body], dtype=np.float64).reshape(3, 3)
+            local = (points - np.asarray(data.xpos[part.body])) @ R
+            centre, half = (np.asarray(v, dtype=np.float64) for v in part.region)
+            inside = np.all(np.abs(local - centre) <= half, axis=1)
+            out[rows[inside], cols[inside]] = part.segment_id
+        return out
 
     def _part_by_segment(self, segment_id: int) -> _PartGeoms:
         if not 0 <= segment_id < len(self._parts):

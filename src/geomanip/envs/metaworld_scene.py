@@ -33,6 +33,10 @@ class ScenePart:
         rest: also take the body's visual geoms that no other part of the body lists.
         subtree: take the visual geoms of the body and all its descendants (for objects
             whose geoms sit in unnamed child bodies); ``meshes`` and ``rest`` are then unused.
+        carve_from: the label of an earlier part whose pixels this part takes over where their
+            surface point lies in ``region`` (a region of one mesh, e.g. one shelf level).
+        region: ``(centre, half_size)`` of a box in ``body``'s frame, metres (with
+            ``carve_from``).
     """
 
     label: str
@@ -40,6 +44,8 @@ class ScenePart:
     meshes: tuple[str, ...] = ()
     rest: bool = False
     subtree: bool = False
+    carve_from: str | None = None
+    region: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
 
 @dataclass(frozen=True)
@@ -198,7 +204,18 @@ SCENES: Mapping[str, SceneSpec] = MappingProxyType(
             ),
         ),
         "shelf-place": _spec(
-            (ScenePart("obj", "obj"), ScenePart("shelf", "shelf", subtree=True)),
+            (
+                ScenePart("obj", "obj"),
+                ScenePart("shelf", "shelf", subtree=True),
+                # The middle level: its board (top at z = 0.25 m in the shelf frame, from the
+                # collision box) and the space above it, where the goal is (z = 0.30 m).
+                ScenePart(
+                    "shelf.middle",
+                    "shelf",
+                    carve_from="shelf",
+                    region=((0.0, -0.015, 0.30), (0.11, 0.10, 0.07)),
+                ),
+            ),
             (
                 SceneObject(
                     names=("blue cube", "cube", "block", "box", "object"),
@@ -207,8 +224,16 @@ SCENES: Mapping[str, SceneSpec] = MappingProxyType(
                 ),
                 SceneObject(
                     names=("shelf", "rack"),
-                    parts={"stack": ("shelf",), "shelf": ("shelf",), "middle stack": ("shelf",)},
-                    default=("shelf",),
+                    parts={
+                        "middle stack": ("shelf.middle",),
+                        "middle shelf": ("shelf.middle",),
+                        "middle level": ("shelf.middle",),
+                        "middle layer": ("shelf.middle",),
+                        "middle": ("shelf.middle",),
+                        "stack": ("shelf.middle",),
+                        "frame": ("shelf",),
+                    },
+                    default=("shelf", "shelf.middle"),
                 ),
             ),
         ),

@@ -1,0 +1,180 @@
+"""The geometry parser: parts named by a program → world-frame point clouds (select-process).
+
+For each part, on one camera's observation (one camera per episode, as the paper):
+
+1. candidates: class-agnostic masks of the observation (:mod:`.candidates`);
+2. select: the selector picks the mask showing the part (:mod:`.selection`);
+3. process: the processor turns it into the geometric component (:mod:`.mask_ops`);
+4. back-project the processed mask's depth to world points (:mod:`.backproject`).
+
+Fallback (as the paper: "we use the ground-truth mask for objects that are too small to be
+identified"): when the selected mask has fewer than ``min_pixels`` pixels and a
+:class:`GroundTruthMasks` source is given, the part is rendered alone from the same camera
+(nothing in front of it) and that mask and depth are used instead. The report records every
+part that used it. Robot parts (object ``"robot"``) get no cloud: their features come from the
+gripper pose.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from geomanip.envs.base import Observation
+from geomanip.errors import PerceptionError
+from geomanip.geometry.clouds import PartClouds
+from geomanip.perception.backproject import backproject, voxel_downsample
+from geomanip.perception.candidates import CandidateSource, candidates
+from geomanip.perception.mask_ops import MaskOpProcessor, MaskProcessor
+from geomanip.perception.selection import PartSelector, Selection
+from geomanip.program.ir import PartRef
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_MIN_PIXELS = 30
+"""A selected mask smaller than this falls back to the ground-truth mask (when available)."""
+
+
+class GroundTruthMasks(Protocol):
+    """The simulator's per-part masks (for the small-part fallback only)."""
+
+    def isolated_view(
+        self, camera: str, segment_ids: Sequence[int]
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float32]]: ...
+
+
+@dataclass(frozen=True)
+class PartParse:
+    """How one part was parsed.
+
+    Attributes:
+        part: the part.
+        label: the selected candidate's label ("" for robot parts).
+        geometry_hint: the mask operation applied, if any.
+        selected_pixels: pixels of the selected mask in the observation.
+        processed_pixels: pixels after processing (of the fallback mask when it was used).
+        points: points in the cloud (after downsampling).
+        used_fallback: whether the ground-truth mask replaced the selected one.
+        note: selection reason and remarks.
+    """
+
+    part: PartRef
+    label: str
+    geometry_hint: str | None
+    selected_pixels: int
+    processed_pixels: int
+    points: int
+    used_fallback: bool = False
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class ParseReport:
+    """What the parser did on one observation."""
+
+    camera: str
+    parts: tuple[PartParse, ...] = field(default_factory=tuple)
+
+    @property
+    def fallback_parts(self) -> tuple[PartRef, ...]:
+        """Parts whose cloud came from the ground-truth mask."""
+        return tuple(p.part for p in self.parts if p.used_fallback)
+
+    @property
+    def robot_parts(self) -> tuple[PartRef, ...]:
+        return tuple(p.part for p in self.parts if p.part.is_robot)
+
+
+class GeometryParser:
+    """Select-process geometry parsing of program parts into :class:`PartClouds`.
+
+    Args:
+        selector: picks the mask of a part (offline: ``LabelSelector``; later a VLM).
+        processor: turns the selected mask into the geometric component.
+        candidate_source: proposes class-agnostic masks (default: the segmentation render).
+        fallback: ground-truth masks for parts smaller than ``min_pixels`` (None: no fallback).
+        min_pixels: the fallback threshold, pixels of the *selected* mask.
+        voxel_m: voxel edge for downsampling the clouds (0: keep every point).
+    """
+
+    def __init__(
+        self,
+        selector: PartSelector,
+        processor: MaskProcessor | None = None,
+        *,
+        candidate_source: CandidateSource = candidates,
+        fallback: GroundTruthMasks | None = None,
+        min_pixels: int = DEFAULT_MIN_PIXELS,
+        voxel_m: float = 0.0,
+    ) -> None:
+        self.selector = selector
+        self.processor: MaskProcessor = processor if processor is not None else MaskOpProcessor()
+        self.candidate_source = candidate_source
+        self.fallback = fallback
+        self.min_pixels = int(min_pixels)
+        self.voxel_m = float(voxel_m)
+
+    def parse(self, parts: Sequence[PartRef], obs: Observation) -> tuple[PartClouds, ParseReport]:
+        """Clouds for every non-robot part of ``parts`` (duplicates parsed once).
+
+        Raises:
+            PerceptionError: a part cannot be selected, or its cloud is empty even after the
+                fallback.
+        """
+        cands = self.candidate_source(obs)
+        clouds: dict[PartRef, NDArray[np.float64]] = {}
+        report: list[PartParse] = []
+        for part in dict.fromkeys(parts):
+            if part.is_robot:
+                report.append(PartParse(part, "", None, 0, 0, 0, note="robot part: from the gripper pose"))
+                continue
+            selection = self.selector.select(part, obs, cands)
+            points, parsed = self._cloud(part, selection, obs)
+            clouds[part] = points
+            report.append(parsed)
+            logger.debug("parsed %s: %s", part.key, parsed)
+        return PartClouds(current=clouds), ParseReport(camera=obs.camera, parts=tuple(report))
+
+    def _cloud(self, part: PartRef, selection: Selection, obs: Observation) -> tuple[NDArray[np.float64], PartParse]:
+        selected = np.asarray(selection.candidate.mask, dtype=bool)
+        n_selected = int(selected.sum())
+        used_fallback = False
+        note = selection.reason
+        mask, depth = selected, np.asarray(obs.depth_m)
+        if n_selected < self.min_pixels:
+            if self.fallback is not None and selection.members:
+                mask, gt_depth = self.fallback.isolated_view(obs.camera, selection.members)
+                depth = np.asarray(gt_depth)
+                used_fallback = True
+                note += f"; {n_selected} px < {self.min_pixels}: ground-truth mask ({int(mask.sum())} px)"
+            else:
+                note += f"; only {n_selected} px and no ground-truth fallback"
+        processed = np.asarray(self.processor.process(mask, selection, obs), dtype=bool)
+        if processed.shape != mask.shape:
+            raise PerceptionError(
+                f"the mask processor returned shape {processed.shape} for {part.key!r}; it must keep {mask.shape}"
+            )
+        processed &= mask
+        points = backproject(processed, depth, obs.intrinsics, obs.T_world_camera)
+        if self.voxel_m > 0:
+            points = voxel_downsample(points, self.voxel_m)
+        if len(points) == 0:
+            raise PerceptionError(
+                f"{part.key!r} (candidate {selection.candidate.label!r}, hint {selection.geometry_hint!r}) "
+                f"has no valid depth pixels on camera {obs.camera!r}: {note}"
+            )
+        return points, PartParse(
+            part=part,
+            label=selection.candidate.label,
+            geometry_hint=selection.geometry_hint,
+            selected_pixels=n_selected,
+            processed_pixels=int(processed.sum()),
+            points=len(points),
+            used_fallback=used_fallback,
+            note=note,
+        )
