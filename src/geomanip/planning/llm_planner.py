@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from geomanip.errors import GeomanipError, ProgramError
+from geomanip.errors import ProgramError, RelationError
 from geomanip.llm.answers import (
     ExtractedCode,
     MaskChoice,
@@ -150,8 +150,8 @@ def check_relations(program: TaskProgram) -> None:
         for constraint in stage.constraints:
             try:
                 parse_relation(constraint)
-            except GeomanipError as exc:
-                raise type(exc)(f"stage {number} ({stage.name!r}): {exc}") from exc
+            except RelationError as exc:
+                raise RelationError(f"stage {number} ({stage.name!r}): {exc}") from exc
 
 
 class LLMPlanner:
