@@ -48,6 +48,14 @@ def test_plan_prints_program_and_replays(tmp_path: Path, capsys: pytest.CaptureF
     assert main(replay) == 0
     assert capsys.readouterr().out == online
 
+    # the JSON form of the same replayed answer reads back as the same program
+    from geomanip.program.jsonform import from_json_text
+
+    assert main([*replay, "--json"]) == 0
+    assert from_json_text(capsys.readouterr().out) == program
+    assert main([*replay, "--raw"]) == 0
+    assert capsys.readouterr().out == ANSWER + "\n"
+
 
 def test_plan_errors_are_clear(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A replay miss and a missing image exit 2 with the reason on stderr."""

@@ -40,7 +40,7 @@ def register(subparsers: Any, bench_subparsers: Any) -> None:
     """Add the ``plan`` command."""
     p = subparsers.add_parser(
         "plan", help="ask a language model for the constraint program of a task",
-        description=__doc__.splitlines()[0],
+        description="Ask a language model for the constraint program of a task and print it.",
     )
     p.add_argument("task", help='the task in words, e.g. "put the basketball into the hoop"')
     p.add_argument("--image", metavar="FILE", help="the current scene (RGB image file)")
