@@ -32,7 +32,9 @@ class ExpertResult:
         seed: the layout seed.
         success: whether ``info['success']`` was raised at any step.
         steps: environment steps taken (stops at the first success).
-        wall_s: wall time of the whole episode (construction, reset, steps), seconds.
+        wall_s: wall time of the episode (reset and steps; the same rule as a GeoManip
+            episode, whose environment is also built once beforehand), seconds.
+        construct_s: wall time of building the environment, seconds.
     """
 
     task: str
@@ -40,6 +42,7 @@ class ExpertResult:
     success: bool
     steps: int
     wall_s: float
+    construct_s: float = 0.0
 
     def to_json(self) -> dict[str, Any]:
         """A plain-JSON dict of the fields."""
@@ -72,6 +75,7 @@ def run_expert_episode(task: str, seed: int, max_steps: int = MAX_STEPS) -> Expe
     policy = ENV_POLICY_MAP[name]()
     success = False
     steps = 0
+    t1 = time.perf_counter()
     try:
         obs, _ = env.reset()
         with warnings.catch_warnings():
@@ -91,5 +95,6 @@ def run_expert_episode(task: str, seed: int, max_steps: int = MAX_STEPS) -> Expe
         seed=seed,
         success=success,
         steps=steps,
-        wall_s=time.perf_counter() - t0,
+        wall_s=time.perf_counter() - t1,
+        construct_s=t1 - t0,
     )

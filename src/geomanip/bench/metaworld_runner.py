@@ -214,7 +214,8 @@ def default_episode(spec: EpisodeSpec) -> dict[str, Any]:
         from geomanip.bench.expert import run_expert_episode
 
         res = run_expert_episode(spec.task, spec.seed, max_steps=spec.max_steps)
-        return {"success": res.success, "steps": res.steps, "wall_s": res.wall_s}
+        return {"success": res.success, "steps": res.steps, "wall_s": res.wall_s,
+                "construct_s": res.construct_s}
     from geomanip.execution.episode import EpisodeConfig, run_metaworld_episode
 
     assert spec.camera is not None

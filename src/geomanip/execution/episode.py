@@ -1,0 +1,368 @@
+"""One MetaWorld episode end to end: environment, program, perception, executor, record.
+
+    reset(seed) → perceive (the episode's one camera) → run_program(stages, StageExecutor)
+    → success = the environment's success flag at any step, within max_steps and max_replans.
+
+The program comes from the built-in library (``programs/metaworld/<task>.txt``) unless one is
+given. Perception is the offline select-process scheme: the label selector maps the program's
+part words to the scene's candidate masks, the masks are back-projected with the depth image;
+parts too small or too hidden to select fall back to the ground-truth mask (the paper's rule
+for tiny parts), and every such fallback is recorded in the result.
+
+Timing: ``wall_s`` is the episode itself (reset to the end), excluding building the
+environment, which a benchmark worker does once per task and reuses (see :func:`cached_env`).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from geomanip.envs.base import Observation
+from geomanip.errors import ConfigError, PerceptionError
+from geomanip.execution.executor import ExecutorConfig, Perception, StageExecutor
+from geomanip.geometry.clouds import PartClouds
+from geomanip.program.ir import PartRef, TaskProgram
+
+log = logging.getLogger(__name__)
+
+DEFAULT_IMAGE_SIZE = (320, 240)
+"""(width, height) of the AVDC protocol's images."""
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """One episode.
+
+    Attributes:
+        task: MetaWorld task without ``-v3``, e.g. ``"basketball"``.
+        seed: layout seed.
+        camera: the one camera perceived through (``corner``, ``corner2``, ``corner3``, …).
+        max_replans: replans allowed.
+        max_steps: environment steps allowed (MetaWorld's horizon is 500).
+        image_size: (width, height) of the rendered images, pixels.
+        video: record display frames (from the same camera, upright) for a video.
+    """
+
+    task: str
+    seed: int
+    camera: str = "corner"
+    max_replans: int = 5
+    max_steps: int = 500
+    image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE
+    video: bool = False
+
+
+@dataclass
+class EpisodeResult:
+    """What happened in one episode (plain values; :meth:`to_json` is result.json).
+
+    Attributes:
+        config: the episode's settings.
+        success: the task's success flag was raised at some step.
+        steps: environment steps used.
+        replans: replans spent; ``replan_reasons`` says why.
+        program_source: ``"library"`` (or whoever gave the program).
+        program_text: the program as text.
+        stages: one record per stage execution (solves, tracking).
+        perception: one report per perception (selections, fallbacks, point counts).
+        gt_mask_parts: parts that used the ground-truth-mask fallback at least once.
+        timings: seconds per phase (reset, perceive, compile, solve, path, track, total).
+        wall_s: the episode's wall time (reset to end), seconds.
+        trace_message: the stage machine's final message.
+        frames: display frames when ``config.video`` (not serialised).
+    """
+
+    config: EpisodeConfig
+    success: bool
+    steps: int
+    replans: int
+    replan_reasons: list[str]
+    program_source: str
+    program_text: str
+    stages: list[dict[str, Any]]
+    perception: list[dict[str, Any]]
+    gt_mask_parts: list[str]
+    timings: dict[str, float]
+    wall_s: float
+    perceptions: int
+    completed: bool
+    trace_message: str = ""
+    frames: list[np.ndarray] = field(default_factory=list, repr=False)
+
+    def to_json(self) -> dict[str, Any]:
+        """The result.json document."""
+        return {
+            "task": self.config.task,
+            "seed": self.config.seed,
+            "camera": self.config.camera,
+            "success": self.success,
+            "steps": self.steps,
+            "replans": self.replans,
+            "replan_reasons": self.replan_reasons,
+            "protocol": {
+                "max_replans": self.config.max_replans,
+                "max_steps": self.config.max_steps,
+                "image_size": list(self.config.image_size),
+            },
+            "program": {"source": self.program_source, "text": self.program_text},
+            "stages": self.stages,
+            "perception": {
+                "gt_mask_parts": self.gt_mask_parts,
+                "perceptions": self.perceptions,
+                "reports": self.perception,
+            },
+            "timings": {k: round(v, 4) for k, v in self.timings.items()},
+            "wall_s": round(self.wall_s, 4),
+            "completed": self.completed,
+            "message": self.trace_message,
+        }
+
+    def bench_row(self) -> dict[str, Any]:
+        """The compact row the benchmark keeps per episode."""
+        failed = [s for s in self.stages if not s["ok"]]
+        return {
+            "success": self.success,
+            "steps": self.steps,
+            "replans": self.replans,
+            "wall_s": round(self.wall_s, 4),
+            "perceptions": self.perceptions,
+            "gt_mask_parts": self.gt_mask_parts,
+            "failed_stage": failed[-1]["stage"] if failed else None,
+            "message": (failed[-1]["message"] if failed else self.trace_message)[:300],
+            "error": None,
+        }
+
+
+# --------------------------------------------------------------------------- perception
+
+
+class LabelPerceiver:
+    """Offline select-process perception for a simulated scene.
+
+    Uses :class:`geomanip.perception.parser.GeometryParser` (label selector + mask processing)
+    when that module is present; otherwise selects with the label selector and back-projects
+    the selected mask directly. A part with fewer than ``min_points`` visible points falls
+    back to its ground-truth mask rendered alone (``env.isolated_view``), recorded as such.
+    """
+
+    def __init__(self, env: Any, task: str, *, min_points: int = 12) -> None:
+        from geomanip.perception.selection import LabelSelector
+
+        self.env = env
+        self.task = task
+        self.min_points = min_points
+        self.selector = LabelSelector.for_metaworld(task, env.candidate_parts())
+        self._parser = self._make_parser()
+
+    def _make_parser(self) -> Any | None:
+        try:
+            from geomanip.perception.parser import GeometryParser  # type: ignore[import-not-found]
+        except ImportError:
+            return None
+        try:
+            from geomanip.perception.processing import (  # type: ignore[import-not-found]
+                OfflineProcessor,
+            )
+
+            return GeometryParser(self.selector, OfflineProcessor(), env=self.env)
+        except Exception:  # interface not as expected: use the direct path
+            log.debug("GeometryParser not usable here; selecting and back-projecting directly",
+                      exc_info=True)
+            return None
+
+    def __call__(self, obs: Observation, parts: Sequence[PartRef]) -> Perception:
+        t0 = time.perf_counter()
+        if self._parser is not None:
+            clouds, report = self._parser.parse(list(parts), obs)
+            rep = report.to_json() if hasattr(report, "to_json") else dict(vars(report))
+            rep["perceive_s"] = round(time.perf_counter() - t0, 4)
+            return Perception(clouds=clouds, report=rep)
+        from geomanip.perception.backproject import backproject_observation
+        from geomanip.perception.candidates import candidates
+
+        masks = candidates(obs)
+        current: dict[PartRef, np.ndarray] = {}
+        entries: list[dict[str, Any]] = []
+        for part in parts:
+            sel = self.selector.select(part, obs, masks)
+            pts = backproject_observation(obs, np.asarray(sel.candidate.mask))
+            fallback = False
+            if len(pts) < self.min_points:
+                mask, depth = self.env.isolated_view(obs.camera, sel.members)
+                from geomanip.perception.backproject import backproject
+
+                pts = backproject(mask, depth, obs.intrinsics, obs.T_world_camera)
+                fallback = True
+            if len(pts) == 0:
+                raise PerceptionError(f"{part.key!r} has no points from camera {obs.camera!r}, "
+                                      "not even in its ground-truth mask")
+            current[part] = pts
+            entries.append({"part": part.key, "labels": sel.candidate.label,
+                            "points": int(len(pts)), "gt_mask_fallback": fallback,
+                            "reason": sel.reason})
+        return Perception(
+            clouds=PartClouds(current=current),
+            report={"parts": entries, "perceive_s": round(time.perf_counter() - t0, 4)},
+        )
+
+
+def _gt_parts(reports: Sequence[Mapping[str, Any]]) -> list[str]:
+    found: set[str] = set()
+    for rep in reports:
+        for entry in rep.get("parts", []):
+            if entry.get("gt_mask_fallback"):
+                found.add(str(entry.get("part")))
+        for name in rep.get("gt_mask_parts", []) or []:
+            found.add(str(name))
+    return sorted(found)
+
+
+# --------------------------------------------------------------------------- environments
+
+_ENV_CACHE: dict[tuple[str, tuple[int, int], int, bool, str], Any] = {}
+
+
+def make_env(config: EpisodeConfig) -> Any:
+    """A new MetaWorld environment for ``config`` (validates task and camera)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from geomanip.envs.metaworld import TASKS, MetaWorldEnv
+
+    if config.task.removesuffix("-v3") not in TASKS:
+        raise ConfigError(f"unknown MetaWorld task {config.task!r}; valid tasks: "
+                          + ", ".join(TASKS))
+    env = MetaWorldEnv(config.task, camera_size=tuple(config.image_size),  # type: ignore[arg-type]
+                       max_steps=config.max_steps, record_video=config.video,
+                       video_camera=config.camera)
+    if config.camera not in env.cameras:
+        env.close()
+        raise ConfigError(f"unknown camera {config.camera!r}; valid cameras: "
+                          + ", ".join(env.cameras))
+    return env
+
+
+def cached_env(config: EpisodeConfig) -> Any:
+    """The process's environment for ``config``'s task and settings, built on first use (a
+    benchmark worker builds one environment per task and reuses it across seeds)."""
+    key = (config.task, tuple(config.image_size), config.max_steps, config.video, config.camera
+           if config.video else "")
+    env = _ENV_CACHE.get(key)
+    if env is None:
+        for old in list(_ENV_CACHE.values()):  # one environment per process at a time
+            old.close()
+        _ENV_CACHE.clear()
+        env = make_env(config)
+        _ENV_CACHE[key] = env  # type: ignore[index]
+    return env
+
+
+# --------------------------------------------------------------------------- the episode
+
+
+def perceived_parts(program: TaskProgram) -> tuple[PartRef, ...]:
+    """The parts an episode must perceive: grasp targets, parts of grasped objects, and every
+    part a move stage's constraints name (the grasp stages' approach-direction references, e.g.
+    the table, only shape the approach and are not perceived)."""
+    found: set[PartRef] = set()
+    grasped_objects: set[str] = set()
+    for st in program.stages:
+        if st.grasp_target is not None:
+            found.add(st.grasp_target)
+            grasped_objects.add(st.grasp_target.obj)
+        if st.kind.value == "move":
+            for c in st.constraints:
+                found.update(r.part_ref for r in c.refs)
+    return tuple(sorted(p for p in found if not p.is_robot))
+
+
+def run_metaworld_episode(
+    config: EpisodeConfig,
+    *,
+    program: TaskProgram | None = None,
+    program_text: str | None = None,
+    program_source: str | None = None,
+    env: Any | None = None,
+) -> EpisodeResult:
+    """Run one episode and return its record.
+
+    Args:
+        config: task, seed, camera and limits.
+        program: the program (default: the library's for ``config.task``).
+        program_text: its text for the record (default: the library file's text).
+        program_source: where it came from (default ``"library"``).
+        env: an environment to use (default: this process's cached one for the task).
+
+    Raises:
+        ConfigError: unknown task or camera, or no library program for the task.
+    """
+    from geomanip.execution.conditions import PredicateRegistry
+    from geomanip.execution.stage_machine import run_program
+    from geomanip.planning.library import load_program
+
+    if program is None:
+        lib = load_program("metaworld", config.task)
+        program, program_text, program_source = lib.program, lib.text, lib.source
+    if program_text is None:
+        from geomanip.program.text import print_program
+
+        program_text = print_program(program)
+    env = env if env is not None else (make_env(config) if config.video else cached_env(config))
+    if config.camera not in env.cameras:
+        raise ConfigError(f"unknown camera {config.camera!r}; valid cameras: "
+                          + ", ".join(env.cameras))
+    t0 = time.perf_counter()
+    env.reset(config.seed)
+    t_reset = time.perf_counter() - t0
+    perceiver = LabelPerceiver(env, config.task)
+    executor = StageExecutor(
+        env, program, perceiver,
+        ExecutorConfig(camera=config.camera, max_replans=config.max_replans),
+        parts=perceived_parts(program),
+    )
+    executor.begin()
+    trace = run_program(program, executor, PredicateRegistry(), max_transitions=50)
+    wall = time.perf_counter() - t0
+    timings = dict(executor.timings)
+    timings["reset_s"] = t_reset
+    timings["total_s"] = wall
+    result = EpisodeResult(
+        config=config,
+        success=bool(env.success()),
+        steps=int(env.steps),
+        replans=executor.budget.used,
+        replan_reasons=list(executor.budget.reasons),
+        program_source=program_source or "library",
+        program_text=program_text,
+        stages=[r.to_json() for r in executor.records],
+        perception=list(executor.perception_reports),
+        gt_mask_parts=_gt_parts(executor.perception_reports),
+        timings=timings,
+        wall_s=wall,
+        perceptions=executor.perceptions,
+        completed=bool(trace.completed),
+        trace_message=str(trace.message),
+        frames=list(env.frames) if config.video else [],
+    )
+    if config.video:
+        env.close()
+    return result
+
+
+def write_video(frames: Sequence[np.ndarray], path: Path, fps: int = 40) -> None:
+    """Write upright RGB ``frames`` to an H.264 MP4 at ``path``."""
+    import imageio.v2 as imageio
+
+    if not frames:
+        raise ConfigError("no frames were recorded; run with video enabled")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with imageio.get_writer(str(path), fps=fps, codec="libx264", quality=7,
+                            macro_block_size=8) as writer:
+        for frame in frames:
+            writer.append_data(np.ascontiguousarray(frame))

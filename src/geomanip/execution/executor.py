@@ -1,0 +1,573 @@
+"""The stage executor: perceive → part clouds → compile → solve → path → track → check.
+
+One :class:`StageExecutor` runs one episode of one program in one environment, seen through
+one camera. It is the ``execute_stage`` callback of
+:func:`geomanip.execution.stage_machine.run_program`, which follows the flow constraints.
+
+Per stage kind (translation-only environments such as MetaWorld move the position only; the
+gripper keeps its rotation, so rotation constraints are left to the solver's fixed ``R0``):
+
+* **move** — the stage's sub-goal terms are compiled on the current part clouds and solved
+  for the gripper pose (translation only), its path terms for the control points, and the
+  dense waypoints are tracked with ``env.execute``. The scene is then re-perceived; a stage
+  whose end was not reached, or that lost the grasped object, is re-perceived and re-solved
+  from the current state (one replan each).
+* **grasp** (with a target) — the grasp point ``g`` is the centre of the target part's cloud
+  (xy: the middle of the cloud's robust extent, which a one-sided view biases less than the
+  mean; z: the cloud's mean height). The gripper opens, rises to ``max(z_now, g_z + h)``,
+  moves over ``g + h e_z`` (``h`` = :attr:`ExecutorConfig.approach_height_m`), descends to
+  ``g``, closes, and lifts by :attr:`ExecutorConfig.verify_lift_m`. The grasp holds when the
+  fingers stopped on something **and** the part's re-perceived cloud moved up with the hand
+  (translation-only ICP against the pre-grasp cloud). A failed grasp is retried once, as a
+  replan. A grasp stage's approach-direction constraints: an approach *parallel to the table
+  normal* (the default) approaches from above; others are recorded and not applied (the
+  gripper rotation is fixed).
+* **grasp ""** — close the gripper on nothing (to press with the closed fingers).
+* **release** — open, then move up by :attr:`ExecutorConfig.release_lift_m`.
+
+A grasped object is occluded by the hand, so its parts are not re-perceived after the grasp:
+each is kept as its cloud at the grasp (corrected by the ICP translation measured after the
+lift) rigidly attached to the hand, ``P(t) = P_grasp + (h(t) − h_grasp)`` — the paper's
+moving-part transform with ``R = R0``.
+
+Geometry comes only from observations; the environment's success flag is read only to stop
+the episode. The episode stops at the first success, when the step budget is spent, or when a
+stage fails with no replan left.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from geomanip.envs.base import EnvAdapter, ExecutionReport, Observation
+from geomanip.errors import GeomanipError, GeometryError
+from geomanip.execution.replan import ReplanBudget, estimate_translation
+from geomanip.execution.stage_machine import StageContext, StageOutcome
+from geomanip.geometry.clouds import PartClouds
+from geomanip.geometry.pose import Pose
+from geomanip.program.ir import PartRef, Stage, StageKind, TaskProgram
+from geomanip.solver.config import SolverConfig
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Perception:
+    """What perception made of one observation.
+
+    Attributes:
+        clouds: world-frame point clouds of the requested parts.
+        report: a plain-JSON account (which candidate each part used, which fell back to the
+            ground-truth mask, point counts, timings).
+    """
+
+    clouds: PartClouds
+    report: Mapping[str, Any] = field(default_factory=dict)
+
+
+class Perceiver(Protocol):
+    """Turns an observation into part clouds for ``parts`` (never the robot's own parts)."""
+
+    def __call__(self, obs: Observation, parts: Sequence[PartRef]) -> Perception: ...
+
+
+CompileFn = Callable[..., Any]
+"""``compile_stage(stage, clouds, start_pose, grasped) -> CompiledStage`` (``.subgoal``,
+``.path``: sequences of cost terms)."""
+
+
+@dataclass(frozen=True)
+class ExecutorConfig:
+    """Settings of the stage executor (lengths in metres).
+
+    Attributes:
+        camera: the one camera this episode perceives through.
+        max_replans: replans allowed in the episode.
+        approach_height_m: the pre-grasp point is this far above the grasp point.
+        verify_lift_m: lift after closing, before the grasp is checked.
+        verify_min_fraction: the part must rise by at least this fraction of the lift.
+        release_lift_m: rise after opening the gripper.
+        grasp_retries: extra grasp attempts (each one replan).
+        reach_tolerance_m: a move stage's end counts as reached within this distance.
+        via_tolerance_m: tracking tolerance at intermediate waypoints (loose, so the hand
+            does not slow down at each).
+        final_tolerance_m: tracking tolerance at a motion's last waypoint.
+        min_grasp_z_m: lowest grasp point (keeps the fingers off the table top).
+        solver: sub-goal / path solver settings (translation-only in MetaWorld).
+    """
+
+    camera: str
+    max_replans: int = 5
+    approach_height_m: float = 0.10
+    verify_lift_m: float = 0.05
+    verify_min_fraction: float = 0.5
+    release_lift_m: float = 0.10
+    grasp_retries: int = 1
+    reach_tolerance_m: float = 0.02
+    via_tolerance_m: float = 0.03
+    final_tolerance_m: float = 0.01
+    min_grasp_z_m: float = 0.015
+    solver: SolverConfig = field(default_factory=lambda: SolverConfig(translation_only=True))
+
+
+@dataclass
+class StageRecord:
+    """What one execution of one stage did (plain values, for result.json).
+
+    Attributes:
+        stage: 1-based stage number.
+        kind: grasp / release / move.
+        name: the stage's name.
+        attempts: solve-and-track attempts (1 + replans spent in this stage).
+        steps: environment steps used.
+        ok: whether the stage ended as intended.
+        message: why not, or a remark.
+        solves: per attempt, the sub-goal solve summary (pose, satisfied, per-term costs).
+        tracking: per attempt, the tracking report summary.
+        wall_s: wall time of the stage, seconds.
+    """
+
+    stage: int
+    kind: str
+    name: str
+    attempts: int = 0
+    steps: int = 0
+    ok: bool = False
+    message: str = ""
+    solves: list[dict[str, Any]] = field(default_factory=list)
+    tracking: list[dict[str, Any]] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain-JSON dict."""
+        return {
+            "stage": self.stage, "kind": self.kind, "name": self.name,
+            "attempts": self.attempts, "steps": self.steps, "ok": self.ok,
+            "message": self.message, "solves": self.solves, "tracking": self.tracking,
+            "wall_s": round(self.wall_s, 4),
+        }
+
+
+@dataclass
+class _Attachment:
+    """A grasped object's parts, rigidly attached to the hand.
+
+    Attributes:
+        target: the grasped part.
+        clouds: every part of the grasped object, world points at the moment ``hand_m``.
+        hand_m: the hand (TCP) position when ``clouds`` were valid.
+    """
+
+    target: PartRef
+    clouds: dict[PartRef, NDArray[np.float64]]
+    hand_m: NDArray[np.float64]
+
+    def at(self, hand_now: NDArray[np.float64]) -> dict[PartRef, NDArray[np.float64]]:
+        """The attached clouds moved with the hand to ``hand_now``."""
+        d = np.asarray(hand_now) - self.hand_m
+        return {k: v + d for k, v in self.clouds.items()}
+
+
+class EpisodeOver(GeomanipError):
+    """Internal: the episode ended (success or budget) in the middle of a stage."""
+
+
+def _vec(a: Any) -> list[float]:
+    return [round(float(v), 5) for v in np.asarray(a).ravel()]
+
+
+def _tracking_json(rep: ExecutionReport, waypoints: int) -> dict[str, Any]:
+    return {
+        "waypoints": waypoints, "steps": rep.steps, "reached": rep.reached,
+        "final_error_m": round(rep.final_error_m, 5), "max_error_m": round(rep.max_error_m, 5),
+        "success_seen": rep.success_seen, "truncated": rep.truncated, "notes": list(rep.notes),
+    }
+
+
+def grasp_point(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The point to close the fingers at for a part seen as ``points`` (N, 3), metres.
+
+    xy is the middle of the 5th–95th percentile extent (a one-sided view shifts the mean
+    toward the camera; the extent's middle much less), z is the mean height.
+    """
+    P = np.asarray(points, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
+        raise GeometryError(f"cannot grasp a part with an empty or malformed cloud {P.shape}")
+    lo = np.percentile(P[:, :2], 5, axis=0)
+    hi = np.percentile(P[:, :2], 95, axis=0)
+    return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, float(P[:, 2].mean())])
+
+
+class StageExecutor:
+    """Runs the stages of ``program`` in ``env``; pass it to ``run_program`` as
+    ``execute_stage``.
+
+    Args:
+        env: the environment (reset already).
+        program: the program; never changed.
+        perceive: observation + parts → part clouds.
+        config: executor settings (camera, replans, heights).
+        compile_fn: the constraint compiler (default
+            :func:`geomanip.constraints.compile.compile_stage`).
+        parts: the parts to perceive (default: every non-robot part the program names).
+    """
+
+    def __init__(
+        self,
+        env: EnvAdapter,
+        program: TaskProgram,
+        perceive: Perceiver,
+        config: ExecutorConfig,
+        *,
+        compile_fn: CompileFn | None = None,
+        parts: Sequence[PartRef] | None = None,
+    ) -> None:
+        if compile_fn is None:
+            from geomanip.constraints.compile import compile_stage
+
+            compile_fn = compile_stage
+        self.env = env
+        self.program = program
+        self.perceive_fn = perceive
+        self.config = config
+        self.compile_fn = compile_fn
+        self.budget = ReplanBudget(config.max_replans)
+        self.records: list[StageRecord] = []
+        self.perception_reports: list[dict[str, Any]] = []
+        self.timings: dict[str, float] = {"perceive_s": 0.0, "compile_s": 0.0, "solve_s": 0.0,
+                                          "path_s": 0.0, "track_s": 0.0}
+        self.perceptions = 0
+        self._parts = tuple(p for p in (program.parts if parts is None else parts)
+                            if not p.is_robot)
+        self._obs: Observation | None = None
+        self._clouds: PartClouds | None = None
+        self._stage_start_clouds: dict[PartRef, NDArray[np.float64]] = {}
+        self._attached: _Attachment | None = None
+        self._last_grasp_stage: int | None = None
+        self._lost_object = False
+        self._execute_params: set[str] | None = None
+
+    # ----------------------------------------------------------------- properties
+    @property
+    def holding(self) -> PartRef | None:
+        """The grasped part, if the hand holds one."""
+        return self._attached.target if self._attached else None
+
+    @property
+    def done(self) -> bool:
+        """The episode is over: success seen or step budget spent."""
+        return bool(self.env.success()) or self.env.steps >= self.env.max_steps
+
+    # ----------------------------------------------------------------- perception
+    def _hand(self) -> NDArray[np.float64]:
+        if self._obs is not None and self._obs.step == self.env.steps:
+            return np.asarray(self._obs.ee_pose.translation, dtype=np.float64)
+        return np.asarray(self.observe_pose().translation, dtype=np.float64)
+
+    def observe_pose(self) -> Pose:
+        """The current gripper pose (proprioception; renders only if the env must)."""
+        pose_fn = getattr(self.env, "ee_pose", None)
+        if callable(pose_fn):
+            pose = pose_fn()
+            assert isinstance(pose, Pose)
+            return pose
+        return self._perceive().ee_pose
+
+    def _perceive(self) -> Observation:
+        """Render the episode's camera and rebuild the current part clouds."""
+        t0 = time.perf_counter()
+        obs = self.env.observe(self.config.camera)
+        hand = np.asarray(obs.ee_pose.translation, dtype=np.float64)
+        attached_parts = set(self._attached.clouds) if self._attached else set()
+        wanted = [p for p in self._parts if p not in attached_parts]
+        current: dict[PartRef, NDArray[np.float64]] = {}
+        if wanted:
+            perception = self.perceive_fn(obs, wanted)
+            current.update({p: np.asarray(perception.clouds.get(p)) for p in wanted
+                            if p in perception.clouds})
+            report = dict(perception.report)
+            report["step"] = obs.step
+            self.perception_reports.append(report)
+        if self._attached is not None:
+            current.update(self._attached.at(hand))
+        self._obs = obs
+        self._clouds = PartClouds(current=current, initial=self._stage_start_clouds)
+        self.perceptions += 1
+        self.timings["perceive_s"] += time.perf_counter() - t0
+        return obs
+
+    def _fresh(self) -> tuple[Observation, PartClouds]:
+        """The current observation and clouds, perceiving only if the world has moved."""
+        if self._obs is None or self._clouds is None or self._obs.step != self.env.steps:
+            self._perceive()
+        assert self._obs is not None and self._clouds is not None
+        return self._obs, self._clouds
+
+    # ----------------------------------------------------------------- motion
+    def _track_kwargs(self, final_m: float | None) -> dict[str, float]:
+        """Tolerances for ``env.execute`` when it takes them (intermediate waypoints loose, so
+        the hand keeps moving; the last one tight)."""
+        if self._execute_params is None:
+            import inspect
+
+            try:
+                self._execute_params = set(inspect.signature(self.env.execute).parameters)
+            except (TypeError, ValueError):
+                self._execute_params = set()
+        out: dict[str, float] = {}
+        if "tolerance_m" in self._execute_params:
+            out["tolerance_m"] = self.config.via_tolerance_m
+        if "final_tolerance_m" in self._execute_params and final_m is not None:
+            out["final_tolerance_m"] = final_m
+        return out
+
+    def _track(self, waypoints: Sequence[Pose], record: StageRecord, *, closed: bool,
+               label: str, final: float | None = None) -> ExecutionReport:
+        t0 = time.perf_counter()
+        if self.done:
+            raise EpisodeOver("episode over")
+        rep = self.env.execute(list(waypoints), gripper_closed=closed, **self._track_kwargs(
+            self.config.final_tolerance_m if final is None else final))
+        self.timings["track_s"] += time.perf_counter() - t0
+        entry = _tracking_json(rep, len(waypoints))
+        entry["motion"] = label
+        record.tracking.append(entry)
+        if self.done:
+            raise EpisodeOver("episode over")
+        return rep
+
+    def _line(self, start: NDArray[np.float64], goal: NDArray[np.float64], rot: NDArray[np.float64],
+              step_m: float = 0.02) -> list[Pose]:
+        n = max(1, int(np.ceil(np.linalg.norm(goal - start) / step_m)))
+        return [Pose(rot, start + (goal - start) * (k / n)) for k in range(1, n + 1)]
+
+    # ----------------------------------------------------------------- entry point
+    def __call__(self, number: int, stage: Stage, context: StageContext) -> StageOutcome:
+        """Run stage ``number`` (the stage machine's ``execute_stage``)."""
+        record = StageRecord(stage=number, kind=stage.kind.value, name=stage.name)
+        self.records.append(record)
+        t0 = time.perf_counter()
+        steps0 = self.env.steps
+        try:
+            if self.done:
+                record.ok = True
+                record.message = "skipped: the episode is over"
+                return StageOutcome.done(message=record.message)
+            ok, message = self._run_stage(number, stage, record)
+        except EpisodeOver:
+            ok, message = True, "episode over during the stage"
+        finally:
+            record.wall_s = time.perf_counter() - t0
+            record.steps = self.env.steps - steps0
+        record.ok, record.message = ok, message
+        if self.env.success():
+            return StageOutcome.done(steps=record.steps, message="task success observed")
+        if not ok:
+            return StageOutcome.fail(message, steps=record.steps)
+        return StageOutcome.done(steps=record.steps, message=message,
+                                 observation=self._obs,
+                                 state={"clouds": self._clouds} if self._clouds else {})
+
+    def _run_stage(self, number: int, stage: Stage, record: StageRecord) -> tuple[bool, str]:
+        if stage.kind is StageKind.GRASP:
+            return self._grasp_stage(number, stage, record)
+        if stage.kind is StageKind.RELEASE:
+            return self._release_stage(record)
+        return self._move_stage(number, stage, record)
+
+    # ----------------------------------------------------------------- grasp
+    def _grasp_stage(self, number: int, stage: Stage, record: StageRecord) -> tuple[bool, str]:
+        if stage.grasp_target is None:
+            record.attempts = 1
+            self.env.grasp()
+            if self.done:
+                raise EpisodeOver("episode over")
+            return True, "gripper closed"
+        self._last_grasp_stage = number
+        tries = 1 + self.config.grasp_retries
+        message = ""
+        for attempt in range(tries):
+            if attempt > 0 and not self.budget.take(f"stage {number}: grasp retry ({message})"):
+                return False, f"grasp failed and no replan is left: {message}"
+            record.attempts += 1
+            ok, message = self._grasp_once(stage.grasp_target, record)
+            if ok:
+                return True, message
+        return False, f"grasp failed after {tries} attempts: {message}"
+
+    def _grasp_once(self, target: PartRef, record: StageRecord) -> tuple[bool, str]:
+        if self._attached is not None:
+            self.env.release()
+            self._attached = None
+        obs, clouds = self._fresh()
+        if target not in clouds:
+            return False, f"{target.key} was not perceived"
+        pre = np.asarray(clouds.get(target))
+        pre_all = dict(clouds.current)
+        g = grasp_point(pre)
+        g[2] = max(g[2], self.config.min_grasp_z_m)
+        rot = np.asarray(obs.ee_pose.rotation)
+        hand = np.asarray(obs.ee_pose.translation, dtype=np.float64)
+        above = g + np.array([0.0, 0.0, self.config.approach_height_m])
+        safe_z = max(hand[2], above[2])
+        path = [Pose(rot, np.array([hand[0], hand[1], safe_z])),
+                Pose(rot, np.array([above[0], above[1], safe_z])),
+                Pose(rot, above)]
+        record.solves.append({"grasp_point": _vec(g), "target": target.key,
+                              "points": int(len(pre))})
+        self.env.release()
+        self._track(path, record, closed=False, label="approach")
+        self._track(self._line(above, g, rot, 0.02), record, closed=False, label="descend")
+        fingers = bool(self.env.grasp())
+        if self.done:
+            raise EpisodeOver("episode over")
+        h0 = self._hand()
+        lift_goal = h0 + np.array([0.0, 0.0, self.config.verify_lift_m])
+        self._track([Pose(rot, lift_goal)], record, closed=True, label="verify lift")
+        obs2 = self._perceive()
+        h1 = np.asarray(obs2.ee_pose.translation, dtype=np.float64)
+        assert self._clouds is not None
+        lifted = float(h1[2] - h0[2])
+        moved: float | None = None
+        d = np.zeros(3)
+        if target in self._clouds and len(self._clouds.get(target)) >= 10:
+            d, rms = estimate_translation(pre, np.asarray(self._clouds.get(target)),
+                                          initial=h1 - hand)
+            moved = float(d[2])
+        check = {"fingers_closed_on_object": fingers, "hand_lift_m": round(lifted, 4),
+                 "part_lift_m": None if moved is None else round(moved, 4)}
+        record.solves[-1]["verify"] = check
+        follows = moved is None or moved >= self.config.verify_min_fraction * max(lifted, 1e-3)
+        if fingers and follows:
+            # Attach every part of the grasped object at its pre-grasp cloud moved by d.
+            assert self._clouds is not None
+            attached = {p: np.asarray(pts) + d for p, pts in pre_all.items()
+                        if p.obj == target.obj}
+            self._attached = _Attachment(target=target, clouds=attached, hand_m=h1)
+            self._stage_start_clouds = {k: v.copy() for k, v in attached.items()}
+            self._perceive_refresh_attached()
+            return True, f"holding {target.key}"
+        self.env.release()
+        up = self._hand() + np.array([0.0, 0.0, self.config.release_lift_m])
+        self._track([Pose(rot, up)], record, closed=False, label="back off")
+        why = "the fingers closed on nothing" if not fingers else (
+            f"{target.key} did not rise with the hand ({moved:.3f} m of {lifted:.3f} m)")
+        return False, why
+
+    def _perceive_refresh_attached(self) -> None:
+        """Replace the attached parts in the current clouds by their attached copies."""
+        assert self._attached is not None and self._clouds is not None
+        current = dict(self._clouds.current)
+        current.update(self._attached.at(self._hand()))
+        self._clouds = PartClouds(current=current, initial=self._stage_start_clouds)
+
+    # ----------------------------------------------------------------- release
+    def _release_stage(self, record: StageRecord) -> tuple[bool, str]:
+        record.attempts = 1
+        self.env.release()
+        self._attached = None
+        if self.done:
+            raise EpisodeOver("episode over")
+        pose = self.observe_pose()
+        up = np.asarray(pose.translation) + np.array([0.0, 0.0, self.config.release_lift_m])
+        self._track([Pose(np.asarray(pose.rotation), up)], record, closed=False, label="retreat")
+        return True, "released"
+
+    # ----------------------------------------------------------------- move
+    def _move_stage(self, number: int, stage: Stage, record: StageRecord) -> tuple[bool, str]:
+        message = ""
+        while True:
+            record.attempts += 1
+            ok, message = self._move_once(stage, record)
+            if ok:
+                return True, message
+            if self._attached is None and self._needs_regrasp(stage):
+                regrasp = self._regrasp(record)
+                if regrasp is not None:
+                    return False, regrasp
+            if not self.budget.take(f"stage {number}: {message}"):
+                return False, f"{message}; no replan left"
+
+    def _needs_regrasp(self, stage: Stage) -> bool:
+        """The stage moves a part that the program grasped earlier but the hand lost."""
+        return self._last_grasp_stage is not None and self._lost_object
+
+    def _regrasp(self, record: StageRecord) -> str | None:
+        """Grasp the lost object again (one replan); a message when that is impossible."""
+        assert self._last_grasp_stage is not None
+        grasp = self.program.stage(self._last_grasp_stage)
+        assert grasp.grasp_target is not None
+        if not self.budget.take(f"re-grasp {grasp.grasp_target.key} (dropped)"):
+            return "the grasped object was dropped and no replan is left"
+        self._lost_object = False
+        ok, why = self._grasp_once(grasp.grasp_target, record)
+        return None if ok else f"re-grasp failed: {why}"
+
+    def _move_once(self, stage: Stage, record: StageRecord) -> tuple[bool, str]:
+        obs, clouds = self._fresh()
+        start = obs.ee_pose
+        self._stage_start_clouds = {k: np.asarray(v).copy() for k, v in clouds.current.items()}
+        clouds = clouds.with_initial(self._stage_start_clouds)
+        t0 = time.perf_counter()
+        compiled = self.compile_fn(stage, clouds, start, self.holding)
+        t1 = time.perf_counter()
+        from geomanip.solver.path import solve_path
+        from geomanip.solver.subgoal import solve_subgoal
+
+        res = solve_subgoal(list(compiled.subgoal), start, self.config.solver)
+        t2 = time.perf_counter()
+        goal = Pose(np.asarray(start.rotation), np.asarray(res.pose.translation))
+        path = solve_path(list(compiled.path), start, goal, self.config.solver)
+        t3 = time.perf_counter()
+        self.timings["compile_s"] += t1 - t0
+        self.timings["solve_s"] += t2 - t1
+        self.timings["path_s"] += t3 - t2
+        record.solves.append({
+            "goal_m": _vec(goal.translation), "start_m": _vec(start.translation),
+            "satisfied": bool(res.satisfied),
+            "costs": {k: round(float(v), 6) for k, v in res.costs.items()},
+            "tolerances": {k: float(v) for k, v in res.tolerances.items()},
+            "objective": round(float(res.objective), 6), "iterations": res.iterations,
+            "restarts": res.restarts_used, "solve_s": round(res.wall_time_s, 4),
+            "path_satisfied": bool(path.satisfied), "path_waypoints": len(path.waypoints),
+        })
+        held = self.holding
+        waypoints = list(path.waypoints[1:]) or [goal]
+        rep = self._track(waypoints, record, closed=held is not None, label="move")
+        obs2 = self._perceive()
+        if held is not None and self._dropped(obs2):
+            self._attached = None
+            self._lost_object = True
+            self._obs = None  # its parts must be perceived again, not carried
+            return False, f"{held.key} slipped out of the gripper"
+        err = float(np.linalg.norm(np.asarray(obs2.ee_pose.translation) - goal.translation))
+        if err > self.config.reach_tolerance_m:
+            return False, f"the sub-goal was not reached ({err * 100:.1f} cm off; " + (
+                "; ".join(rep.notes) or "blocked") + ")"
+        return True, "sub-goal reached" + ("" if res.satisfied else " (solve not satisfied)")
+
+    def _dropped(self, obs: Observation) -> bool:
+        """The hand no longer holds its object: the fingers closed (almost) fully."""
+        from_env = getattr(self.env, "holding", None)
+        if callable(from_env):
+            return not bool(from_env())
+        empty = getattr(type(self.env), "EMPTY_CLOSED_OPENING", None)
+        try:
+            from geomanip.envs.metaworld import EMPTY_CLOSED_OPENING, GRASP_MARGIN
+
+            empty = EMPTY_CLOSED_OPENING + GRASP_MARGIN / 2
+        except ImportError:  # pragma: no cover
+            empty = empty or 0.3
+        return float(obs.gripper_opening) <= float(empty)
+
+    # ----------------------------------------------------------------- bookkeeping
+    def begin(self) -> None:
+        """Perceive the initial scene (call once after ``env.reset``)."""
+        self._perceive()
