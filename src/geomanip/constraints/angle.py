@@ -18,8 +18,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from geomanip.constraints.kinematics import ResidualFn, Vec
+from geomanip.constraints.kinematics import ResidualFn
 from geomanip.constraints.smooth import smooth_abs, smooth_norm
+from geomanip.constraints.vec3 import V3, cross, dot, scale
 
 ANGLE_TOLERANCE = math.sin(math.radians(1.0))
 """Cost of a 1° error: the tolerance of an angle term."""
@@ -28,19 +29,18 @@ WORLD_UP = np.array([0.0, 0.0, 1.0])
 """The world vertical (+z) for "vertical" / "horizontal"."""
 
 
-def aligned_cost(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
-    """``‖a × b‖_ε`` (0 when ``a ∥ b``, either sign)."""
+def aligned_cost(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
+    """``‖a × b‖_ε`` over ``(a, b)`` (0 when ``a ∥ b``, either sign)."""
     a, b = world
-    v = np.cross(a, b)
-    c, g = smooth_norm(v)
-    return c, (np.cross(b, g), np.cross(g, a))
+    c, g = smooth_norm(cross(a, b))
+    return c, (cross(b, g), cross(g, a))
 
 
-def orthogonal_cost(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
-    """``|a · b|_ε`` (0 when ``a ⟂ b``)."""
+def orthogonal_cost(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
+    """``|a · b|_ε`` over ``(a, b)`` (0 when ``a ⟂ b``)."""
     a, b = world
-    c, s = smooth_abs(float(a @ b))
-    return c, (s * b, s * a)
+    c, s = smooth_abs(dot(a, b))
+    return c, (scale(s, b), scale(s, a))
 
 
 def angle_fn(want_aligned: bool) -> ResidualFn:

@@ -7,13 +7,14 @@ of a few world vectors — points and directions — each of which is either
 * **moving**: a vector ``v`` in the gripper frame, stored once at compile time; its world
   value is ``R v + t`` (a point) or ``R v`` (a direction).
 
-Given ``∂c/∂u`` for each world vector ``u`` (3-vectors), the gradient is
+Given ``∂c/∂u`` for each world vector ``u``, the gradient is
 
-    ∂c/∂t = Σ_points ∂c/∂u,        ∂c/∂w = J_l(w)ᵀ Σ_moving (R v) × ∂c/∂u
+    ∂c/∂t = Σ_moving points ∂c/∂u,        ∂c/∂w = J_l(w)ᵀ Σ_moving (R v) × ∂c/∂u
 
-(:mod:`geomanip.geometry.so3_jac`). Evaluating a term never touches a point cloud.
-``Kinematics`` caches ``(R, t, J_l)`` for the last ``x`` so that the terms of one stage
-evaluated at the same ``x`` share one exponential.
+(:mod:`geomanip.geometry.so3_jac`). Evaluating a term never touches a point cloud; the hot
+path is plain-float arithmetic (:mod:`geomanip.constraints.vec3`), a few microseconds per
+term. ``Kinematics`` caches ``(R, t, J_l)`` for the last ``x`` so that the terms of one stage
+evaluated at one ``x`` share one exponential.
 """
 
 from __future__ import annotations
@@ -26,13 +27,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from geomanip.constraints import vec3 as v
 from geomanip.constraints.term import POSE_DIM
+from geomanip.constraints.vec3 import M3, V3
 from geomanip.errors import SolverError
-from geomanip.geometry.so3_jac import exp_and_left_jacobian
 
 Vec = NDArray[np.float64]
-ResidualFn = Callable[[Sequence[Vec]], tuple[float, Sequence[Vec]]]
-"""world vectors → (cost, ∂cost/∂ each world vector)."""
+ResidualFn = Callable[[Sequence[V3]], tuple[float, Sequence[V3]]]
+"""world 3-vectors → (cost, ∂cost/∂ each world vector)."""
 
 
 class VecKind(enum.Enum):
@@ -53,11 +55,15 @@ class Source:
     kind: VecKind
     moving: bool
     value: Vec
+    tup: V3 = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        v = np.array(self.value, dtype=np.float64).reshape(3)
-        v.setflags(write=False)
-        object.__setattr__(self, "value", v)
+        arr = np.array(self.value, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(arr)):
+            raise SolverError(f"a cost term source must be finite, got {arr}")
+        arr.setflags(write=False)
+        object.__setattr__(self, "value", arr)
+        object.__setattr__(self, "tup", v.v3(arr))
 
     @staticmethod
     def fixed_point(p: Vec) -> Source:
@@ -76,11 +82,13 @@ class Source:
         return Source(VecKind.DIRECTION, True, d_g)
 
 
-@dataclass
-class _State:
-    R: Vec
-    t: Vec
-    J: Vec
+@dataclass(frozen=True)
+class PoseState:
+    """``R(x)``, ``t(x)`` and ``J_l(w)`` as plain floats."""
+
+    R: M3
+    t: V3
+    J: M3
 
 
 class Kinematics:
@@ -88,18 +96,18 @@ class Kinematics:
 
     def __init__(self, R0: Vec) -> None:
         self.R0 = np.array(R0, dtype=np.float64).reshape(3, 3)
-        self._key: bytes | None = None
-        self._state: _State | None = None
+        self._R0 = v.m3(self.R0)
+        self._key: tuple[float, ...] | None = None
+        self._state: PoseState | None = None
 
-    def state(self, x: Vec) -> _State:
-        x = np.asarray(x, dtype=np.float64)
-        if x.shape != (POSE_DIM,):
-            raise SolverError(f"the decision vector must have shape ({POSE_DIM},), got {x.shape}")
-        key = x.tobytes()
-        if key != self._key or self._state is None:
-            E, J = exp_and_left_jacobian(x[3:])
-            self._state = _State(E @ self.R0, x[:3].copy(), J)
-            self._key = key
+    def state(self, x: Vec) -> PoseState:
+        xs = tuple(float(c) for c in np.asarray(x, dtype=np.float64).reshape(-1))
+        if len(xs) != POSE_DIM:
+            raise SolverError(f"the decision vector must have shape ({POSE_DIM},), got {len(xs)} values")
+        if xs != self._key or self._state is None:
+            E, J = v.exp_and_left_jacobian((xs[3], xs[4], xs[5]))
+            self._state = PoseState(v.matmul(E, self._R0), (xs[0], xs[1], xs[2]), J)
+            self._key = xs
         return self._state
 
     def to_gripper_point(self, p_world: Vec, t0: Vec) -> Vec:
@@ -114,7 +122,7 @@ class Kinematics:
 @dataclass(eq=False)
 class GeometricTerm:
     """A cost term over a few world vectors (the :class:`~geomanip.constraints.term.CostTerm`
-    protocol).
+    protocol, plus a ``tolerance``).
 
     Attributes:
         name: label (normally the constraint's description).
@@ -124,7 +132,7 @@ class GeometricTerm:
         fn: world vectors → (cost, gradients w.r.t. each of them).
         relation: the typed relation this term encodes (for reports).
         kind: "sub-goal" or "path".
-        info: free-form extras (the target keypoints of a rotation, …) for debugging.
+        info: extras (the target keypoints of a rotation, …) for reports and debugging.
     """
 
     name: str
@@ -136,20 +144,26 @@ class GeometricTerm:
     kind: str = "sub-goal"
     info: dict[str, Any] = field(default_factory=dict)
 
-    def _world(self, st: _State) -> list[Vec]:
-        out = []
+    def _world(self, st: PoseState) -> list[V3]:
+        R, t = st.R, st.t
+        out: list[V3] = []
         for s in self.sources:
             if not s.moving:
-                out.append(s.value)
+                out.append(s.tup)
             elif s.kind is VecKind.POINT:
-                out.append(st.R @ s.value + st.t)
+                out.append(v.add(v.matvec(R, s.tup), t))
             else:
-                out.append(st.R @ s.value)
+                out.append(v.matvec(R, s.tup))
         return out
 
+    @property
+    def moves(self) -> bool:
+        """True when the cost depends on the pose (some source moves with the gripper)."""
+        return any(s.moving for s in self.sources)
+
     def world_vectors(self, x: Vec) -> list[Vec]:
-        """The world vectors at ``x`` (what ``fn`` sees)."""
-        return self._world(self.kinematics.state(x))
+        """The world vectors at ``x`` (what ``fn`` sees), as arrays."""
+        return [np.array(u) for u in self._world(self.kinematics.state(x))]
 
     def value(self, x: Vec) -> float:
         return float(self.fn(self._world(self.kinematics.state(x)))[0])
@@ -158,19 +172,17 @@ class GeometricTerm:
         st = self.kinematics.state(x)
         world = self._world(st)
         c, grads = self.fn(world)
-        g = np.zeros(POSE_DIM)
-        torque = np.zeros(3)
-        any_moving = False
+        gt: V3 = v.ZERO
+        torque: V3 = v.ZERO
+        t = st.t
         for s, u, gu in zip(self.sources, world, grads, strict=True):
             if not s.moving:
                 continue
-            any_moving = True
             if s.kind is VecKind.POINT:
-                g[:3] += gu
-                r = u - st.t
+                gt = v.add(gt, gu)
+                r = v.sub(u, t)
             else:
                 r = u
-            torque += np.cross(r, gu)
-        if any_moving:
-            g[3:] = st.J.T @ torque
-        return float(c), g
+            torque = v.add(torque, v.cross(r, gu))
+        gw = v.matTvec(st.J, torque)
+        return float(c), np.array((gt[0], gt[1], gt[2], gw[0], gw[1], gw[2]))

@@ -35,6 +35,7 @@ import numpy as np
 from geomanip.constraints.kinematics import ResidualFn, Vec
 from geomanip.constraints.smooth import band_cost, smooth_norm
 from geomanip.constraints.units import Band
+from geomanip.constraints.vec3 import V3, axpy, dot, scale, sub, v3
 from geomanip.errors import RelationError
 from geomanip.geometry.pose import so3_exp
 
@@ -75,19 +76,21 @@ def kabsch_rotation(src: Vec, dst: Vec) -> Vec:
 
 def keypoint_fn(targets: Sequence[Vec], lever: float = LEVER_M) -> ResidualFn:
     """Residual over the four current keypoints against fixed ``targets``."""
-    tg = [np.asarray(t, dtype=np.float64) for t in targets]
-    rel_t = [tg[i] - tg[0] for i in range(1, 4)]
+    tg = [v3(t) for t in targets]
+    rel_t = [sub(tg[i], tg[0]) for i in range(1, 4)]
     w = 1.0 / (3.0 * lever)
 
-    def fn(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
+    def fn(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
         k0 = world[0]
-        c, g0 = smooth_norm(k0 - tg[0])
-        grads = [g0.copy(), np.zeros(3), np.zeros(3), np.zeros(3)]
+        c, g0 = smooth_norm(sub(k0, tg[0]))
+        grads: list[V3] = [g0]
         for i in range(1, 4):
-            ci, gi = smooth_norm((world[i] - k0) - rel_t[i - 1])
+            ci, gi = smooth_norm(sub(sub(world[i], k0), rel_t[i - 1]))
             c += w * ci
-            grads[i] = w * gi
-            grads[0] = grads[0] - w * gi
+            gi = scale(w, gi)
+            grads.append(gi)
+            g0 = sub(g0, gi)
+        grads[0] = g0
         return c, grads
 
     return fn
@@ -104,16 +107,16 @@ def move_direction(a0: Vec, b0: Vec, toward: bool) -> Vec:
     return d / n if toward else -d / n
 
 
-def move_fn(a0: Vec, u: Vec, band: Band) -> ResidualFn:
+def move_fn(a0_world: Vec, u_world: Vec, band: Band) -> ResidualFn:
     """Residual over ``(p_a,)``: displacement from ``a0`` along ``u`` within band, no drift."""
-    a0 = np.asarray(a0, dtype=np.float64)
-    u = np.asarray(u, dtype=np.float64)
+    a0 = v3(a0_world)
+    u = v3(u_world)
 
-    def fn(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
-        d = world[0] - a0
-        s = float(d @ u)
+    def fn(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
+        d = sub(world[0], a0)
+        s = dot(d, u)
         c, ds = band_cost(s, band)
-        cn, gp = smooth_norm(d - s * u)
-        return c + cn, (ds * u + gp - float(gp @ u) * u,)
+        cn, gp = smooth_norm(axpy(-s, u, d))
+        return c + cn, (axpy(ds - dot(gp, u), u, gp),)
 
     return fn

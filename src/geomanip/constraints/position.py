@@ -27,6 +27,7 @@ import numpy as np
 from geomanip.constraints.kinematics import ResidualFn, Vec
 from geomanip.constraints.smooth import band_cost, smooth_abs, smooth_norm
 from geomanip.constraints.units import Band
+from geomanip.constraints.vec3 import V3, axpy, dot, neg, scale, sub, v3
 
 MIN_SEPARATION_M = 0.01
 """Offset a side relation without a distance asks for ("A is above B": at least 1 cm)."""
@@ -34,23 +35,22 @@ DISTANCE_TOLERANCE_M = 0.01
 """Tolerance of a length term: 1 cm."""
 
 
-def side_fn(u: Vec, band: Band | None, directly: bool) -> ResidualFn:
+def side_fn(u_world: Vec, band: Band | None, directly: bool) -> ResidualFn:
     """Residual over ``(p_a, p_b)`` of "A is [directly] on side u of B within band"."""
-    u = np.asarray(u, dtype=np.float64) / np.linalg.norm(u)
+    u = v3(np.asarray(u_world, dtype=np.float64) / np.linalg.norm(u_world))
     bd = band if band is not None else Band.more_than(MIN_SEPARATION_M)
 
-    def fn(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
+    def fn(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
         pa, pb = world
-        o = pa - pb
-        s = float(o @ u)
+        o = sub(pa, pb)
+        s = dot(o, u)
         c, ds = band_cost(s, bd)
-        go = ds * u
+        go = scale(ds, u)
         if directly:
-            perp = o - s * u
-            cn, gp = smooth_norm(perp)
+            cn, gp = smooth_norm(axpy(-s, u, o))
             c += cn
-            go = go + gp - float(gp @ u) * u
-        return c, (go, -go)
+            go = axpy(ds - dot(gp, u), u, gp)
+        return c, (go, neg(go))
 
     return fn
 
@@ -58,55 +58,52 @@ def side_fn(u: Vec, band: Band | None, directly: bool) -> ResidualFn:
 def distance_fn(band: Band) -> ResidualFn:
     """Residual over ``(p_a, p_b)`` of "‖p_a − p_b‖ within band"."""
 
-    def fn(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
+    def fn(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
         pa, pb = world
-        d, gd = smooth_norm(pa - pb)
+        d, gd = smooth_norm(sub(pa, pb))
         c, dc = band_cost(d, band)
-        go = dc * gd
-        return c, (go, -go)
+        go = scale(dc, gd)
+        return c, (go, neg(go))
 
     return fn
 
 
-def coincide_points(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
+def coincide_points(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
     """``‖p_a − p_b‖_ε`` over ``(p_a, p_b)``."""
     pa, pb = world
-    c, g = smooth_norm(pa - pb)
-    return c, (g, -g)
+    c, g = smooth_norm(sub(pa, pb))
+    return c, (g, neg(g))
 
 
-def point_on_plane(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
+def point_on_plane(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
     """``|(p − q) · n|_ε`` over ``(p, q, n)``: point p on the plane through q with normal n."""
     p, q, n = world
-    o = p - q
-    c, s = smooth_abs(float(o @ n))
-    return c, (s * n, -s * n, s * o)
+    o = sub(p, q)
+    c, s = smooth_abs(dot(o, n))
+    return c, (scale(s, n), scale(-s, n), scale(s, o))
 
 
 def colinear_fn(band: Band | None, signed: bool) -> ResidualFn:
     """Residual over ``(c, u, p)``: point p on the line through c along unit u."""
+    signed_band = band if band is not None else Band.more_than(0.0)
 
-    def fn(world: Sequence[Vec]) -> tuple[float, Sequence[Vec]]:
+    def fn(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
         c0, u, p = world
-        q = p - c0
-        s = float(q @ u)
-        perp = q - s * u
-        cost, gp = smooth_norm(perp)
-        gpu = float(gp @ u)
-        gq = gp - gpu * u
-        gu = -gpu * q - s * gp
+        q = sub(p, c0)
+        s = dot(q, u)
+        cost, gp = smooth_norm(axpy(-s, u, q))
+        gpu = dot(gp, u)
         ds = 0.0
         if signed:
-            bd = band if band is not None else Band.more_than(0.0)
-            cb, ds = band_cost(s, bd)
+            cb, ds = band_cost(s, signed_band)
             cost += cb
         elif band is not None:
             a, da = smooth_abs(s)
             cb, db = band_cost(a, band)
             cost += cb
             ds = db * da
-        gq = gq + ds * u
-        gu = gu + ds * q
-        return cost, (-gq, gu, gq)
+        gq = axpy(ds - gpu, u, gp)
+        gu = axpy(ds - gpu, q, scale(-s, gp))
+        return cost, (neg(gq), gu, gq)
 
     return fn

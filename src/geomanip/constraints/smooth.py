@@ -18,10 +18,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from numpy.typing import NDArray
-
 from geomanip.constraints.units import Band
+from geomanip.constraints.vec3 import V3, scale
 
 EPS = 1e-3
 """Smoothing width: metres for lengths, radians (as sin / cos values) for angles."""
@@ -44,10 +42,10 @@ def smooth_abs(x: float, eps: float = EPS) -> tuple[float, float]:
     return ax - 0.5 * eps, (1.0 if x > 0 else -1.0)
 
 
-def smooth_norm(v: NDArray[np.float64], eps: float = EPS) -> tuple[float, NDArray[np.float64]]:
-    """``(‖v‖_ε, v / sqrt(‖v‖² + ε²))``."""
-    r = math.sqrt(float(v @ v) + eps * eps)
-    return r - eps, v / r
+def smooth_norm(v: V3, eps: float = EPS) -> tuple[float, V3]:
+    """``(‖v‖_ε, v / sqrt(‖v‖² + ε²))`` of a 3-vector."""
+    r = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + eps * eps)
+    return r - eps, scale(1.0 / r, v)
 
 
 def band_cost(s: float, band: Band, eps: float = EPS) -> tuple[float, float]:
