@@ -72,7 +72,7 @@ class BaselineConfig:
     beta: float = 0.075
     translation_only: bool = False
     workspace_radius_m: float = 1.5
-    annealing_maxiter: int = 40
+    annealing_maxiter: int = 500
     annealing_local_maxiter: int = 20
     annealing_seed: int = 0
     slsqp_maxiter: int = 200

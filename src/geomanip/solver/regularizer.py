@@ -33,21 +33,33 @@ from numpy.typing import NDArray
 from geomanip.geometry.pose import hat, so3_exp
 
 
+def _skew_columns(C: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``out[k] = [C[:, k]]×`` for the three columns of ``C`` (shape (3, 3, 3))."""
+    out = np.zeros((3, 3, 3))
+    out[:, 0, 1] = -C[2]
+    out[:, 0, 2] = C[1]
+    out[:, 1, 0] = C[2]
+    out[:, 1, 2] = -C[0]
+    out[:, 2, 0] = -C[1]
+    out[:, 2, 1] = C[0]
+    return out
+
+
+_GENERATORS = _skew_columns(np.eye(3))
+"""``[e_k]×`` for k = 0, 1, 2."""
+
+
 def dexp(w: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``E = exp([w]×)`` and its derivatives ``dE[k] = ∂E/∂w_k`` (shape (3, 3, 3))."""
+    w = np.asarray(w, dtype=np.float64)
     E = so3_exp(w)
     theta2 = float(w @ w)
-    dE = np.empty((3, 3, 3))
-    eye = np.eye(3)
     if theta2 < 1e-14:
-        for k in range(3):
-            dE[k] = hat(eye[k]) @ E
-        return E, dE
+        return E, _GENERATORS @ E
     W = hat(w)
-    IE = eye - E
-    for k in range(3):
-        dE[k] = ((w[k] * W + hat(np.cross(w, IE[:, k]))) / theta2) @ E
-    return E, dE
+    # column k of W (I − E) is w × (I − E) e_k
+    A = w[:, None, None] * W[None, :, :] + _skew_columns(W @ (np.eye(3) - E))
+    return E, (A / theta2) @ E
 
 
 def euler_xyz(M: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -129,6 +141,6 @@ class Regularizer:
             val += self.beta * float(np.sum(s - self.eps_rad))
             dval_de = self.beta * e / s  # (3,)
             dval_dM = np.tensordot(dval_de, J, axes=1)  # (3, 3)
-            for k in range(3):
-                g[3 + k] = float(np.sum(dval_dM * (dE[k] @ self.Q)))
+            # Σ_ij dval_dM ∘ (dE[k] Q) = Σ_ij (dval_dM Qᵀ) ∘ dE[k]
+            g[3:] = np.einsum("ij,kij->k", dval_dM @ self.Q.T, dE)
         return val, g
