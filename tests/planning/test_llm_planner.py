@@ -261,7 +261,7 @@ def test_worked_examples_parse_and_are_supported(title: str, program: str) -> No
 
 
 def test_answer_format_block_parses() -> None:
-    """The layout shown in the rules is itself a readable program skeleton."""
+    """The answer layout in the rules numbers the stages and shows the release tuple."""
     rules = prompts.load_prompt("plan_rules")
     block = rules.split("```")[-2]
     assert '(stage 1)' in block and '<"release">' in block
