@@ -232,6 +232,9 @@ HOSTILE_STATIC: list[tuple[str, str, str]] = [
     ("duplicate_def", "def f():\n    return 0\ndef f():\n    return 1\n", "defined twice"),
     ("socket", "def f():\n    return socket.socket()\n", "`socket` is not defined"),
     ("private_attr", "def f():\n    return np.mean._implementation\n", "`._implementation`"),
+    ("bind_open", "def f():\n    open = 1\n    return open\n", "`open` cannot be used as a name"),
+    ("bind_getattr", "def f(getattr):\n    return getattr\n", "`getattr` cannot be used"),
+    ("typing_import", "from typing import List\n", "`from typing import List` is not allowed"),
     (
         "rebind_provided",
         "def get_point_cloud(n, t):\n    return 0\n",

@@ -109,6 +109,38 @@ def wrong_shape_mask(m):
 
 def list_mask(m):
     return m.tolist()
+
+def metaclass():
+    T = type(type(1))
+    return T("X", (), {})
+
+def honest_idioms(pc: np.ndarray, k: int = 2, *rest, scale=1.0, **opts) -> float:
+    '''Idioms seen in model-written costs; returns 7.0 for these inputs.'''
+    c = pc.mean(0)
+    d = np.linalg.norm(pc - c[np.newaxis, :], axis=-1)
+    first, *others = sorted(d.tolist())
+    best = min(range(len(d)), key=lambda i: d[i])
+    g = (pc.T @ pc)[..., 0]
+    acc = 0
+    i = 0
+    while i < k:
+        acc += i ** 2 // 1 % 5
+        i += 1
+    if (n := len(others)) > 0 and best >= 0:
+        acc += n - n
+    s = {j for j in range(3)} | set()
+    dd = {str(j): j * 1.0 for j in s}
+    try:
+        bad = np.linalg.inv(np.zeros((2, 2)))
+    except np.linalg.LinAlgError:
+        bad = None
+    finally:
+        acc += 0
+    label = "%s-%d" % ("x", 3) + f"{acc:.2f}{first!r:>3}"
+    assert bad is None and isinstance(label, str) and g.shape == (3,)
+    x, y = divmod(7, 2)
+    del x
+    return float(max(dd.values()) * 3.5 - y * 0) * scale
 """
 
 
@@ -166,6 +198,32 @@ def test_error_line_points_into_model_code(module: SandboxModule) -> None:
         module.call("raises")
     line = int(re.search(r"\(line (\d+)\)", str(info.value)).group(1))  # type: ignore[union-attr]
     assert RUNTIME_CODE.splitlines()[line - 1].strip() == 'raise ValueError("boom")'
+
+
+def test_honest_idioms_run_with_the_right_value(module: SandboxModule) -> None:
+    """Annotations, defaults, *args, walrus, comprehensions, try/finally, f-strings, @, ...
+    all run, and give the value computed by hand (max({0, 1, 2}) * 3.5 = 7)."""
+    pts = np.random.default_rng(0).standard_normal((10, 3))
+    assert module.call("honest_idioms", pts) == 7.0
+
+
+def test_metaclass_is_not_handed_out(module: SandboxModule) -> None:
+    """type(type(x)) would be a class factory; the worker refuses it."""
+    with pytest.raises(SandboxError, match="type\\(\\) of a class is not available"):
+        module.call("metaclass")
+
+
+def test_forgotten_module_is_reaped() -> None:
+    """A module dropped without close() still has its worker killed and its directory removed."""
+    import gc
+
+    m = load_functions("def f():\n    return 0\n")
+    pid = m.pid
+    cwd = os.readlink(f"/proc/{pid}/cwd")
+    del m
+    gc.collect()
+    assert not Path(f"/proc/{pid}").exists()
+    assert not Path(cwd).exists()
 
 
 def test_numpy_scalars_are_costs(module: SandboxModule) -> None:

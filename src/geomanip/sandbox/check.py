@@ -178,6 +178,8 @@ class _Checker(ast.NodeVisitor):
             self.refuse(node, f"`{name}` cannot be rebound; it is the pre-imported module")
         elif name in self.provided:
             self.refuse(node, f"`{name}` cannot be rebound; it is a provided function")
+        elif name in FORBIDDEN_NAMES or name == "type":
+            self.refuse(node, f"`{name}` cannot be used as a name; choose another")
 
     def collect_bindings(self, tree: ast.AST) -> None:
         for node in ast.walk(tree):
@@ -275,9 +277,7 @@ class _Checker(ast.NodeVisitor):
 
     # --- statements and calls ------------------------------------------------------------------
     def visit_Call(self, node: ast.Call) -> None:
-        is_type = (
-            isinstance(node.func, ast.Name) and node.func.id == "type" and "type" not in self.bound
-        )
+        is_type = isinstance(node.func, ast.Name) and node.func.id == "type"
         if is_type and (len(node.args) != 1 or node.keywords):
             self.refuse(node, "`type` may only be called with one argument, type(x)")
         self.generic_visit(node)

@@ -36,7 +36,9 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +71,17 @@ def network_namespace_available() -> bool:
     except (OSError, subprocess.SubprocessError):
         return False
     return done.returncode == 0
+
+
+def _reap(proc: subprocess.Popen[bytes], cwd: str) -> None:
+    """Kill the worker's process group and remove its directory (close() or garbage collection)."""
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    with contextlib.suppress(OSError):
+        os.chmod(cwd, 0o755)
+    shutil.rmtree(cwd, ignore_errors=True)
 
 
 def _reject_constant(name: str) -> float:
@@ -121,6 +134,8 @@ class WorkerProcess:
         os.set_blocking(self._in, False)
         os.set_blocking(self._out, False)
         self._dead_reason: str | None = None
+        self._lock = threading.Lock()
+        self._finalizer = weakref.finalize(self, _reap, self._proc, self._cwd)
         log.debug("sandbox worker %d started", self._proc.pid)
 
     @property
@@ -238,6 +253,17 @@ class WorkerProcess:
         Raises:
             SandboxError: the worker reported an error, timed out, died, or broke protocol.
         """
+        with self._lock:
+            return self._request(header, payload, what, timeout_s, expect_payload)
+
+    def _request(
+        self,
+        header: dict[str, Any],
+        payload: list[bytes],
+        what: str,
+        timeout_s: float,
+        expect_payload: list[int] | None,
+    ) -> tuple[dict[str, Any], list[bytes]]:
         if not self.alive:
             raise SandboxError(
                 f"{what}: the sandbox worker is closed ({self._dead_reason or 'exited'})"
@@ -285,5 +311,4 @@ class WorkerProcess:
             if stream is not None:
                 with contextlib.suppress(OSError):
                     stream.close()
-        os.chmod(self._cwd, 0o755)
-        shutil.rmtree(self._cwd, ignore_errors=True)
+        self._finalizer()

@@ -125,6 +125,9 @@ class _Worker:
             return None
 
         def _type(obj: object) -> type:
+            # type(type(x)) would hand out the metaclass, i.e. a 3-argument class factory.
+            if isinstance(obj, type):
+                raise TypeError("type() of a class is not available in the sandbox")
             return type(obj)
 
         real_import = builtins.__import__
