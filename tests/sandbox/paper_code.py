@@ -195,3 +195,63 @@ def stage_1_path_constraint1():
     assert inv is not None and len(label) > 0
     return GAIN * math.sqrt(total) + 0 * sq(np.linalg.norm(cross)) + 0 * sum(x for x in range(3))
 '''
+
+DIRECTLY_BELOW = '''
+def stage_1_subgoal_constraint1():
+    """
+    Measures the cost that point 2 is directly below point 1.
+    """
+    pc1 = get_point_cloud("point 1", -1)
+    pc2 = get_point_cloud("point 2", -1)
+    # Compute the center of mass (mean position) for point 1 and point 2
+    point1_center = np.mean(pc1, axis=0)
+    point2_center = np.mean(pc2, axis=0)
+
+    # Calculate the horizontal distance (x, y coordinates) between the centers
+    horizontal_distance = np.linalg.norm(point1_center[:2] - point2_center[:2])
+
+    # Calculate the vertical distance (z coordinate) between the centers
+    vertical_distance = point1_center[2] - point2_center[2]
+
+    # If point 2 is not below point 1, add a large penalty to the cost
+    if vertical_distance < 0:
+        cost = abs(vertical_distance) + horizontal_distance + 1000  # Large penalty for incorrect vertical position
+    else:
+        cost = horizontal_distance
+
+    return cost
+'''
+"""The appendix's "directly below" knowledge example, wrapped in a function."""
+
+ORBIT_VERBATIM = '''
+def stage_1_subgoal_constraint1():
+    pc_previous = get_point_cloud("pc", -2)
+    pc = get_point_cloud("pc", -1)
+    object = get_point_cloud("object", -2) # use -2 to specify the previous object
+    covariance_matrix = np.cov(object.T)
+    eigenvalues, eigenvectors = np.linalg.eig(covariance_matrix)
+    axis = eigenvectors[:, np.argmax(eigenvalues)]
+    axis = axis / np.linalg.norm(axis, axis=-1)  # Normalize the axis vector
+    # Step 3: Convert the angle from degrees to radians
+    # Step 4: Compute the rotation matrix using Rodrigues' rotation formula
+    # Step 5: Rotate each point in pc1 around object's center
+    orbital_pc_center = np.dot(pc_previous.mean(0) - object.mean(0), rotation_matrix.T) + object.mean(0)
+    orbital_pc = orbital_pc - pc_previous.mean(0) + orbital_pc_center
+    cost = np.linalg.norm(rotated_pc - pc, axis=-1).sum()
+    return cost
+'''
+"""The appendix's orbit example as printed: it uses ``rotation_matrix`` and ``rotated_pc``
+without defining them (and ``object`` shadows a builtin name we refuse)."""
+
+PATH_VERBATIM = '''
+def stage_1_path_constraint1():
+     pc_previous = get_point_cloud("pc", -2)
+    pc = get_point_cloud("pc", -1)
+    object = get_point_cloud("object", -2) # use -2 to specify the previous object
+    distance_previous = np.linalg.norm(pc_previous.mean(0) - object.mean(0))
+    distance = np.linalg.norm(pc.mean(0) - object.mean(0))
+    cost = abs(distance_previous - distance)
+    return cost
+'''
+"""The appendix's path-constraint example as printed: its first line is indented by five
+spaces, the next by four."""

@@ -52,6 +52,19 @@ def test_undefined_name_is_reported_before_running() -> None:
     assert re.search(r"line \d+:", msg)
 
 
+def test_paper_orbit_example_names_its_undefined_variables() -> None:
+    """The printed orbit example is refused, naming each undefined variable with its line."""
+    msg = _refusal(paper_code.ORBIT_VERBATIM)
+    for name, line in (("rotation_matrix", 13), ("rotated_pc", 15)):
+        assert f"line {line}: the name `{name}` is not defined" in msg
+    assert "`object` cannot be used as a name" in msg
+
+
+def test_paper_path_example_indentation_error_has_line() -> None:
+    """The printed path example's broken indentation is a syntax error at line 4."""
+    assert _refusal(paper_code.PATH_VERBATIM).startswith("line 4: syntax error, unindent")
+
+
 def test_import_message_is_actionable() -> None:
     """The refusal for `import os` names the line and says what is already available."""
     msg = _refusal("def f():\n    return 1\n\n\nimport os\n")

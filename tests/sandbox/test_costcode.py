@@ -187,3 +187,21 @@ def test_cloud_data_is_validated() -> None:
         CloudData({CUCUMBER: {-1: np.zeros((4, 3))}}, moving=frozenset({CUCUMBER}))
     with pytest.raises(SandboxError, match="known parts"):
         CloudData({CUCUMBER: {-1: np.zeros((4, 3))}}, moving=frozenset({BLADE}), R0=R0, t0=T0)
+
+
+def test_directly_below_cost_penalises_the_wrong_side() -> None:
+    """Appendix example: cost = horizontal distance when point 2 is below point 1, else +1000
+    plus the vertical gap."""
+    p1 = np.zeros((4, 3)) + np.array([0.0, 0.0, 0.5])
+    p2 = np.zeros((4, 3)) + np.array([0.03, 0.04, 0.2])
+    clouds = CloudData(
+        {"point 1": {-1: p1}, "point 2": {-1: p2}}, moving=frozenset({"point 2"}), R0=R0, t0=T0
+    )
+    with CostCodeSession(paper_code.DIRECTLY_BELOW, clouds) as s:
+        x = np.zeros((3, 6))
+        x[0, :3] = T0  # as observed: 5 cm off sideways, below
+        x[1, :3] = T0 + np.array([-0.03, -0.04, 0.0])  # directly below
+        x[2, :3] = T0 + np.array([-0.03, -0.04, 0.4])  # directly above: wrong side
+        np.testing.assert_allclose(
+            s.evaluate("stage_1_subgoal_constraint1", x), [0.05, 0.0, 1000.1], atol=1e-12
+        )

@@ -13,7 +13,9 @@ class Limits:
 
     Attributes:
         cpu_s: CPU seconds per request (one call, or one batch of poses); enforced with
-            RLIMIT_CPU, so a runaway loop is killed by SIGXCPU.
+            RLIMIT_CPU, so a runaway loop is killed by SIGXCPU. The kernel limit is in whole
+            seconds of cumulative CPU, so the budget is rounded up (a request gets between
+            ``cpu_s`` and ``cpu_s + 1`` s).
         session_cpu_s: CPU seconds over the worker's whole life (the RLIMIT_CPU hard limit).
         wall_s: wall-clock seconds per request; past it the worker's process group is killed.
         start_s: wall-clock seconds for starting the worker and loading the code.

@@ -170,7 +170,10 @@ class WorkerProcess:
         if code == -signal.SIGXCPU:
             return f"{what} exceeded the CPU-time limit of {self.limits.cpu_s:g} s; the worker was killed"
         if code == -signal.SIGKILL:
-            return f"{what} was killed (likely out of memory, limit {self.limits.memory_mb} MiB)"
+            return (
+                f"{what} was killed (out of memory, limit {self.limits.memory_mb} MiB, or past the "
+                f"session's CPU budget of {self.limits.session_cpu_s:g} s)"
+            )
         if code < 0:
             return f"{what} crashed the worker (signal {signal.Signals(-code).name})"
         return f"{what}: the worker exited unexpectedly with status {code}"
