@@ -1,0 +1,79 @@
+"""Headless rendering helpers: intrinsics, OpenCV extrinsics, orientation, isolated renders."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from geomanip.envs.metaworld import MetaWorldEnv
+from geomanip.envs.render import (
+    SceneRenderer,
+    camera_intrinsics,
+    camera_pose_cv,
+    is_upside_down,
+    upright,
+)
+from geomanip.errors import EnvError
+
+
+@pytest.fixture(scope="module")
+def env() -> Iterator[MetaWorldEnv]:
+    e = MetaWorldEnv("button-press-topdown", camera_size=(80, 60))
+    e.reset(0)
+    yield e
+    e.close()
+
+
+def test_intrinsics_follow_the_fovy_formula(env: MetaWorldEnv) -> None:
+    model = env._mw.model
+    K = camera_intrinsics(model, "corner2", 320, 240)
+    fovy = np.deg2rad(model.cam_fovy[model.camera("corner2").id])
+    assert K.fx == K.fy == pytest.approx(120.0 / np.tan(fovy / 2))
+    assert (K.cx, K.cy) == (159.5, 119.5)
+    with pytest.raises(EnvError, match="corner3"):
+        camera_intrinsics(model, "nope", 320, 240)
+
+
+def test_opencv_pose_is_mujoco_pose_turned_about_x(env: MetaWorldEnv) -> None:
+    model, data = env._mw.model, env._mw.data
+    T = camera_pose_cv(model, data, "topview")
+    R_mj = data.cam_xmat[model.camera("topview").id].reshape(3, 3)
+    np.testing.assert_allclose(T[:3, 0], R_mj[:, 0])
+    np.testing.assert_allclose(T[:3, 1], -R_mj[:, 1])
+    np.testing.assert_allclose(T[:3, 2], -R_mj[:, 2])  # OpenCV looks along +z, MuJoCo along −z
+    assert T[2, 2] < -0.9  # the top view looks down
+
+
+def test_corner_cameras_are_upside_down_and_upright_turns_them(env: MetaWorldEnv) -> None:
+    model, data = env._mw.model, env._mw.data
+    assert all(is_upside_down(camera_pose_cv(model, data, c)) for c in ("corner", "corner2", "corner3"))
+    image = np.arange(12).reshape(3, 4)
+    T = camera_pose_cv(model, data, "corner")
+    np.testing.assert_array_equal(upright(image, T), image[::-1, ::-1])
+    flipped_T = T.copy()
+    flipped_T[:3, 1] *= -1
+    np.testing.assert_array_equal(upright(image, flipped_T), image)
+
+
+def test_isolated_render_hides_everything_else_and_restores_groups(env: MetaWorldEnv) -> None:
+    model, data = env._mw.model, env._mw.data
+    groups = model.geom_group.copy()
+    with SceneRenderer(model, 80, 60) as renderer:
+        full = renderer.render(data, "corner")
+        button = env._part_by_label("button").geom_ids
+        alone = renderer.render(data, "corner", rgb=False, only_geoms=button)
+    np.testing.assert_array_equal(model.geom_group, groups)
+    assert set(np.unique(alone.geom_ids)) <= {-1, *button}
+    assert np.all(alone.depth_m[alone.geom_ids < 0] == 0)
+    assert np.all(alone.rgb == 0)
+    assert (full.geom_ids >= 0).sum() > (alone.geom_ids >= 0).sum() > 0
+
+
+def test_closed_renderer_refuses_to_render(env: MetaWorldEnv) -> None:
+    renderer = SceneRenderer(env._mw.model, 16, 12)
+    renderer.close()
+    renderer.close()  # idempotent
+    with pytest.raises(EnvError, match="closed"):
+        renderer.render(env._mw.data, "corner")

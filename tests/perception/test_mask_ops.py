@@ -1,0 +1,137 @@
+"""Mask operations: every result is a sub-mask, and each lies where its name says."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from geomanip.errors import PerceptionError
+from geomanip.perception.mask_ops import (
+    ALIASES,
+    EDGE_FRACTION,
+    MASK_OPS,
+    apply_mask_op,
+    canonical_op_name,
+)
+
+masks = arrays(dtype=bool, shape=st.tuples(st.integers(3, 24), st.integers(3, 24))).filter(lambda m: m.any())
+
+
+def blob(h: int = 40, w: int = 60) -> np.ndarray:
+    """A filled ellipse off-centre in the image."""
+    rows, cols = np.mgrid[0:h, 0:w]
+    return ((rows - 18) / 12.0) ** 2 + ((cols - 25) / 20.0) ** 2 <= 1.0
+
+
+def centroid(mask: np.ndarray) -> np.ndarray:
+    rows, cols = np.nonzero(mask)
+    return np.array([rows.mean(), cols.mean()])
+
+
+@settings(max_examples=40, deadline=None)
+@given(mask=masks, name=st.sampled_from(sorted(MASK_OPS)), flip=st.booleans())
+def test_every_op_gives_a_nonempty_submask(mask: np.ndarray, name: str, flip: bool) -> None:
+    out = apply_mask_op(name, mask, upside_down=flip)
+    assert out.shape == mask.shape and out.dtype == bool
+    assert not np.any(out & ~mask)
+    assert out.any()
+
+
+@settings(max_examples=25, deadline=None)
+@given(mask=masks, name=st.sampled_from(sorted(MASK_OPS)))
+def test_upside_down_is_the_op_in_the_turned_image(mask: np.ndarray, name: str) -> None:
+    turned = np.rot90(apply_mask_op(name, np.rot90(mask, 2)), 2)
+    np.testing.assert_array_equal(apply_mask_op(name, mask, upside_down=True), turned)
+
+
+@pytest.mark.parametrize(
+    ("name", "axis", "sign"),
+    [
+        ("left edge", 1, -1),
+        ("right edge", 1, +1),
+        ("top edge", 0, -1),
+        ("bottom edge", 0, +1),
+        ("left part", 1, -1),
+        ("right part", 1, +1),
+        ("upper part", 0, -1),
+        ("lower part", 0, +1),
+        ("leftmost point", 1, -1),
+        ("rightmost point", 1, +1),
+        ("topmost point", 0, -1),
+        ("bottommost point", 0, +1),
+    ],
+)
+def test_directional_ops_lie_on_their_side(name: str, axis: int, sign: int) -> None:
+    mask = blob()
+    c = centroid(mask)
+    out = apply_mask_op(name, mask)
+    assert sign * (centroid(out)[axis] - c[axis]) > 3.0
+    flipped = apply_mask_op(name, mask, upside_down=True)
+    assert -sign * (centroid(flipped)[axis] - c[axis]) > 3.0  # left on screen is right in the raw image
+
+
+def test_edges_are_thin_bands_per_line() -> None:
+    mask = blob()
+    left = apply_mask_op("left edge", mask)
+    cols = np.nonzero(mask.any(axis=0))[0]
+    band = EDGE_FRACTION * (cols[-1] - cols[0] + 1) + 1
+    for row in range(mask.shape[0]):
+        if mask[row].any():
+            assert left[row].any()
+            assert left[row].sum() <= band
+            assert np.nonzero(left[row])[0][0] == np.nonzero(mask[row])[0][0]
+
+
+def test_center_region_holds_the_centroid_and_rim_the_boundary() -> None:
+    mask = blob()
+    c = np.round(centroid(mask)).astype(int)
+    inner = apply_mask_op("center region", mask)
+    assert inner[c[0], c[1]]
+    assert inner.sum() < mask.sum()
+    ring = apply_mask_op("rim", mask)
+    assert not ring[c[0], c[1]]
+    assert not np.any(ring & inner)
+    # every rim pixel is within the rim width of a background pixel
+    from scipy import ndimage
+
+    dist = ndimage.distance_transform_edt(np.pad(mask, 1))[1:-1, 1:-1]
+    assert dist[ring].max() <= 2.0 + 1e-9
+
+
+def test_tip_is_the_narrow_end() -> None:
+    # A wedge: wide on the left, narrow on the right.
+    rows, cols = np.mgrid[0:40, 0:80]
+    wedge = np.abs(rows - 20) <= (80 - cols) * 0.25
+    out = apply_mask_op("tip", wedge)
+    assert np.nonzero(out)[1].min() > 60
+
+
+def test_aliases_and_spellings() -> None:
+    assert canonical_op_name("Centre") == "center region"
+    assert canonical_op_name("center_region") == "center region"
+    assert canonical_op_name("left-edge") == "left edge"
+    assert canonical_op_name("right end") == "rightmost point"
+    assert all(canonical_op_name(a) in MASK_OPS for a in ALIASES)
+    np.testing.assert_array_equal(apply_mask_op("whole area", blob()), blob())
+
+
+def test_unknown_op_lists_names() -> None:
+    with pytest.raises(PerceptionError) as info:
+        apply_mask_op("diagonal", blob())
+    assert "left edge" in str(info.value) and "rim" in str(info.value)
+
+
+def test_non_2d_mask_is_refused() -> None:
+    with pytest.raises(PerceptionError, match="2-D"):
+        apply_mask_op("rim", np.ones((2, 3, 4), bool))
+
+
+def test_input_is_not_modified() -> None:
+    mask = blob()
+    before = mask.copy()
+    for name in MASK_OPS:
+        apply_mask_op(name, mask)
+    np.testing.assert_array_equal(mask, before)

@@ -1,0 +1,147 @@
+"""The geometry parser on real MetaWorld renders: clouds agree with the simulator."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from geomanip.envs.base import Observation
+from geomanip.envs.metaworld import MetaWorldEnv
+from geomanip.errors import PerceptionError
+from geomanip.perception.mask_ops import apply_mask_op
+from geomanip.perception.parser import GeometryParser
+from geomanip.perception.selection import LabelSelector, Selection
+from geomanip.program.ir import PartRef
+
+BALL = PartRef("body", "basketball")
+RIM = PartRef("rim", "hoop")
+APPROACH = PartRef("gripper approach", "robot")
+
+
+def sphere_fit(points: np.ndarray) -> np.ndarray:
+    A = np.c_[2.0 * points, np.ones(len(points))]
+    x, *_ = np.linalg.lstsq(A, (points**2).sum(axis=1), rcond=None)
+    return np.asarray(x[:3])
+
+
+@pytest.fixture(scope="module")
+def env() -> Iterator[MetaWorldEnv]:
+    e = MetaWorldEnv("basketball", camera_size=(320, 240))
+    e.reset(0)
+    yield e
+    e.close()
+
+
+def parser_for(env: MetaWorldEnv, **kwargs: object) -> GeometryParser:
+    selector = LabelSelector.for_metaworld(env.name, env.candidate_parts())
+    return GeometryParser(selector, fallback=env, **kwargs)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("camera", ["corner", "corner2", "corner3"])
+def test_ball_and_rim_clouds_match_the_simulator(env: MetaWorldEnv, camera: str) -> None:
+    env.reset(0)
+    clouds, report = parser_for(env).parse([BALL, RIM, APPROACH], env.observe(camera))
+    ball = clouds.get(BALL)
+    assert np.linalg.norm(sphere_fit(ball) - env.ground_truth.body_position("bsktball")) < 0.002
+    rim = clouds.get(RIM)
+    box_centre = 0.5 * (rim.min(axis=0) + rim.max(axis=0))
+    hoop_centre = env.ground_truth.body_position("hooplink")
+    assert np.linalg.norm(box_centre[:2] - hoop_centre[:2]) < 0.015
+    assert abs(box_centre[2] - hoop_centre[2]) < 0.01
+    assert APPROACH not in clouds and report.robot_parts == (APPROACH,)
+    assert report.fallback_parts == ()
+    assert [p.label for p in report.parts[:2]] == ["basketball", "hooplink"]
+
+
+def test_small_masks_fall_back_to_ground_truth_and_say_so(env: MetaWorldEnv) -> None:
+    env.reset(0)
+    obs = env.observe("corner")
+    clouds, report = parser_for(env, min_pixels=10**6).parse([BALL, RIM], obs)
+    assert set(report.fallback_parts) == {BALL, RIM}
+    assert all("ground-truth" in p.note for p in report.parts)
+    # The isolated render sees the same ball: the fit still lands on the true centre.
+    assert np.linalg.norm(sphere_fit(clouds.get(BALL)) - env.ground_truth.body_position("bsktball")) < 0.002
+    # Without a fallback source, the selected mask is used and nothing is marked.
+    plain = GeometryParser(LabelSelector.for_metaworld("basketball"), min_pixels=10**6)
+    clouds2, report2 = plain.parse([BALL], obs)
+    assert report2.fallback_parts == ()
+    assert len(clouds2.get(BALL)) == report2.parts[0].points > 0
+
+
+def test_occluded_part_uses_the_fallback() -> None:
+    env = MetaWorldEnv("handle-press", camera_size=(320, 240))
+    try:
+        env.reset(0)
+        grip = PartRef("grip", "red handle")
+        obs = env.observe("corner3")  # the arm hides most of the grip from this camera
+        clouds, report = parser_for(env).parse([grip], obs)
+        (parsed,) = report.parts
+        assert parsed.selected_pixels < 30 and parsed.used_fallback
+        truth = env.ground_truth.geom_position("handle_link.grip")
+        assert np.linalg.norm(clouds.get(grip).mean(axis=0) - truth) < 0.03
+    finally:
+        env.close()
+
+
+def test_door_hinge_cloud_lies_on_the_hinge() -> None:
+    env = MetaWorldEnv("door-open", camera_size=(320, 240))
+    try:
+        env.reset(0)
+        hinge = PartRef("hinge", "door")
+        handle = PartRef("handle", "door")
+        clouds, _ = parser_for(env).parse([hinge, handle], env.observe("corner3"))
+        truth = env.ground_truth.geom_position("door_link.hinge")
+        assert np.linalg.norm(np.median(clouds.get(hinge), axis=0)[:2] - truth[:2]) < 0.02
+        # the handle is far from the hinge (the opposite side of the door)
+        assert np.linalg.norm(clouds.get(handle).mean(axis=0)[:2] - truth[:2]) > 0.2
+    finally:
+        env.close()
+
+
+class LeftEdgeProcessor:
+    """A plug-in processor: always the left edge (stands in for model-written code)."""
+
+    def process(self, mask: np.ndarray, selection: Selection, obs: Observation) -> np.ndarray:
+        return apply_mask_op("left edge", mask)
+
+
+class BadShapeProcessor:
+    def process(self, mask: np.ndarray, selection: Selection, obs: Observation) -> np.ndarray:
+        return np.ones((3, 3), bool)
+
+
+def test_processors_plug_in_and_their_output_is_checked(env: MetaWorldEnv) -> None:
+    env.reset(0)
+    obs = env.observe("corner")
+    whole, _ = parser_for(env).parse([PartRef("backboard", "hoop")], obs)
+    edge, report = GeometryParser(
+        LabelSelector.for_metaworld("basketball"), LeftEdgeProcessor()
+    ).parse([PartRef("backboard", "hoop")], obs)
+    part = PartRef("backboard", "hoop")
+    assert 0 < len(edge.get(part)) < len(whole.get(part))
+    whole_rows = {tuple(p) for p in np.round(whole.get(part), 9)}
+    assert all(tuple(p) in whole_rows for p in np.round(edge.get(part), 9))
+    with pytest.raises(PerceptionError, match="shape"):
+        GeometryParser(LabelSelector.for_metaworld("basketball"), BadShapeProcessor()).parse([part], obs)
+
+
+def test_geometry_hint_from_the_part_words(env: MetaWorldEnv) -> None:
+    env.reset(0)
+    obs = env.observe("corner")
+    board = PartRef("backboard", "hoop")
+    top = PartRef("top edge of the backboard", "hoop")
+    clouds, report = parser_for(env).parse([board, top], obs)
+    assert report.parts[1].geometry_hint == "top edge"
+    # "top" in the displayed image is up in the world for this (upside-down) camera
+    assert clouds.get(top)[:, 2].mean() > clouds.get(board)[:, 2].mean() + 0.03
+
+
+def test_voxel_downsampling_reduces_points(env: MetaWorldEnv) -> None:
+    env.reset(0)
+    obs = env.observe("corner")
+    full, _ = parser_for(env).parse([PartRef("surface", "table")], obs)
+    coarse, _ = parser_for(env, voxel_m=0.02).parse([PartRef("surface", "table")], obs)
+    part = PartRef("surface", "table")
+    assert len(coarse.get(part)) < len(full.get(part)) / 4
