@@ -32,7 +32,7 @@ free_text = (
         st.one_of(
             st.sampled_from(_AWKWARD),
             st.sampled_from(_AWKWARD),
-            st.characters(exclude_categories=("Cs",)),
+            st.characters(exclude_categories=["Cs"]),
         ),
         max_size=30,
     )
@@ -95,6 +95,8 @@ def stages(draw: st.DrawFn) -> Stage:
 
 
 programs = st.builds(
-    TaskProgram, st.one_of(st.just(""), free_text), st.lists(stages(), min_size=1, max_size=4).map(tuple)
+    TaskProgram,
+    st.one_of(st.just(""), free_text),
+    st.lists(stages(), min_size=1, max_size=4).map(tuple),
 )
 """Valid, normalised programs."""

@@ -193,13 +193,7 @@ def test_tuple_type_typos_within_two_edits_are_accepted() -> None:
 
 
 def test_comments_and_prose_outside_stages_are_ignored() -> None:
-    text = (
-        "# a comment\n"
-        "Here is a program:\n"
-        '- "s" stage:\n'
-        '  - <"release">\n'
-        "That was it.\n"
-    )
+    text = '# a comment\nHere is a program:\n- "s" stage:\n  - <"release">\nThat was it.\n'
     assert parse_program(text).stages == (Stage("s", R),)
 
 

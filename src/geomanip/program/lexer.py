@@ -126,7 +126,7 @@ _MD_NOISE = re.compile(r"\*\*|__|`")
 _NOTE_LEFT_MD = re.compile(r"^[\s*_`,;:\-–—]+")
 _NOTE_RIGHT_MD = re.compile(r"[\s*_`.,;]+$")
 _STAGE_PREFIX = re.compile(r"^(?:stage|step)\s*#?\s*\d+\s*[:.)\-–—]*\s*", re.IGNORECASE)
-_STAGE_PAREN = re.compile(r"\(\s*stage\s*\d+\s*\)", re.IGNORECASE)
+_STAGE_PAREN = re.compile(r"\([^()]*\bstage\b[^()]*\)", re.IGNORECASE)
 _STAGE_COLON = re.compile(r"\bstage\s*:?\s*$", re.IGNORECASE)
 _QUOTED_NAME = re.compile(r"[\"“]([^\"”]+)[\"”]")
 

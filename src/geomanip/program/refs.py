@@ -73,6 +73,8 @@ def _segments(text: str, form: str) -> list[str]:
     raw = normalize_segment(text)
     if not raw:
         raise ProgramError(f"the reference {text!r} is empty", expected=form)
+    if raw in ("the", "an"):  # a lone "a" is a name, as in "the center of A"
+        raise ProgramError(f"the reference {text!r} is only an article", expected=form)
     pieces = _OF.split(raw)
     segments = [normalize_segment(p) for p in pieces]
     for i, seg in enumerate(segments):
