@@ -156,9 +156,10 @@ def _match_score(ref: GeometricRef, cand: GeometricRef) -> int:
 
 def is_robot_part(ref: GeometricRef) -> bool:
     """True for the robot's own parts: object "robot" and a part naming the gripper."""
-    return ref.obj == ROBOT_OBJECT and any(
-        w in ref.part for w in ("gripper", "approach", "binormal", "hand", "end effector", "finger")
-    )
+    return ref.obj == ROBOT_OBJECT and _ROBOT_PART.search(ref.part) is not None
+
+
+_ROBOT_PART = re.compile(r"\b(?:gripper|approach|binormal|hand|end effector|end-effector|fingers?|eef)\b")
 
 
 def resolve_ref(ref: GeometricRef, tuple_refs: Sequence[GeometricRef]) -> GeometricRef:
