@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from geomanip.envs.base import BACKGROUND, EnvAdapter
-from geomanip.envs.metaworld import GRIPPER_ROTATION, TASKS, MetaWorldEnv
+from geomanip.envs.metaworld import (
+    EMPTY_CLOSED_OPENING,
+    GRASP_MARGIN,
+    GRIPPER_ROTATION,
+    TASKS,
+    MetaWorldEnv,
+)
 from geomanip.errors import EnvError
 from geomanip.geometry.pose import Pose
 from geomanip.perception.backproject import backproject_observation
@@ -188,6 +194,27 @@ def test_grasp_detects_the_ball_and_not_air(basketball: MetaWorldEnv) -> None:
     lift = basketball.ee_pose().translation + [0, 0, 0.1]
     basketball.execute([Pose(GRIPPER_ROTATION, lift)], gripper_closed=True)
     assert basketball.ground_truth.body_position("bsktball")[2] > ball[2] + 0.05
+    assert basketball.holding()
+    basketball.release()
+    assert not basketball.holding()
+
+
+def test_grasping_the_small_cube_is_detected_by_touch() -> None:
+    env = MetaWorldEnv("shelf-place", camera_size=(64, 48))
+    try:
+        env.reset(0)
+        cube = env.ground_truth.object_positions()[0]
+        env.execute(
+            [Pose(GRIPPER_ROTATION, cube + [0, 0, 0.1]), Pose(GRIPPER_ROTATION, cube + [0, 0, 0.02])],
+            gripper_closed=False,
+        )
+        assert env.grasp() is True
+        assert env.gripper_opening() < EMPTY_CLOSED_OPENING + GRASP_MARGIN  # opening alone would miss it
+        env.execute([Pose(GRIPPER_ROTATION, env.ee_pose().translation + [0, 0, 0.1])], gripper_closed=True)
+        assert env.holding()
+        assert env.ground_truth.object_positions()[0][2] > cube[2] + 0.05
+    finally:
+        env.close()
 
 
 def test_pressing_the_button_raises_success() -> None:

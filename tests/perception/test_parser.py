@@ -61,6 +61,9 @@ def test_small_masks_fall_back_to_ground_truth_and_say_so(env: MetaWorldEnv) -> 
     clouds, report = parser_for(env, min_pixels=10**6).parse([BALL, RIM], obs)
     assert set(report.fallback_parts) == {BALL, RIM}
     assert all("ground-truth" in p.note for p in report.parts)
+    record = report.to_json()
+    assert sorted(record["gt_mask_parts"]) == sorted([BALL.key, RIM.key])
+    assert all(entry["gt_mask_fallback"] for entry in record["parts"])
     # The isolated render sees the same ball: the fit still lands on the true centre.
     assert np.linalg.norm(sphere_fit(clouds.get(BALL)) - env.ground_truth.body_position("bsktball")) < 0.002
     # Without a fallback source, the selected mask is used and nothing is marked.

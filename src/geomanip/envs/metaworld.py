@@ -22,6 +22,7 @@ observation vector (partially observable, as the benchmark).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -246,6 +247,7 @@ class MetaWorldEnv:
         self._video_every = max(1, video_every)
         self._frames: list[NDArray[np.uint8]] = []
         self._success_seen = False
+        self._gripper_closed = False
         self._last_obs: NDArray[np.float64] | None = None
         self._seed: int | None = None
         self._closed = False
@@ -261,6 +263,7 @@ class MetaWorldEnv:
         self._last_obs = np.asarray(obs, dtype=np.float64)
         self._seed = int(seed)
         self._success_seen = False
+        self._gripper_closed = False
         self._frames = []
         if self._record:
             self._record_frame()
@@ -456,6 +459,15 @@ class MetaWorldEnv:
         if done < steps:
             logger.warning("grasp: only %d of %d closing steps fit in the budget", done, steps)
             return False
+        return self.holding()
+
+    def holding(self) -> bool:
+        """Whether the fingers hold something now: the last step commanded them closed, and the
+        opening is above the empty-closed value by :data:`GRASP_MARGIN` or both pads touch the
+        same object. Proprioception and touch only."""
+        self._check_episode()
+        if not self._gripper_closed:
+            return False
         if self.gripper_opening() > EMPTY_CLOSED_OPENING + GRASP_MARGIN:
             return True
         return self._pads_touch_same_object()
@@ -493,6 +505,10 @@ class MetaWorldEnv:
     def __enter__(self) -> MetaWorldEnv:
         return self
 
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):  # interpreter shutdown: best effort
+            self.close()
+
     def __exit__(self, *exc: object) -> None:
         self.close()
 
@@ -502,6 +518,7 @@ class MetaWorldEnv:
         if self.steps >= self._max_steps:
             raise EnvError(f"the episode's step budget of {self._max_steps} is spent; call reset(seed)")
         obs, _reward, _terminated, _truncated, info = self._mw.step(action.astype(np.float64))
+        self._gripper_closed = bool(action[3] > 0.0)
         self._last_obs = np.asarray(obs, dtype=np.float64)
         success = float(info.get("success", 0.0)) > 0.0
         self._success_seen |= success

@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -88,6 +88,27 @@ class ParseReport:
     @property
     def robot_parts(self) -> tuple[PartRef, ...]:
         return tuple(p.part for p in self.parts if p.part.is_robot)
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain-data form for run records: per part its key, label, hint, pixel and point
+        counts and ``gt_mask_fallback``; ``gt_mask_parts`` lists the parts that used it."""
+        return {
+            "camera": self.camera,
+            "parts": [
+                {
+                    "part": p.part.key,
+                    "label": p.label,
+                    "geometry_hint": p.geometry_hint,
+                    "selected_pixels": p.selected_pixels,
+                    "processed_pixels": p.processed_pixels,
+                    "points": p.points,
+                    "gt_mask_fallback": p.used_fallback,
+                    "note": p.note,
+                }
+                for p in self.parts
+            ],
+            "gt_mask_parts": [p.key for p in self.fallback_parts],
+        }
 
 
 class GeometryParser:
