@@ -152,3 +152,14 @@ def test_malformed_answers_raise_with_position(text: str, needle: str) -> None:
         extract_program(text)
     assert info.value.line > 0 and info.value.column > 0
     assert needle in str(info.value)
+
+
+def test_heading_names_keep_inner_quotes_and_unwrap_whole_quotes() -> None:
+    answer = (
+        '### Stage 1: Grasp the "red" block\n- <"grasp", "the red block">\n'
+        '**Stage 2 ("lift it"):**\n- <"sub-goal constraints", "the center of the red block", "up">\n'
+        "  *(go to stage 3 if satisfied)*\n"
+    )
+    p = extract_program(answer)
+    assert [s.name for s in p.stages] == ['grasp the "red" block', "lift it"]
+    assert p.stages[1].subgoals[0].note == "go to stage 3 if satisfied"

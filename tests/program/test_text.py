@@ -284,3 +284,27 @@ def test_error_positions_point_at_the_offending_text() -> None:
     assert (info.value.line, info.value.column) == (3, 6)  # the opening quote of the type
     for word in ('"sub-goal constraints"', '"grasp"', '"release"', '"flow constraints"'):
         assert word in info.value.expected
+
+
+def test_a_parenthesised_line_right_after_a_tuple_is_its_note() -> None:
+    text = (
+        '- "fill" stage:\n'
+        '  - <"flow constraints", "the cup is full">\n'
+        "    (go to stage 2 if satisfied; go to stage 1 if not)\n"
+        '  - <"sub-goal constraints", "the center of the cup", "d"> (own note)\n'
+        "    (a second remark is prose inside the stage)\n"
+    )
+    with pytest.raises(ProgramError) as info:
+        parse_program(text)
+    assert info.value.line == 5
+    st = parse_program(text.rsplit("\n", 2)[0] + "\n").stages[0]
+    assert st.flow == FlowConstraint(
+        "the cup is full", "go to stage 2 if satisfied; go to stage 1 if not"
+    )
+    assert st.subgoals[0].note == "own note"
+
+
+def test_single_quoted_tuples_and_apostrophes() -> None:
+    text = "- 's' stage:\n  - <'grasp', 'the robot's handle of the mug'>\n"
+    st = parse_program(text).stages[0]
+    assert st.grasp_target == PartRef("robot's handle", "mug")

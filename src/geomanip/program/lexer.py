@@ -9,7 +9,8 @@ item, except a tuple, which may continue over several lines between its elements
   tokens. Several tuples may share a line, separated by spaces, ``,`` or ``;``. Text after the
   last ``>`` of a line is the tuple's *note*: ``(remain from the previous constraints)`` is
   stored without its parentheses; unparenthesised text is stored after dropping leading
-  ``, ; : -`` separators. A further ``>`` there is an error (unbalanced bracket).
+  ``, ; : -`` separators. A further ``>`` there is an error (unbalanced bracket). A line that
+  is only a parenthesised remark, right after a tuple line without a note, is that note.
 * **string** — opened by ``"``, ``'``, ``“`` or ``‘`` and closed by the matching quote (``"``
   for ``“``, ``'`` for ``‘`` also accepted) *when that quote is followed by optional spaces and
   then ``,``, ``>`` or the end of the line*. Any other quote inside is content, so the sloppy
@@ -81,6 +82,7 @@ class TupleItem:
     type_text: str
     args: tuple[StrTok, ...]
     note: str | None = None
+    end_line: int = 0
 
 
 @dataclass(frozen=True)
@@ -299,6 +301,18 @@ def _note(rest: str, markdown: bool) -> str | None:
     return normalize_note(inner)
 
 
+def _attach_note(items: list[Item], stripped: str, li: int, markdown: bool) -> bool:
+    """A parenthesised line right after a tuple without a note becomes its note."""
+    last = items[-1] if items else None
+    if not isinstance(last, TupleItem) or last.note is not None or last.end_line != li:
+        return False
+    t = _NOTE_RIGHT_MD.sub("", _NOTE_LEFT_MD.sub("", stripped)) if markdown else stripped
+    if not (t.startswith("(") and t.endswith(")")):
+        return False
+    items[-1] = replace(last, note=normalize_note(t[1:-1]))
+    return True
+
+
 def _lex_tuples(
     lines: list[str], li: int, ci: int, indent: int, items: list[Item], markdown: bool
 ) -> int:
@@ -315,7 +329,7 @@ def _lex_tuples(
             continue
         if line.startswith(">", j):
             raise ProgramError("unbalanced '>' after a tuple", li + 1, j + 1, "a note or nothing")
-        items.append(replace(item, note=_note(line[ci:], markdown)))
+        items.append(replace(item, note=_note(line[ci:], markdown), end_line=li + 1))
         return li + 1
 
 
@@ -350,13 +364,14 @@ def _check_broken(line: str, li: int, col0: int, markdown: bool) -> None:
 
 
 def _header_name(clean: str) -> str:
-    q = _QUOTED_NAME.search(clean)
-    if q:
-        return normalize_text(q.group(1))
     n = _STAGE_PREFIX.sub("", clean)
     n = _STAGE_PAREN.sub("", n)
     n = _STAGE_COLON.sub("", n.strip().rstrip(":"))
-    return normalize_text(n.strip().rstrip(":"))
+    n = n.strip().rstrip(":").strip()
+    if n.startswith("(") and n.endswith(")"):
+        n = n[1:-1].strip()
+    whole = _QUOTED_NAME.fullmatch(n)
+    return normalize_text(whole.group(1) if whole else n)
 
 
 def _is_label(name: str) -> bool:
@@ -427,13 +442,16 @@ def lex(text: str, markdown: bool) -> list[Item]:
         if m:
             li = _lex_tuples(lines, li, m.start(), _indent(line), items, markdown)
             continue
+        if _attach_note(items, s, li, markdown):
+            li += 1
+            continue
+        _check_broken(line, li, col0, markdown)
         if markdown:
             hdr = markdown_header(line, li, col0)
             if hdr is not None:
                 items.append(hdr)
                 li += 1
                 continue
-        _check_broken(line, li, col0, markdown)
         items.append(ProseItem(Pos(li + 1, col0 + 1), _indent(line), s))
         li += 1
     return items
