@@ -7,13 +7,15 @@ smoothed absolute value, norm and band distance of :mod:`geomanip.constraints.sm
   −x left, +x right, +y front, −y behind); ``c = b(s) + [directly] ‖o − s u‖_ε``. Without a
   distance the band is ``s ≥ MIN_SEPARATION_M``. Plain "above" leaves the horizontal offset
   free; "directly above" also asks it to be 0 (the paper's cost).
-* **distance**: ``c = b(‖o‖_ε)``.
+* **distance**: ``c = b(sqrt(‖o‖² + ε²))`` against the band's ends mapped the same way
+  (:func:`~geomanip.constraints.smooth.magnitude_band`): 0 exactly when ``‖o‖`` is in the band.
 * **coincide** ("reaches"): ``c = ‖o‖_ε``; when B is a plane with normal n:
   ``c = |o · n|_ε`` (A on B's plane).
 * **colinear** (point p on the line through c along u): with ``q = p − c``, ``s = q · u``:
   ``c = ‖q − s u‖_ε + band term`` where the band term is ``b(s)`` for a signed line (the
   gripper's own directions) — default ``s ≥ 0``, the point ahead of the gripper — and
-  ``b(|s|_ε)`` for an unsigned one (perceived axes; no band term without a distance).
+  the magnitude band of ``|s|`` for an unsigned one (perceived axes; no band term without a
+  distance).
 * **intersect**: B a plane → A's point on B's plane; A a plane → B's point on A's plane; A a
   line → B's point on A's line; B a line → A's point on B's line; else the points coincide.
 """
@@ -25,7 +27,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from geomanip.constraints.kinematics import ResidualFn, Vec
-from geomanip.constraints.smooth import band_cost, smooth_abs, smooth_norm
+from geomanip.constraints.smooth import (
+    band_cost,
+    magnitude_band,
+    smooth_abs,
+    smooth_magnitude,
+    smooth_norm,
+)
 from geomanip.constraints.units import Band
 from geomanip.constraints.vec3 import V3, axpy, dot, neg, scale, sub, v3
 
@@ -58,10 +66,12 @@ def side_fn(u_world: Vec, band: Band | None, directly: bool) -> ResidualFn:
 def distance_fn(band: Band) -> ResidualFn:
     """Residual over ``(p_a, p_b)`` of "‖p_a − p_b‖ within band"."""
 
+    mband = magnitude_band(band)
+
     def fn(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
         pa, pb = world
-        d, gd = smooth_norm(sub(pa, pb))
-        c, dc = band_cost(d, band)
+        d, gd = smooth_magnitude(sub(pa, pb))
+        c, dc = band_cost(d, mband)
         go = scale(dc, gd)
         return c, (go, neg(go))
 
@@ -86,6 +96,7 @@ def point_on_plane(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
 def colinear_fn(band: Band | None, signed: bool) -> ResidualFn:
     """Residual over ``(c, u, p)``: point p on the line through c along unit u."""
     signed_band = band if band is not None else Band.more_than(0.0)
+    abs_band = magnitude_band(band) if band is not None else None
 
     def fn(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
         c0, u, p = world
@@ -97,9 +108,9 @@ def colinear_fn(band: Band | None, signed: bool) -> ResidualFn:
         if signed:
             cb, ds = band_cost(s, signed_band)
             cost += cb
-        elif band is not None:
-            a, da = smooth_abs(s)
-            cb, db = band_cost(a, band)
+        elif abs_band is not None:
+            a, (da, _, _) = smooth_magnitude((s, 0.0, 0.0))
+            cb, db = band_cost(a, abs_band)
             cost += cb
             ds = db * da
         gq = axpy(ds - gpu, u, gp)

@@ -7,7 +7,11 @@ With ``ε = EPS`` (1 mm for lengths, 1 mrad for angles — costs mix them in one
 * absolute value ``|x|_ε = h(x) + h(−x)`` (the Huber loss: 0 exactly at 0, slope ±1 beyond ε);
 * norm ``‖v‖_ε = sqrt(‖v‖² + ε²) − ε`` (0 exactly at 0, ≈ ‖v‖ − ε beyond a few ε);
 * band ``b(s; [lo, hi]) = h(lo − s) + h(s − hi)`` (0 exactly inside the band; infinite ends
-  drop out); an exact band ``lo = hi = c`` is ``|s − c|_ε``.
+  drop out); an exact band ``lo = hi = c`` is ``|s − c|_ε``;
+* magnitude band: a length ``‖v‖`` (or ``|s|``) against a band uses the smooth magnitude
+  ``m = sqrt(‖v‖² + ε²)`` and the band's ends mapped the same way,
+  ``[sqrt(lo² + ε²), sqrt(hi² + ε²)]`` — monotone, so the cost is 0 exactly when the true
+  length is inside the band, and smooth at ``v = 0``.
 
 The solvers minimise these smoothed functions, and the gradients returned are exact for
 them. Beyond ε every cost grows with slope 1 per metre / per radian of violation, so a cost of
@@ -62,3 +66,18 @@ def band_cost(s: float, band: Band, eps: float = EPS) -> tuple[float, float]:
         c += v
         g += d
     return c, g
+
+
+def magnitude_band(band: Band, eps: float = EPS) -> Band:
+    """``band`` with its ends mapped by ``x ↦ sqrt(x² + ε²)`` (for :func:`smooth_magnitude`)."""
+
+    def f(x: float) -> float:
+        return math.sqrt(x * x + eps * eps) if math.isfinite(x) else x
+
+    return Band(band.kind, f(max(band.low, 0.0)), f(band.high), band.nominal, band.dimension)
+
+
+def smooth_magnitude(v: V3, eps: float = EPS) -> tuple[float, V3]:
+    """``(sqrt(‖v‖² + ε²), v / sqrt(‖v‖² + ε²))``: compare against :func:`magnitude_band`."""
+    r = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + eps * eps)
+    return r, scale(1.0 / r, v)
