@@ -261,6 +261,7 @@ class MetaWorldEnv:
         self._mw.seed(int(seed))
         obs, _ = self._mw.reset()
         self._last_obs = np.asarray(obs, dtype=np.float64)
+        self._rest_offset = np.asarray(self._mw.data.mocap_pos[0], dtype=np.float64) - self._centre()
         self._seed = int(seed)
         self._success_seen = False
         self._gripper_closed = False
@@ -366,7 +367,7 @@ class MetaWorldEnv:
         ignored — MetaWorld is translation-only).
 
         Controller: the mocap target is steered at ≤ 1 cm per step towards
-        ``p_goal + c + b``, with ``c`` the mocap–centre offset measured before the move and ``b``
+        ``p_goal + c + b``, with ``c`` the mocap–centre offset measured at rest after reset and ``b``
         an integral correction (gain 0.3, ``‖b‖∞ ≤ 4 cm``) that takes out steady offsets once
         the mocap has arrived (gravity, contact). A waypoint is reached when the TCP is within
         ``tolerance_m`` (``final_tolerance_m`` for the last, default the same); a waypoint is
@@ -392,7 +393,7 @@ class MetaWorldEnv:
         for index, waypoint in enumerate(waypoints):
             target = np.asarray(waypoint.translation, dtype=np.float64)
             low, high = self._mw.mocap_low, self._mw.mocap_high
-            offset = np.array(data.mocap_pos[0]) - np.array(self._centre())
+            offset = self._rest_offset
             goal_mocap = target + offset
             if np.any(goal_mocap < low - 1e-9) or np.any(goal_mocap > high + 1e-9):
                 notes.append(f"waypoint {index} is outside the reachable box; clipped")
