@@ -155,6 +155,8 @@ CASES: list[tuple[str, PartRef | None, np.ndarray, np.ndarray]] = [
     (f"the center of the gripper of the robot reaches {CUP_CENTER}", None, _x(CUP_C), _x(CUP_C + 0.03 * EX)),
     (f"{BALL_C} touches the plane of the surface of the table", BALL,
      _x(_t_for_ball_at(np.array([0.3, 0.1, 0.0]))), _x(_t_for_ball_at(np.array([0.3, 0.1, 0.02])))),
+    (f"{BALL_C} touches the surface of the table", BALL,
+     _x(_t_for_ball_at(np.array([0.3, -0.1, 0.0]))), _x(_t_for_ball_at(np.array([0.0, 0.0, 0.03])))),
     (f"{BALL_C} intersects the plane of the surface of the table", BALL,
      _x(_t_for_ball_at(np.array([-0.2, 0.4, 0.0]))), _x(T0)),
     ("the heading direction of the gripper approach of the robot intersects the center of the body of the cup", None,

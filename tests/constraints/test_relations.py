@@ -333,6 +333,21 @@ TABLE: list[tuple[str, tuple[GeometricRef, ...], object]] = [
         Positional(G("center", "body", "ball"), G("center", "rim", "hoop"), Side.TOP, Band.exactly(0.1), True),
     ),
     (
+        "the center of the body of the ball moves to the left of the center of the body of the cup by 10 cm",
+        (),
+        Positional(G("center", "body", "ball"), G("center", "body", "cup"), Side.LEFT, Band.exactly(0.1)),
+    ),
+    (
+        "the center of the body of the ball moves to the center of the rim of the hoop",
+        (),
+        Coincide(G("center", "body", "ball"), G("center", "rim", "hoop")),
+    ),
+    (
+        "the center of the body of the ball moves left by 10 cm",
+        (),
+        Positional(G("center", "body", "ball"), G("center", "body", "ball"), Side.LEFT, Band.exactly(0.1), True, True),
+    ),
+    (
         "the axis of the body of the pen is parallel to the axis of the body of the holder",
         (),
         Angular(PAR, G("axis", "body", "pen"), G("axis", "body", "holder")),

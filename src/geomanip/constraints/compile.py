@@ -24,6 +24,10 @@ move towards / away, rotate / orbit targets) come from the t = −2 clouds (``Pa
 falls back to t = −1 for parts it has no t = −2 cloud for); the robot's initial features
 come from ``start_pose``.
 
+**Points, lines and planes.** "reaches / touches / intersects" a plane means lying on it: a
+plane is a PLANE geometry word ("plane", "surface", "face") or the default geometry "area" of
+a surface-like part ("the surface of the table", "the front face of the drawer").
+
 **Grasp stages** get one extra sub-goal term first: the gripper centre reaches the centre of
 the grasp target's cloud (``grasp_reach=False`` leaves it out). Release stages have no terms.
 
@@ -34,6 +38,7 @@ Cost formulas: :mod:`~geomanip.constraints.angle`, :mod:`~geomanip.constraints.p
 from __future__ import annotations
 
 import logging
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -82,6 +87,7 @@ from geomanip.geometry.clouds import CURRENT, INITIAL, PartClouds
 from geomanip.geometry.features import Feature, FeatureKind, compute_feature, geometry_kind
 from geomanip.geometry.pose import APPROACH_AXIS, BINORMAL_AXIS, Pose
 from geomanip.program.ir import (
+    DEFAULT_GEOMETRY,
     ROBOT_OBJECT,
     Constraint,
     ConstraintKind,
@@ -279,8 +285,17 @@ class _Resolver:
         return Source.fixed_point(f.point), Source.fixed_direction(f.direction)
 
 
+_SURFACE_PART = re.compile(r"\b(?:surface|face|floor|wall|plane|tabletop|countertop)\b")
+
+
 def _is_plane_ref(ref: GeometricRef) -> bool:
-    return not _is_robot(ref) and _kind(ref) is FeatureKind.PLANE
+    """A plane: a PLANE geometry word, or the default "area" of a surface-like part
+    ("touches the surface of the table" means the table's plane, not its centroid)."""
+    if _is_robot(ref):
+        return False
+    if _kind(ref) is FeatureKind.PLANE:
+        return True
+    return ref.geometry == DEFAULT_GEOMETRY and _SURFACE_PART.search(ref.part) is not None
 
 
 def _is_line_ref(ref: GeometricRef) -> bool:

@@ -297,7 +297,8 @@ _UPRIGHT = re.compile(r"\b(vertical|vertically|upright|horizontal|horizontally|l
 _INTERSECT = re.compile(r"\b(?:intersects?|intersected|intersecting|crosses|crossing|pierces?|passes through|goes through|cuts? through|cuts? into|penetrates?)(?:\s+with)?\b")
 _REACH = re.compile(
     r"\b(?:reach(?:es|ed)?|coincides?(?: with)?|coincident with|touch(?:es|ed)?|contacts?|meets?|"
-    r"arrives? at|aligns? to|is at|are at|is on|rests? on|lands? on)\b"
+    r"arrives? at|aligns? to|is at|are at|is on|rests? on|lands? on|"
+    r"(?:moves?|moved|goes|go|gets?|got|comes?) (?:in)?to)\b"
 )
 _DISTANCE = re.compile(
     r"^(?:the\s+)?distance\s+(?:between|from)\s+(?P<a>.+?)\s+(?:and|to)\s+(?P<b>.+?)"
@@ -321,7 +322,10 @@ def _family(text: str) -> str:
         return "rotate"
     if _ORBIT.search(text):
         return "orbit"
-    if _MOVE.search(text) and (_MOVE_HOW.search(text) or _MOVE_DIR.search(text)):
+    if _MOVE.search(text) and (
+        _MOVE_HOW.search(text)
+        or (_MOVE_DIR.search(text) and not any(p.search(text) for p, _ in _SIDE_PATTERNS))
+    ):
         return "move"
     if _COLINEAR.search(text):
         return "colinear"
