@@ -87,27 +87,33 @@ def run_problem(
     bcfg = baseline_config or BaselineConfig()
     bcfg = BaselineConfig(**{**bcfg.__dict__, "translation_only": p.translation_only})
     R0 = np.array(p.start_pose.rotation)
-    total_times, solve_times = [], []
+    total_times, solve_times, cpu_times = [], [], []
     compiled = None
     res = None
     for _ in range(max(1, repeats)):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         compiled = compile_stage(p.stage, p.clouds, p.start_pose, p.grasped)
         t1 = time.perf_counter()
         res = solve_subgoal(compiled.subgoal, compiled.start_pose, cfg)
         t2 = time.perf_counter()
+        cpu_times.append(time.process_time() - c0)
         total_times.append(t2 - t0)
         solve_times.append(t2 - t1)
     assert compiled is not None and res is not None
     ours_cost, ours_ok = _common_cost(compiled.subgoal, res.pose, R0, p.translation_only)
     known_cost, known_ok = _common_cost(compiled.subgoal, p.known_pose, R0, p.translation_only)
 
+    c0 = time.process_time()
     first = solve_stage_baseline(p.stage, p.clouds, p.start_pose, p.grasped, bcfg)
+    first_cpu = time.process_time() - c0
     first_cost, first_ok = _common_cost(compiled.subgoal, first.pose, R0, p.translation_only)
 
     shifted = p.shifted(np.array(WARM_SHIFT_M))
     compiled_s = compile_stage(shifted.stage, shifted.clouds, shifted.start_pose, shifted.grasped)
+    c0 = time.process_time()
     warm = solve_stage_baseline(shifted.stage, shifted.clouds, shifted.start_pose, shifted.grasped, bcfg, warm_start=first.pose)
+    warm_cpu = time.process_time() - c0
     warm_cost, warm_ok = _common_cost(compiled_s.subgoal, warm.pose, R0, p.translation_only)
 
     row: dict[str, Any] = {
@@ -122,6 +128,7 @@ def run_problem(
         "ours": {
             "time_s": statistics.median(total_times),
             "solve_time_s": statistics.median(solve_times),
+            "cpu_s": statistics.median(cpu_times),
             "final_cost": ours_cost,
             "solved": ours_ok,
             "restarts": res.restarts_used,
@@ -131,6 +138,7 @@ def run_problem(
         },
         "baseline_first": {
             "time_s": first.wall_time_s,
+            "cpu_s": first_cpu,
             "final_cost": first_cost,
             "solved": first_ok,
             "own_cost": first.cost,
@@ -138,6 +146,7 @@ def run_problem(
         },
         "baseline_warm": {
             "time_s": warm.wall_time_s,
+            "cpu_s": warm_cpu,
             "final_cost": warm_cost,
             "solved": warm_ok,
             "own_cost": warm.cost,
@@ -146,14 +155,17 @@ def run_problem(
         "ours_path": None,
     }
     if compiled.path:
-        path_times = []
+        path_times, path_cpu = [], []
         path = None
         for _ in range(max(1, repeats)):
+            c0 = time.process_time()
             path = solve_path(compiled.path, compiled.start_pose, res.pose, cfg)
+            path_cpu.append(time.process_time() - c0)
             path_times.append(path.wall_time_s)
         assert path is not None
         row["ours_path"] = {
             "time_s": statistics.median(path_times),
+            "cpu_s": statistics.median(path_cpu),
             "final_cost": path.max_cost,
             "solved": path.satisfied,
             "control_points": len(path.control_points) - 2,
@@ -173,6 +185,7 @@ def _stats(rows: Sequence[dict[str, Any]], key: str) -> dict[str, Any]:
         "p95_s": float(np.percentile(times, 95)),
         "solved_fraction": float(np.mean([bool(e["solved"]) for e in entries])),
         "median_final_cost": float(np.median([e["final_cost"] for e in entries])),
+        "median_cpu_s": float(np.median([e["cpu_s"] for e in entries])) if all("cpu_s" in e for e in entries) else None,
     }
 
 
@@ -244,13 +257,13 @@ def markdown(results: dict[str, Any]) -> str:
         f"Machine: {results['machine']}. Problems: {results['problems']}. "
         f"Wall time: {results['wall_time_s']:.0f} s.",
         "",
-        "| solver | problems | median (ms) | p95 (ms) | solved | median final cost |",
-        "|---|---|---|---|---|---|",
+        "| solver | problems | median (ms) | p95 (ms) | median CPU (ms) | solved | median final cost |",
+        "|---|---|---|---|---|---|---|",
     ]
     for k in SUMMARY_KEYS:
         e = s[k]
         lines.append(
-            f"| {k} | {e['count']} | {_f(e['median_s'], 'ms')} | {_f(e['p95_s'], 'ms')} | "
+            f"| {k} | {e['count']} | {_f(e['median_s'], 'ms')} | {_f(e['p95_s'], 'ms')} | {_f(e.get('median_cpu_s'), 'ms')} | "
             f"{_f(e['solved_fraction'], '%')} | {_f(e['median_final_cost'])} |"
         )
     sp = s["speedup"]

@@ -13,6 +13,8 @@ from geomanip.errors import ConfigError
 
 DEFAULT_TOLERANCE = 1e-4
 """Cost below which a term counts as satisfied when the term has no ``tolerance`` attribute."""
+POLISH_MODES = ("always", "unsatisfied", "never")
+"""Valid values of :attr:`SolverConfig.polish`."""
 
 
 @dataclass(frozen=True)
@@ -44,9 +46,11 @@ class SolverConfig:
         restart_rotation_rad: magnitude of the rotation perturbations (radians).
         max_iter: SLSQP iterations per start.
         ftol: SLSQP's tolerance on the objective.
-        polish: when a start ends with terms above tolerance, continue from it once with the
-            regulariser scaled by ``polish_scale`` (the regulariser otherwise holds a smooth
-            cost a little above 0).
+        polish: after a start's SLSQP run, continue from its end once with the regulariser
+            scaled by ``polish_scale``: ``"always"`` (the regulariser otherwise holds the smoothed
+            costs a little above 0, ~1e-6; the polish moves the pose by micrometres and drives
+            them to ~0), ``"unsatisfied"`` (only when some term is still above tolerance; the
+            path solver's mode) or ``"never"`` (eq. 1's optimum exactly).
         polish_scale: factor on α and β during the polish.
         default_tolerance: the tolerance of a term that has no ``tolerance`` attribute.
         n_control_points: path control points strictly between the start and the sub-goal.
@@ -70,8 +74,8 @@ class SolverConfig:
     restart_translation_m: float = 0.15
     restart_rotation_rad: float = math.pi / 2
     max_iter: int = 200
-    ftol: float = 1e-10
-    polish: bool = True
+    ftol: float = 1e-8
+    polish: str = "always"
     polish_scale: float = 0.0
     default_tolerance: float = DEFAULT_TOLERANCE
     n_control_points: int = 8
@@ -96,6 +100,10 @@ class SolverConfig:
         ):
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f"SolverConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.polish not in POLISH_MODES:
+            raise ConfigError(
+                f"SolverConfig.polish must be one of {', '.join(POLISH_MODES)}, got {self.polish!r}"
+            )
         for name in ("max_restarts", "max_iter"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"SolverConfig.{name} must be ≥ 1, got {getattr(self, name)}")

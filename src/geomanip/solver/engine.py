@@ -99,8 +99,9 @@ def minimize_from_starts(
     """Run SLSQP from each start (6-vectors, clipped into the box) in order; stop at the first
     that satisfies every term. Without a satisfying start, return the lowest objective.
 
-    A start whose terms stay above tolerance is polished once (if ``config.polish``): SLSQP
-    continues from its end with the regulariser weights scaled by ``config.polish_scale``.
+    Polish (``config.polish``: always, or only when some term is above tolerance): SLSQP
+    continues once from a start's end with the regulariser weights scaled by
+    ``config.polish_scale``.
     """
     lo, hi = objective.reduce(low), objective.reduce(high)
     bounds = Bounds(lo, hi)
@@ -115,7 +116,8 @@ def minimize_from_starts(
         iterations += nit
         x = objective.full(z)
         ok = is_satisfied(objective, x, config.default_tolerance)
-        if not ok and config.polish and objective.terms:
+        polish = config.polish == "always" or (config.polish == "unsatisfied" and not ok)
+        if polish and objective.terms:
             objective.regularizer = replace(
                 reg, alpha=reg.alpha * config.polish_scale, beta=reg.beta * config.polish_scale
             )

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -75,7 +76,9 @@ def solve_path(
         goal_pose: the solved sub-goal pose (in translation-only mode its rotation must equal
             the start's).
         config: solver settings; ``n_control_points``, ``path_alpha``, ``path_beta`` and the
-            densify steps are the path's own.
+            densify steps are the path's own. A control point is polished only when a path
+            term is above tolerance (``polish="always"`` acts as ``"unsatisfied"`` here: the
+            smoothness term is meant to hold it on the interpolation).
 
     Returns:
         The :class:`PathResult`; its first and last control points are exactly the start and
@@ -86,6 +89,7 @@ def solve_path(
             a goal rotation that differs from the start's.
     """
     cfg = config or SolverConfig()
+    pcfg = replace(cfg, polish="unsatisfied" if cfg.polish != "never" else "never")
     t_start = time.perf_counter()
     R0 = np.array(start_pose.rotation)
     low, high = workspace_bounds(np.array(start_pose.translation), cfg)
@@ -119,7 +123,7 @@ def solve_path(
         x_ref = x_from_pose(ref, R0)
         if cfg.translation_only:
             x_ref[3:] = 0.0
-        out = minimize_from_starts(obj, [x_ref], low, high, cfg)
+        out = minimize_from_starts(obj, [x_ref], low, high, pcfg)
         iterations += out.iterations
         evaluations += obj.evaluations
         controls.append(pose_from_x(out.x, R0))

@@ -25,12 +25,14 @@ at θ → 0 it is ``[e_k]×``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from geomanip.geometry.pose import hat, so3_exp
+from geomanip.geometry.so3_jac import exp_and_left_jacobian
 
 
 def _skew_columns(C: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -127,20 +129,37 @@ class Regularizer:
         self, x: NDArray[np.float64], with_rotation: bool = True
     ) -> tuple[float, NDArray[np.float64]]:
         """Value and gradient (shape (6,)); ``with_rotation=False`` skips the rotation part
-        (translation-only problems, where ``w ≡ 0`` and the rotation term is constant 0)."""
+        (translation-only problems, where ``w ≡ 0`` and the rotation term is constant 0).
+
+        The rotation gradient uses the left Jacobian: ``δM = [J_l(w) δw]× M``, so with
+        ``G = ∂f/∂M`` and ``A = G Mᵀ``, ``∂f/∂w = J_l(w)ᵀ vee(A − Aᵀ)``.
+        """
         g = np.zeros(6)
-        d = x[:3] - self.t_ref
-        nd = float(np.sqrt(d @ d + self.eps_m**2))
+        dx, dy, dz = float(x[0] - self.t_ref[0]), float(x[1] - self.t_ref[1]), float(x[2] - self.t_ref[2])
+        nd = math.sqrt(dx * dx + dy * dy + dz * dz + self.eps_m * self.eps_m)
         val = self.alpha * (nd - self.eps_m)
-        g[:3] = self.alpha * d / nd
+        k = self.alpha / nd
+        g[0], g[1], g[2] = k * dx, k * dy, k * dz
         if with_rotation and self.beta > 0.0:
-            E, dE = dexp(x[3:6])
+            E, Jl = exp_and_left_jacobian(x[3:6])
             M = E @ self.Q
-            e, J = _euler_and_jac(M)
-            s = np.sqrt(e * e + self.eps_rad**2)
-            val += self.beta * float(np.sum(s - self.eps_rad))
-            dval_de = self.beta * e / s  # (3,)
-            dval_dM = np.tensordot(dval_de, J, axes=1)  # (3, 3)
-            # Σ_ij dval_dM ∘ (dE[k] Q) = Σ_ij (dval_dM Qᵀ) ∘ dE[k]
-            g[3:] = np.einsum("ij,kij->k", dval_dM @ self.Q.T, dE)
+            m00, m10, m20, m21, m22 = M[0, 0], M[1, 0], M[2, 0], M[2, 1], M[2, 2]
+            eps2 = self.eps_rad * self.eps_rad
+            r2 = m21 * m21 + m22 * m22 + 1e-30
+            r = math.sqrt(r2)
+            q2 = m10 * m10 + m00 * m00 + 1e-30
+            s2 = r2 + m20 * m20
+            ea, eb, ec = math.atan2(m21, m22), math.atan2(-m20, r), math.atan2(m10, m00)
+            sa, sb, sc = math.sqrt(ea * ea + eps2), math.sqrt(eb * eb + eps2), math.sqrt(ec * ec + eps2)
+            val += self.beta * (sa + sb + sc - 3.0 * self.eps_rad)
+            da, db, dc = self.beta * ea / sa, self.beta * eb / sb, self.beta * ec / sc
+            G = np.zeros((3, 3))
+            G[0, 0] = -dc * m10 / q2
+            G[1, 0] = dc * m00 / q2
+            G[2, 0] = -db * r / s2
+            G[2, 1] = da * m22 / r2 + db * (m20 / s2) * (m21 / r)
+            G[2, 2] = -da * m21 / r2 + db * (m20 / s2) * (m22 / r)
+            A = G @ M.T
+            v = np.array([A[2, 1] - A[1, 2], A[0, 2] - A[2, 0], A[1, 0] - A[0, 1]])
+            g[3:] = Jl.T @ v
         return val, g
