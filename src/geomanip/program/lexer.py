@@ -116,6 +116,8 @@ _HEADER_SUFFIX = re.compile(
     r"\s*(?P<stage>stage\b)?\s*(?P<c1>:)?\s*(?:\(\s*stage\s*(?P<num>\d+)\s*\))?\s*(?P<c2>:)?\s*",
     re.IGNORECASE,
 )
+_MAX_SUFFIX = len("stage : ( stage 1000 ) :") + 8
+"""No header suffix has more non-space characters than this (bounds the closing-quote search)."""
 _MISSING_OPEN = re.compile(r"\s*[\"'“‘]([^\"'”’]*)[\"'”’]\s*[,>]")
 _HEADING = re.compile(r"(#{1,6})\s+(.*)")
 _BOLD_ONLY = re.compile(r"(\*\*|__)(.+?)\1\s*:?\s*")
@@ -178,7 +180,12 @@ def quoted_header(line: str, li: int, col0: int) -> HeaderItem | None:
     if start >= len(line) or line[start] not in OPENERS:
         return None
     closers = OPENERS[line[start]]
+    suffix_chars = 0
     for k in range(len(line) - 1, start, -1):
+        if suffix_chars > _MAX_SUFFIX:
+            return None
+        if not line[k].isspace():
+            suffix_chars += 1
         if line[k] not in closers or _escaped(line, k, start + 1):
             continue
         m = _HEADER_SUFFIX.fullmatch(line, k + 1)
