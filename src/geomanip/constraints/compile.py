@@ -82,7 +82,7 @@ from geomanip.constraints.relation_types import (
 )
 from geomanip.constraints.relations import GRIPPER_CENTER, is_robot_part, parse_relation
 from geomanip.constraints.units import Band
-from geomanip.errors import GeometryError, PerceptionError, RelationError
+from geomanip.errors import GeometryError, PerceptionError, RelationError, SolverError
 from geomanip.geometry.clouds import CURRENT, INITIAL, PartClouds
 from geomanip.geometry.features import Feature, FeatureKind, compute_feature, geometry_kind
 from geomanip.geometry.pose import APPROACH_AXIS, BINORMAL_AXIS, Pose
@@ -148,10 +148,33 @@ class CompiledStage:
         """The decision vector of the start pose: ``[t0, 0, 0, 0]``."""
         return np.concatenate([self.start_pose.translation, np.zeros(3)])
 
+    def _select(self, which: str) -> tuple[GeometricTerm, ...]:
+        groups = {"subgoal": self.subgoal, "path": self.path, "all": self.terms}
+        if which not in groups:
+            raise SolverError(f"which must be one of {', '.join(groups)}, got {which!r}")
+        return groups[which]
+
     def costs(self, x: NDArray[np.float64], which: str = "all") -> dict[str, float]:
-        """Each term's cost at ``x`` by name (``which``: "subgoal", "path" or "all")."""
-        terms = {"subgoal": self.subgoal, "path": self.path, "all": self.terms}[which]
-        return {t.name: t.value(x) for t in terms}
+        """Each term's cost at ``x`` by name (``which``: "subgoal", "path" or "all").
+
+        Repeated names (two constraints with one description) keep the last value; use
+        :meth:`cost_matrix` for positional access.
+        """
+        return {t.name: t.value(x) for t in self._select(which)}
+
+    def cost_matrix(self, X: NDArray[np.float64], which: str = "all") -> NDArray[np.float64]:
+        """Batched evaluation: ``C[k, j]`` is term ``j``'s cost at pose ``X[k]`` (X: (K, 6)).
+
+        The terms of a stage share one pose cache, so each pose costs one exponential plus a
+        few microseconds per term.
+        """
+        terms = self._select(which)
+        Xa = np.asarray(X, dtype=np.float64).reshape(-1, 6)
+        out = np.empty((Xa.shape[0], len(terms)))
+        for k, x in enumerate(Xa):
+            for j, t in enumerate(terms):
+                out[k, j] = t.value(x)
+        return out
 
 
 # --------------------------------------------------------------------------- resolution
