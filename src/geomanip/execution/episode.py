@@ -15,6 +15,7 @@ environment, which a benchmark worker does once per task and reuses (see :func:`
 
 from __future__ import annotations
 
+import atexit
 import logging
 import os
 import time
@@ -230,6 +231,17 @@ def _gt_parts(reports: Sequence[Mapping[str, Any]]) -> list[str]:
 _ENV_CACHE: dict[tuple[str, tuple[int, int], int, bool, str], Any] = {}
 
 
+def close_cached_envs() -> None:
+    """Close this process's cached environments (also run at interpreter exit, before the
+    GL context is torn down)."""
+    for env in list(_ENV_CACHE.values()):
+        env.close()
+    _ENV_CACHE.clear()
+
+
+_ATEXIT = False
+
+
 def make_env(config: EpisodeConfig) -> Any:
     """A new MetaWorld environment for ``config`` (validates task and camera)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -255,11 +267,13 @@ def cached_env(config: EpisodeConfig) -> Any:
            if config.video else "")
     env = _ENV_CACHE.get(key)
     if env is None:
-        for old in list(_ENV_CACHE.values()):  # one environment per process at a time
-            old.close()
-        _ENV_CACHE.clear()
+        close_cached_envs()  # one environment per process at a time
         env = make_env(config)
         _ENV_CACHE[key] = env  # type: ignore[index]
+        global _ATEXIT
+        if not _ATEXIT:  # registered after the GL backend's own exit hook, so it runs first
+            atexit.register(close_cached_envs)
+            _ATEXIT = True
     return env
 
 

@@ -99,7 +99,13 @@ class ExecutorConfig:
         via_tolerance_m: tracking tolerance at intermediate waypoints (loose, so the hand
             does not slow down at each).
         final_tolerance_m: tracking tolerance at a motion's last waypoint.
-        min_grasp_z_m: lowest grasp point (keeps the fingers off the table top).
+        min_grasp_z_m: lowest point the gripper centre is sent to when grasping.
+        grasp_depth_m: the gripper centre (the pads' centre) goes this far below the grasp
+            point (0: pads centred on the part; the environment stops the hand at its lowest
+            reachable height, with the fingertips at the table, for parts lower than that).
+        settle_passes: extra single-waypoint passes to a precise point (the pre-grasp and the
+            grasp point) while the horizontal error exceeds ``final_tolerance_m`` (a vertical
+            stop — the table, the reach limit — is accepted).
         solver: sub-goal / path solver settings (translation-only in MetaWorld).
     """
 
@@ -113,7 +119,9 @@ class ExecutorConfig:
     reach_tolerance_m: float = 0.02
     via_tolerance_m: float = 0.03
     final_tolerance_m: float = 0.01
-    min_grasp_z_m: float = 0.015
+    min_grasp_z_m: float = 0.0
+    grasp_depth_m: float = 0.0
+    settle_passes: int = 2
     solver: SolverConfig = field(default_factory=lambda: SolverConfig(translation_only=True))
 
 
@@ -343,6 +351,19 @@ class StageExecutor:
             raise EpisodeOver("episode over")
         return rep
 
+    def _goto(self, point: NDArray[np.float64], rot: NDArray[np.float64], record: StageRecord,
+              *, closed: bool, label: str) -> ExecutionReport:
+        """Move to one point precisely: one waypoint, then up to ``settle_passes`` more passes
+        from (near) rest while the error exceeds ``final_tolerance_m``."""
+        pose = Pose(rot, np.asarray(point, dtype=np.float64))
+        rep = self._track([pose], record, closed=closed, label=label)
+        for _ in range(self.config.settle_passes):
+            err = float(np.linalg.norm((self._hand() - pose.translation)[:2]))
+            if err <= self.config.final_tolerance_m:
+                break
+            rep = self._track([pose], record, closed=closed, label=label + " (settle)")
+        return rep
+
     def _line(self, start: NDArray[np.float64], goal: NDArray[np.float64], rot: NDArray[np.float64],
               step_m: float = 0.02) -> list[Pose]:
         n = max(1, int(np.ceil(np.linalg.norm(goal - start) / step_m)))
@@ -412,19 +433,19 @@ class StageExecutor:
         pre = np.asarray(clouds.get(target))
         pre_all = dict(clouds.current)
         g = grasp_point(pre)
-        g[2] = max(g[2], self.config.min_grasp_z_m)
+        g[2] = max(g[2] - self.config.grasp_depth_m, self.config.min_grasp_z_m)
         rot = np.asarray(obs.ee_pose.rotation)
         hand = np.asarray(obs.ee_pose.translation, dtype=np.float64)
         above = g + np.array([0.0, 0.0, self.config.approach_height_m])
         safe_z = max(hand[2], above[2])
-        path = [Pose(rot, np.array([hand[0], hand[1], safe_z])),
-                Pose(rot, np.array([above[0], above[1], safe_z])),
-                Pose(rot, above)]
         record.solves.append({"grasp_point": _vec(g), "target": target.key,
                               "points": int(len(pre))})
         self.env.release()
-        self._track(path, record, closed=False, label="approach")
-        self._track(self._line(above, g, rot, 0.02), record, closed=False, label="descend")
+        self._track([Pose(rot, np.array([hand[0], hand[1], safe_z])),
+                     Pose(rot, np.array([above[0], above[1], safe_z]))],
+                    record, closed=False, label="approach")
+        self._goto(above, rot, record, closed=False, label="over the grasp point")
+        self._goto(g, rot, record, closed=False, label="descend")
         fingers = bool(self.env.grasp())
         if self.done:
             raise EpisodeOver("episode over")
@@ -550,7 +571,7 @@ class StageExecutor:
         err = float(np.linalg.norm(np.asarray(obs2.ee_pose.translation) - goal.translation))
         if err > self.config.reach_tolerance_m:
             return False, f"the sub-goal was not reached ({err * 100:.1f} cm off; " + (
-                "; ".join(rep.notes) or "blocked") + ")"
+                "; ".join(rep.notes[-2:]) or "blocked") + ")"
         return True, "sub-goal reached" + ("" if res.satisfied else " (solve not satisfied)")
 
     def _dropped(self, obs: Observation) -> bool:
