@@ -107,3 +107,25 @@ def test_invalid_problems_raise() -> None:
         solve_subgoal([NanTerm()], START)
     with pytest.raises(SolverError, match="not finite"):
         solve_subgoal(_knife_like_terms(), Pose(R0, np.array([np.nan, 0, 0])))
+
+
+def test_stops_at_the_first_satisfying_start() -> None:
+    res = solve_subgoal(_knife_like_terms(), START)
+    assert res.satisfied and res.restarts_used == 1
+
+
+def test_a_candidate_start_is_tried_second() -> None:
+    n = R0[:, 0]
+    term = AxisAlign("approach parallel to start x axis", R0, 2, n, parallel=True)
+    # a candidate whose approach already points along n: the second start satisfies
+    good = Pose(so3_exp(np.cross(R0[:, 2], n) * (np.pi / 2)) @ R0, START.translation)
+    res = solve_subgoal([term], START, candidates=[good])
+    assert res.satisfied and res.restarts_used == 2
+
+
+def test_polish_drives_smooth_costs_below_the_regularised_optimum() -> None:
+    terms = [PointAt("tip at target", R0, np.array([0.0, 0.0, 0.05]), np.array([0.3, 0.1, 0.2]))]
+    never = solve_subgoal(terms, START, SolverConfig(polish="never", translation_only=True))
+    always = solve_subgoal(terms, START, SolverConfig(polish="always", translation_only=True))
+    assert never.costs["tip at target"] > 0.0
+    assert always.costs["tip at target"] < never.costs["tip at target"]

@@ -101,6 +101,7 @@ class PathResult:
 
     @property
     def max_cost(self) -> float:
-        """The largest path cost over all control points (0 without path terms)."""
-        vals = [v for c in self.control_costs for v in c.values()]
+        """The largest path cost over the optimised control points — the start and the goal
+        excluded, the start need not satisfy a path constraint (0 without path terms)."""
+        vals = [v for c in self.control_costs[1:-1] for v in c.values()]
         return max(vals) if vals else 0.0
