@@ -163,3 +163,17 @@ def test_heading_names_keep_inner_quotes_and_unwrap_whole_quotes() -> None:
     p = extract_program(answer)
     assert [s.name for s in p.stages] == ['grasp the "red" block', "lift it"]
     assert p.stages[1].subgoals[0].note == "go to stage 3 if satisfied"
+
+
+def test_table_pipes_around_a_tuple_are_not_a_note() -> None:
+    answer = '### Stage 1: grasp\n| 1 | <"grasp", "the cup"> |\n| 2 | <"sub-goal constraints", "the center of the cup", "up"> | (lift) |\n'
+    st = extract_program(answer).stages[0]
+    assert st.grasp_target == PartRef("body", "cup")
+    assert st.subgoals[0].note == "lift"
+
+
+def test_two_tasks_error_points_at_the_second_task() -> None:
+    answer = 'Task: a\n### Stage 1: x\n- <"release">\n\nTask: b\n### Stage 1: y\n- <"release">\n'
+    with pytest.raises(ProgramError) as info:
+        extract_program(answer)
+    assert (info.value.line, info.value.column) == (5, 1)

@@ -308,3 +308,11 @@ def test_single_quoted_tuples_and_apostrophes() -> None:
     text = "- 's' stage:\n  - <'grasp', 'the robot's handle of the mug'>\n"
     st = parse_program(text).stages[0]
     assert st.grasp_target == PartRef("robot's handle", "mug")
+
+
+def test_two_tasks_error_points_at_the_second_task() -> None:
+    text = '- "a":\n  - "s" stage:\n    - <"release">\n- "b":\n  - "t" stage:\n    - <"release">\n'
+    with pytest.raises(ProgramError) as info:
+        parse_program(text)
+    assert (info.value.line, info.value.column) == (4, 1)
+    assert [p.task for p in parse_programs(text)] == ["a", "b"]

@@ -178,16 +178,32 @@ class _StageAcc:
         )
 
 
+@dataclass(frozen=True)
+class Located:
+    """A program and where it starts in the input (its task header or first stage header)."""
+
+    program: TaskProgram
+    pos: Pos
+
+
 @dataclass
 class _ProgAcc:
     header: HeaderItem | None
     stages: list[Stage] = field(default_factory=list)
+    first: Pos | None = None
 
-    def finish(self) -> TaskProgram:
+    def add(self, stage: _StageAcc) -> None:
+        if self.first is None:
+            self.first = stage.header.pos
+        self.stages.append(stage.finish())
+
+    def finish(self) -> Located:
+        pos = self.header.pos if self.header else self.first or Pos(1, 1)
         if not self.stages:
-            pos = self.header.pos if self.header else Pos(1, 1)
             raise _err("the task has no stages", pos, "stage headers indented under the task")
-        return TaskProgram(self.header.name if self.header else "", tuple(self.stages))
+        return Located(
+            TaskProgram(self.header.name if self.header else "", tuple(self.stages)), pos
+        )
 
 
 def _outside(t: TupleItem) -> ProgramError:
@@ -226,7 +242,7 @@ def _classify_text(items: list[Item]) -> dict[int, str]:
     return roles
 
 
-def build_text(items: list[Item]) -> list[TaskProgram]:
+def build_text(items: list[Item]) -> list[Located]:
     """Programs of a text-mode input, in order; see the module docstring."""
     roles = _classify_text(items)
     progs: list[_ProgAcc] = []
@@ -237,7 +253,7 @@ def build_text(items: list[Item]) -> list[TaskProgram]:
         nonlocal stage
         if stage is not None:
             assert prog is not None
-            prog.stages.append(stage.finish())
+            prog.add(stage)
             stage = None
 
     for i, it in enumerate(items):
@@ -279,7 +295,7 @@ def _owns(items: list[Item], i: int, rank: int) -> bool:
     return False
 
 
-def build_markdown(items: list[Item]) -> list[TaskProgram]:
+def build_markdown(items: list[Item]) -> list[Located]:
     """Programs of a Markdown answer, in order; see the module docstring."""
     owners = [
         it.rank
@@ -326,7 +342,7 @@ def build_markdown(items: list[Item]) -> list[TaskProgram]:
         elif role is not None:
             if stage is not None:
                 assert prog is not None
-                prog.stages.append(stage.finish())
+                prog.add(stage)
                 stage = None
             if role == "task":
                 prog = _ProgAcc(it)  # type: ignore[arg-type]
@@ -338,5 +354,5 @@ def build_markdown(items: list[Item]) -> list[TaskProgram]:
                 stage = _StageAcc(it)  # type: ignore[arg-type]
     if stage is not None:
         assert prog is not None
-        prog.stages.append(stage.finish())
+        prog.add(stage)
     return [p.finish() for p in progs if p.stages]

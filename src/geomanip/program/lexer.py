@@ -127,8 +127,8 @@ _MARK_ANY = re.compile(
 )
 _TASK = re.compile(r"task\b\s*\d*\s*[:\-–—]\s*(.*)", re.IGNORECASE)
 _MD_NOISE = re.compile(r"\*\*|__|`")
-_NOTE_LEFT_MD = re.compile(r"^[\s*_`,;:\-–—]+")
-_NOTE_RIGHT_MD = re.compile(r"[\s*_`.,;]+$")
+_NOTE_LEFT_MD = re.compile(r"^[\s*_`,;:|\-–—]+")
+_NOTE_RIGHT_MD = re.compile(r"[\s*_`.,;|]+$")
 _STAGE_PREFIX = re.compile(r"^(?:stage|step)\s*#?\s*\d+\s*[:.)\-–—]*\s*", re.IGNORECASE)
 _STAGE_PAREN = re.compile(r"\([^()]*\bstage\b[^()]*\)", re.IGNORECASE)
 _STAGE_COLON = re.compile(r"\bstage\s*:?\s*$", re.IGNORECASE)
@@ -323,7 +323,7 @@ def _attach_note(items: list[Item], stripped: str, li: int, markdown: bool) -> b
 def _lex_tuples(
     lines: list[str], li: int, ci: int, indent: int, items: list[Item], markdown: bool
 ) -> int:
-    skip = " \t,;*_`" if markdown else " \t,;"
+    skip = " \t,;*_`|" if markdown else " \t,;"
     while True:
         item, li, ci = _scan_tuple(lines, li, ci, indent)
         line = lines[li] if li < len(lines) else ""

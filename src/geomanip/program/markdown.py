@@ -33,7 +33,7 @@ def extract_programs(answer: str) -> list[TaskProgram]:
     Raises:
         ProgramError: a malformed tuple, a tuple before any stage header, or no stages.
     """
-    return build_markdown(lex(answer, markdown=True))
+    return [located.program for located in build_markdown(lex(answer, markdown=True))]
 
 
 def extract_program(answer: str, task: str | None = None) -> TaskProgram:
@@ -46,17 +46,18 @@ def extract_program(answer: str, task: str | None = None) -> TaskProgram:
     Raises:
         ProgramError: a malformed tuple, no stages, or several tasks in the answer.
     """
-    progs = extract_programs(answer)
-    if not progs:
+    located = build_markdown(lex(answer, markdown=True))
+    if not located:
         raise ProgramError("the answer contains no stages", 1, 1, "stage headers with tuples")
-    if len(progs) > 1:
+    if len(located) > 1:
+        second = located[1].pos
         raise ProgramError(
-            f"the answer contains {len(progs)} tasks; expected one",
-            1,
-            1,
+            f"the answer contains {len(located)} tasks; expected one (the second starts here)",
+            second.line,
+            second.column,
             "one task per answer",
         )
-    (prog,) = progs
+    prog = located[0].program
     if not prog.task and task:
         prog = TaskProgram(normalize_text(task), prog.stages)
     return prog

@@ -43,6 +43,7 @@ from geomanip.errors import ProgramError
 from geomanip.program.build import build_text
 from geomanip.program.ir import Constraint, StageKind, TaskProgram
 from geomanip.program.lexer import escape, lex
+from geomanip.program.normalize import normalize_text
 from geomanip.program.validate import validate_program
 
 INDENT = "  "
@@ -56,7 +57,7 @@ def parse_programs(text: str) -> list[TaskProgram]:
         ProgramError: malformed input, with the 1-based line and column and what was
             expected there.
     """
-    return build_text(lex(text, markdown=False))
+    return [located.program for located in build_text(lex(text, markdown=False))]
 
 
 def parse_program(text: str, task: str | None = None) -> TaskProgram:
@@ -69,18 +70,17 @@ def parse_program(text: str, task: str | None = None) -> TaskProgram:
     Raises:
         ProgramError: malformed input, or more than one task in ``text``.
     """
-    progs = parse_programs(text)
-    if len(progs) != 1:
+    located = build_text(lex(text, markdown=False))
+    if len(located) != 1:
+        second = located[1].pos
         raise ProgramError(
-            f"expected exactly one task, found {len(progs)}",
-            1,
-            1,
+            f"expected exactly one task, found {len(located)}; the second starts here",
+            second.line,
+            second.column,
             "one task (use parse_programs for several)",
         )
-    (prog,) = progs
+    prog = located[0].program
     if not prog.task and task:
-        from geomanip.program.normalize import normalize_text
-
         prog = TaskProgram(normalize_text(task), prog.stages)
     return prog
 
