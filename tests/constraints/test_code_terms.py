@@ -200,3 +200,53 @@ def test_code_mode_codes_every_constraint() -> None:
         np.testing.assert_allclose(result.pose.translation, CUP_CENTER + [0, 0, 0.2], atol=0.01)
     with pytest.raises(ConfigError, match="valid modes"):
         compile_stage_with_fallback(st, CLOUDS, START, None, mode="fancy")  # type: ignore[arg-type]
+
+
+KNIFE = PartRef("blade", "knife")
+BLADE_OFFSET = np.array([0.0, 0.0, -0.08])  # the blade hangs 8 cm below the gripper centre
+BLADE_ABOVE = (
+    "the center of the blade of the knife floats 10 cm over the center of the body of the cup,"
+    " as if by magic"
+)
+BLADE_CODE = """
+def stage_1_subgoal_constraint1():
+    b = get_point_cloud("the blade of the knife", -1).mean(axis=0)
+    c = get_point_cloud("the body of the cup", -1).mean(axis=0)
+    return float(np.linalg.norm(b - (c + np.array([0.0, 0.0, 0.1]))))
+
+
+def stage_1_path_constraint1():
+    b = get_point_cloud("the blade of the knife", -1).mean(axis=0)
+    b0 = get_point_cloud("the blade of the knife", -2).mean(axis=0)
+    return max(0.0, b0[2] - 0.02 - b[2])
+"""
+
+
+def test_grasped_part_moves_with_the_gripper() -> None:
+    """The held blade is placed at each candidate pose: the solved gripper sits the blade's
+    offset above the blade's target; the path term (no lower than 2 cm under its start) holds
+    at the start (where it reads the same cloud at t = -1 and -2) and along the solved path."""
+    from geomanip.solver.path import solve_path
+
+    blade = START.translation + START.rotation @ BLADE_OFFSET + np.array([[0.01, 0, 0], [-0.01, 0, 0]])
+    clouds = PartClouds({CUP: cup_cloud(), KNIFE: blade})
+    blade_ref = GeometricRef("center", "blade", "knife")
+    st = Stage(
+        "carry the knife over the cup",
+        StageKind.MOVE,
+        subgoals=(Constraint(ConstraintKind.SUBGOAL, (blade_ref, CUP_REF), BLADE_ABOVE),),
+        paths=(Constraint(ConstraintKind.PATH, (blade_ref,), "the blade of the knife never dips far below where it started"),),
+    )
+    with compile_stage_with_fallback(st, clouds, START, KNIFE, code_source=StaticCodeSource(BLADE_CODE),
+                                     mode="code") as fb:
+        assert fb.session is not None and "the blade of the knife" in fb.session.clouds.moving
+        sub = solve_subgoal(fb.subgoal, START)
+        assert sub.satisfied, sub.costs
+        blade_now = sub.pose.translation + sub.pose.rotation @ BLADE_OFFSET
+        np.testing.assert_allclose(blade_now, CUP_CENTER + [0, 0, 0.1], atol=0.01)
+        (path_term,) = fb.code_terms[1:]
+        assert fb.path == (path_term,)
+        assert path_term.value(fb.x0) == pytest.approx(0.0, abs=1e-12)
+        path = solve_path(fb.path, START, sub.pose)
+        assert path.satisfied
+        assert all(costs[path_term.name] < path_term.tolerance for costs in path.control_costs)

@@ -161,3 +161,26 @@ def test_non_vlm_selection_uses_label_and_hint(server: ScriptedServer, client: L
     door = scene_candidates(obs)[0]
     part, obj, index, geometry = VLMProcessor.describe(Selection(door, "left edge"))
     assert (part, obj, index, geometry) == ("door", "scene", 0, "left edge")
+
+
+RUNAWAY = '''```python
+def segment_object(mask):
+    n = 0
+    while True:
+        n += 1
+    return mask
+```'''
+
+
+def test_runaway_function_is_killed_and_repaired(server: ScriptedServer, client: LLMClient) -> None:
+    """An endless loop hits the worker's CPU limit; the kill is reported back and repaired."""
+    from geomanip.sandbox import Limits
+
+    obs = make_observation()
+    sel = _door_selection()
+    server.push(RUNAWAY, LEFT_HALF)
+    proc = VLMProcessor(client, max_attempts=2, limits=Limits(cpu_s=0.5, wall_s=3.0))
+    out = proc.process(sel.candidate.mask, sel, obs)
+    assert np.array_equal(out, _expected_left_half(np.asarray(sel.candidate.mask)))
+    assert proc.last is not None
+    assert "CPU-time limit" in (proc.last.attempts[0].error or "")
