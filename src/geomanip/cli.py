@@ -21,6 +21,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "geomanip.commands.demo",
     "geomanip.commands.plan",
     "geomanip.commands.bench_solver",
+    "geomanip.commands.run",
+    "geomanip.commands.bench_metaworld",
 )
 """Modules with a ``register(subparsers, bench_subparsers)`` function, in help order."""
 

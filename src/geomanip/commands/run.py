@@ -1,0 +1,116 @@
+"""``geomanip run metaworld:<task>``: one episode with the library program, recorded.
+
+    geomanip run metaworld:basketball --seed 3 --camera corner2 --out runs/bb3 --video
+
+writes ``DIR/result.json`` (success, steps, replans, the program's source and text, every
+stage's solves and tracking, the perception reports with the parts that used the
+ground-truth-mask fallback, timings) and, with ``--video``, ``DIR/video.mp4`` (frames from the
+episode's camera, flipped upright for display). Prints a one-line summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+from geomanip.errors import ConfigError
+
+log = logging.getLogger(__name__)
+
+SUITES = ("metaworld",)
+"""Environments ``run`` knows, as the part before the colon of its target."""
+
+PERCEPTION_CAMERAS = ("corner", "corner2", "corner3", "corner4", "topview")
+"""Cameras an episode may perceive through (MetaWorld's fixed cameras)."""
+
+
+def parse_image_size(text: str) -> tuple[int, int]:
+    """``"320x240"`` → (320, 240).
+
+    Raises:
+        ConfigError: not ``WIDTHxHEIGHT`` with positive integers.
+    """
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ConfigError(f"--image-size {text!r}: expected WIDTHxHEIGHT, e.g. 320x240") from None
+    if w <= 0 or h <= 0 or w > 4096 or h > 4096:
+        raise ConfigError(f"--image-size {text!r}: width and height must be in 1..4096")
+    return w, h
+
+
+def parse_target(text: str) -> tuple[str, str]:
+    """``"metaworld:basketball"`` → ("metaworld", "basketball"), validated.
+
+    Raises:
+        ConfigError: unknown suite or task (the message lists the valid ones).
+    """
+    from geomanip.planning.library import library_tasks
+
+    suite, sep, task = text.partition(":")
+    if not sep or suite not in SUITES:
+        raise ConfigError(f"target {text!r}: expected <suite>:<task> with suite one of "
+                          f"{', '.join(SUITES)}, e.g. metaworld:basketball")
+    task = task.removesuffix("-v3")
+    tasks = library_tasks(suite)
+    if task not in tasks:
+        raise ConfigError(f"unknown {suite} task {task!r}; valid tasks: {', '.join(tasks)}")
+    return suite, task
+
+
+def register(subparsers: Any, bench_subparsers: Any) -> None:
+    """Add the ``run`` command."""
+    p = subparsers.add_parser(
+        "run", help="run one episode with the library program and record it",
+        description="Run one episode of a task with its library program; write result.json "
+                    "(and video.mp4 with --video) into --out.",
+    )
+    p.add_argument("target", help="<suite>:<task>, e.g. metaworld:basketball")
+    p.add_argument("--seed", type=int, default=0, help="layout seed (default 0)")
+    p.add_argument("--camera", default="corner",
+                   help=f"the one camera perceived through: {', '.join(PERCEPTION_CAMERAS)} "
+                        "(default corner)")
+    p.add_argument("--out", required=True, metavar="DIR", help="directory for result.json")
+    p.add_argument("--video", action="store_true", help="also write DIR/video.mp4")
+    p.add_argument("--max-replans", type=int, default=5, help="replans allowed (default 5)")
+    p.add_argument("--max-steps", type=int, default=500, help="steps allowed (default 500)")
+    p.add_argument("--image-size", default="320x240", help="WIDTHxHEIGHT (default 320x240)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the episode and write its record; exit status 0 whether or not the task succeeded
+    (the record says), 2 on a bad argument."""
+    from geomanip.execution.episode import EpisodeConfig, run_metaworld_episode, write_video
+
+    _suite, task = parse_target(args.target)
+    if args.camera not in PERCEPTION_CAMERAS:
+        raise ConfigError(f"unknown camera {args.camera!r}; valid cameras: "
+                          f"{', '.join(PERCEPTION_CAMERAS)}")
+    if args.max_replans < 0:
+        raise ConfigError(f"--max-replans must be ≥ 0, got {args.max_replans}")
+    if not 1 <= args.max_steps <= 500:
+        raise ConfigError(f"--max-steps must be in 1..500 (MetaWorld's horizon), got {args.max_steps}")
+    size = parse_image_size(args.image_size)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    config = EpisodeConfig(task=task, seed=args.seed, camera=args.camera,
+                           max_replans=args.max_replans, max_steps=args.max_steps,
+                           image_size=size, video=bool(args.video))
+    result = run_metaworld_episode(config)
+    doc = result.to_json()
+    if args.video:
+        video = out / "video.mp4"
+        write_video(result.frames, video)
+        doc["video"] = str(video)
+    from geomanip.bench.metaworld_runner import write_json_atomic
+
+    write_json_atomic(out / "result.json", doc)
+    status = "success" if result.success else "failure"
+    print(f"metaworld:{task} seed {args.seed} camera {args.camera}: {status} in {result.steps} "
+          f"steps, {result.replans} replans, {result.wall_s:.2f} s → {out / 'result.json'}")
+    log.info("result: %s", json.dumps({k: doc[k] for k in ("success", "steps", "replans")}))
+    return 0
