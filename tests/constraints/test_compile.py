@@ -322,3 +322,36 @@ def test_terms_follow_the_cost_term_protocol_and_are_fast() -> None:
             term.value_and_grad(x)
     per_term = (time.perf_counter() - t0) / (n * len(cs.terms))
     assert per_term < 1e-3, per_term  # ~10 µs unloaded; generous for a shared machine
+
+
+def test_articulation_anchors_do_not_move_with_the_grasped_object() -> None:
+    """Holding a door's handle moves its panel, not its hinge; ``moving=`` overrides."""
+    from geomanip.constraints.compile import Attachment
+
+    handle, panel, hinge = PartRef("handle", "door"), PartRef("panel", "door"), PartRef("hinge", "door")
+    att = Attachment(handle)
+    assert att.moves(handle) and att.moves(panel) and not att.moves(hinge)
+    assert Attachment(hinge).moves(handle)  # holding the hinge itself moves everything
+    assert not Attachment(None).moves(panel)
+    assert Attachment(None).moves(PartRef("arm", "robot"))
+    only = Attachment(handle, frozenset({handle}))
+    assert only.moves(handle) and not only.moves(panel)
+    clouds = PartClouds(
+        {
+            handle: _grid(T0, np.array([0.05, 0.01, 0.01])),
+            hinge: _grid(np.array([0.5, 0.0, 0.3]), np.array([0.005, 0.005, 0.3])),
+        }
+    )
+    desc = "the distance between the center of the handle of the door and the axis of the hinge of the door remains unchanged"
+    cs = compile_stage(_stage(path=(desc,)), clouds, START, handle)
+    term = cs.path[0]
+    assert hinge not in cs.moving_parts and handle in cs.moving_parts
+    assert term.value(cs.x0) < 1e-12
+    assert term.value(_x(T0 + np.array([0.1, 0.0, 0.0]))) > term.tolerance
+    frozen = compile_stage(_stage(path=(desc,)), clouds, START, handle, moving=())
+    assert frozen.path[0].value(_x(T0 + np.array([0.1, 0.0, 0.0]))) < 1e-12
+
+
+def test_any_robot_part_comes_from_the_pose() -> None:
+    term = _term("the center of the hand of the robot reaches the center of the body of the cup", None)
+    assert term.value(_x(CUP_C)) < 1e-12

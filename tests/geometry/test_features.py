@@ -22,6 +22,7 @@ from geomanip.geometry.features import (
     known_geometry_words,
     normal,
     plane,
+    symmetry_axis,
 )
 from geomanip.geometry.pose import quat_wxyz_to_matrix
 
@@ -201,3 +202,21 @@ def test_unknown_geometry_word_lists_known_words() -> None:
     for w in ("center", "axis", "normal", "plane", "left edge"):
         assert w in msg
     assert "center" in known_geometry_words()
+
+
+def test_axis_of_a_fat_object_is_its_thin_direction() -> None:
+    """A disc's axis is its normal; a long rod's and a tall can's axis is the long one."""
+    th = np.linspace(0, 2 * np.pi, 36, endpoint=False)
+    rings = [np.stack([r * np.cos(th), r * np.sin(th), np.full_like(th, z)], axis=1)
+             for r in (0.03, 0.06) for z in (-0.005, 0.005)]
+    disc = np.concatenate(rings)
+    np.testing.assert_allclose(symmetry_axis(disc), [0.0, 0.0, 1.0], atol=1e-9)
+    np.testing.assert_allclose(compute_feature(disc, "axis").direction, [0.0, 0.0, 1.0], atol=1e-9)
+    # "heading direction" always takes the largest spread, even on a disc
+    assert abs(compute_feature(disc, "heading direction").direction[2]) < 1e-9
+    rod = cylinder()
+    np.testing.assert_allclose(symmetry_axis(rod), [0.0, 0.0, 1.0], atol=1e-9)
+    can = cylinder(length=0.12, radius=0.03)
+    np.testing.assert_allclose(symmetry_axis(can), [0.0, 0.0, 1.0], atol=1e-9)
+    blade = slab(0.2, 0.04)
+    np.testing.assert_allclose(symmetry_axis(blade), [1.0, 0.0, 0.0], atol=1e-9)

@@ -6,8 +6,9 @@ once, and returns a :class:`CompiledStage` whose terms follow the
 :class:`~geomanip.constraints.term.CostTerm` protocol over ``x = [t, w]``,
 ``R = exp([w]×) R0``, ``(R0, t0) = start_pose``.
 
-**What moves.** The robot's own parts (object "robot") and every part of the grasped object
-(``grasped.obj``) move rigidly with the gripper; everything else stands still. A moving part's
+**What moves.** The robot's own parts (object "robot") and the parts of the grasped object
+(``grasped.obj``) move rigidly with the gripper — except an articulated object's hinge, base,
+frame, … (:class:`Attachment`; ``moving=`` overrides); everything else stands still. A moving part's
 feature is computed once from its current cloud (t = −1, observed at ``start_pose``) and
 stored in the gripper frame (``p_g = R0ᵀ(p − t0)``, ``d_g = R0ᵀ d``). Robot features come from
 the pose: the gripper centre is ``t``; "approach" (also "the heading direction / axis of the
@@ -39,7 +40,7 @@ from __future__ import annotations
 
 import logging
 import re
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,7 +81,7 @@ from geomanip.constraints.relation_types import (
     Rotate,
     relation_refs,
 )
-from geomanip.constraints.relations import GRIPPER_CENTER, is_robot_part, parse_relation
+from geomanip.constraints.relations import GRIPPER_CENTER, parse_relation
 from geomanip.constraints.units import Band
 from geomanip.errors import GeometryError, PerceptionError, RelationError, SolverError
 from geomanip.geometry.clouds import CURRENT, INITIAL, PartClouds
@@ -189,7 +190,41 @@ def _robot_axis(ref: GeometricRef) -> int:
 
 
 def _is_robot(ref: GeometricRef) -> bool:
-    return ref.obj == ROBOT_OBJECT and is_robot_part(ref)
+    return ref.obj == ROBOT_OBJECT
+
+
+_ANCHOR_PART = re.compile(r"\b(?:hinge|base|frame|joint|pivot|axle|rail|mount|stand)s?\b")
+
+
+@dataclass(frozen=True)
+class Attachment:
+    """Which parts move rigidly with the gripper.
+
+    The robot's own parts always move. With ``explicit`` given, exactly those parts (plus the
+    robot's) move. Otherwise every part of the grasped object moves, except the parts an
+    articulated object turns or slides about (a part whose name has "hinge", "base", "frame",
+    "joint", "pivot", "axle", "rail", "mount" or "stand": holding a door's handle does not move
+    its hinge) — unless the grasped part is itself such a part.
+
+    Attributes:
+        grasped: the part held, if any.
+        explicit: the exact set of moving parts, overriding the rule above.
+    """
+
+    grasped: PartRef | None = None
+    explicit: frozenset[PartRef] | None = None
+
+    def moves(self, part: PartRef) -> bool:
+        if part.obj == ROBOT_OBJECT:
+            return True
+        if self.explicit is not None:
+            return part in self.explicit
+        g = self.grasped
+        if g is None or part.obj != g.obj:
+            return False
+        if part == g or _ANCHOR_PART.search(g.part):
+            return True
+        return _ANCHOR_PART.search(part.part) is None
 
 
 def _kind(ref: GeometricRef) -> FeatureKind:
@@ -200,19 +235,17 @@ class _Resolver:
     """Turns references into term sources; caches features per (part, word, timestamp)."""
 
     def __init__(
-        self, clouds: PartClouds, start_pose: Pose, grasped: PartRef | None, kin: Kinematics
+        self, clouds: PartClouds, start_pose: Pose, attachment: Attachment, kin: Kinematics
     ) -> None:
         self.clouds = clouds
         self.pose = start_pose
-        self.grasped = grasped
+        self.attachment = attachment
         self.kin = kin
         self._cache: dict[tuple[PartRef, str, int], Feature] = {}
         self.used_robot: set[PartRef] = set()
 
     def moving(self, ref: GeometricRef) -> bool:
-        if _is_robot(ref):
-            return True
-        return self.grasped is not None and ref.obj == self.grasped.obj
+        return self.attachment.moves(ref.part_ref)
 
     def cloud(self, part: PartRef, ts: int) -> NDArray[np.float64]:
         try:
@@ -452,15 +485,19 @@ def compile_relation(
     rel: Relation,
     clouds: PartClouds,
     start_pose: Pose,
-    grasped: PartRef | None,
+    grasped: PartRef | None | Attachment,
     *,
     name: str | None = None,
     kind: str = "sub-goal",
     kinematics: Kinematics | None = None,
 ) -> GeometricTerm:
-    """One relation as a cost term (``compile_stage`` calls this for each constraint)."""
+    """One relation as a cost term (``compile_stage`` calls this for each constraint).
+
+    ``grasped`` is the held part or a full :class:`Attachment`.
+    """
     kin = kinematics if kinematics is not None else Kinematics(start_pose.rotation)
-    rs = _Resolver(clouds, start_pose, grasped, kin)
+    att = grasped if isinstance(grasped, Attachment) else Attachment(grasped)
+    rs = _Resolver(clouds, start_pose, att, kin)
     built = _build(rel, rs)
     return GeometricTerm(
         name=name if name is not None else rel.describe(),
@@ -475,7 +512,7 @@ def compile_relation(
 
 
 def _compile_constraint(
-    c: Constraint, rs_args: tuple[PartClouds, Pose, PartRef | None], kin: Kinematics
+    c: Constraint, rs_args: tuple[PartClouds, Pose, Attachment], kin: Kinematics
 ) -> tuple[GeometricTerm, Relation]:
     rel = parse_relation(c)
     kind = "path" if c.kind is ConstraintKind.PATH else "sub-goal"
@@ -496,6 +533,7 @@ def compile_stage(
     *,
     path_only: bool = False,
     grasp_reach: bool = True,
+    moving: Collection[PartRef] | None = None,
 ) -> CompiledStage:
     """Compile a stage's constraints into cost terms (see the module docstring).
 
@@ -506,13 +544,16 @@ def compile_stage(
         grasped: the part held during the stage (its whole object moves with the gripper).
         path_only: compile only the path constraints (``subgoal`` is empty).
         grasp_reach: add the "gripper centre reaches the grasp target" term to grasp stages.
+        moving: the exact parts that move with the gripper (besides the robot's own),
+            overriding the grasped-object rule of :class:`Attachment`.
 
     Raises:
         RelationError: a description maps to no relation, or names a part with no cloud.
         GeometryError: a cloud is degenerate for the feature a relation needs.
     """
     kin = Kinematics(start_pose.rotation)
-    args = (clouds, start_pose, grasped)
+    att = Attachment(grasped, None if moving is None else frozenset(moving))
+    args = (clouds, start_pose, att)
     sub_terms: list[GeometricTerm] = []
     sub_rels: list[Relation] = []
     path_terms: list[GeometricTerm] = []
@@ -525,7 +566,7 @@ def compile_stage(
                 target = stage.grasp_target
                 rel: Relation = Coincide(GRIPPER_CENTER, GeometricRef("center", target.part, target.obj))
                 term = compile_relation(
-                    rel, clouds, start_pose, grasped,
+                    rel, clouds, start_pose, att,
                     name=f"grasp {target.key}", kind="sub-goal", kinematics=kin,
                 )
                 sub_terms.append(term)
@@ -538,13 +579,12 @@ def compile_stage(
             term, rel = _compile_constraint(c, args, kin)
             path_terms.append(term)
             path_rels.append(rel)
-    moving = _moving_parts(sub_rels + path_rels, clouds, grasped)
     return CompiledStage(
         stage=stage,
         subgoal=tuple(sub_terms),
         path=tuple(path_terms),
         start_pose=start_pose,
-        moving_parts=moving,
+        moving_parts=_moving_parts(sub_rels + path_rels, clouds, att),
         subgoal_relations=tuple(sub_rels),
         path_relations=tuple(path_rels),
         grasped=grasped,
@@ -552,14 +592,15 @@ def compile_stage(
 
 
 def _moving_parts(
-    rels: Sequence[Relation], clouds: PartClouds, grasped: PartRef | None
+    rels: Sequence[Relation], clouds: PartClouds, att: Attachment
 ) -> tuple[PartRef, ...]:
-    found: set[PartRef] = set()
-    if grasped is not None:
-        found.add(grasped)
-        found.update(p for p in clouds.current if p.obj == grasped.obj)
+    found: set[PartRef] = {p for p in clouds.current if att.moves(p)}
+    if att.grasped is not None:
+        found.add(att.grasped)
+    if att.explicit is not None:
+        found.update(att.explicit)
     for rel in rels:
         for ref in relation_refs(rel):
-            if _is_robot(ref) or (grasped is not None and ref.obj == grasped.obj):
+            if att.moves(ref.part_ref):
                 found.add(ref.part_ref)
     return tuple(sorted(found))

@@ -199,7 +199,8 @@ _FILLER_TAIL = re.compile(r"(?:\s+(?:is|are|be|should be|must be|will be|should|
 
 def normalize_description(description: str) -> _Text:
     """Lower case, single spaces, no end punctuation; "remains" → "is" (path form)."""
-    text = " ".join(description.replace("`", "").replace("’", "'").lower().split())
+    text = description.replace("`", "").replace("’", "'").replace("−", "-").replace("–", "-")
+    text = " ".join(text.lower().split())
     text = text.strip(" .;:!\"'")
     text = re.sub(r"\bco-?llinear\b|\bco-linear\b", "colinear", text)
     text = re.sub(r"\s*°", "°", text)

@@ -4,7 +4,12 @@ All inputs are world-frame point clouds ``points (N, 3)`` in metres. The princip
 come from the eigen-decomposition of the covariance ``C = (P − c)ᵀ (P − c) / N`` (``c`` the
 mean), as in the paper:
 
-* **axis** / heading direction — eigenvector of the largest eigenvalue (long objects);
+* **heading direction** — eigenvector of the largest eigenvalue (long objects);
+* **axis** — the same, except for *fat* objects (the paper: "for fat-shaped objects like a
+  bowl or a nut, the axis is the min PCA component"): when the two largest eigenvalues are
+  comparable (``λ_mid ≥ FAT_RATIO · λ_max``) and the smallest is clearly below them
+  (``λ_min < FAT_RATIO · λ_mid``), the axis is the eigenvector of the smallest eigenvalue
+  (:func:`symmetry_axis`). "long axis", "principal axis", "heading" always take the largest;
 * **normal** — eigenvector of the smallest eigenvalue (flat objects, surfaces);
 * **binormal** — eigenvector of the middle eigenvalue (± ``axis × normal``).
 
@@ -35,6 +40,8 @@ from numpy.typing import NDArray
 
 from geomanip.errors import GeometryError
 
+FAT_RATIO = 0.5
+"""Eigenvalue ratio that makes a cloud *fat* (disc-like) for :func:`symmetry_axis`."""
 MIN_POINTS_DIRECTION = 3
 """Fewest points for an axis, normal, binormal or plane."""
 EXTREME_BAND_FRACTION = 0.1
@@ -146,6 +153,20 @@ def axis(points: NDArray[np.float64]) -> NDArray[np.float64]:
     return apply_sign_rule(vecs[:, 2])
 
 
+def symmetry_axis(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The axis of an object: :func:`axis` for long clouds, :func:`normal` for fat ones.
+
+    Fat: ``λ_mid ≥ FAT_RATIO · λ_max`` and ``λ_min < FAT_RATIO · λ_mid`` (a disc, a bowl, a
+    nut). A can taller than wide is long; a cube is long (its axis is then arbitrary).
+    """
+    vals, vecs = _principal(points)
+    if vals[2] <= 1e-24:
+        raise GeometryError("all points coincide; an axis needs points spread along a line")
+    if vals[1] >= FAT_RATIO * vals[2] and vals[0] < FAT_RATIO * vals[1]:
+        return apply_sign_rule(vecs[:, 0])
+    return apply_sign_rule(vecs[:, 2])
+
+
 def _check_not_collinear(vals: NDArray[np.float64], what: str) -> None:
     if vals[2] <= 1e-24 or vals[1] <= _REL_EIG_TOL * vals[2]:
         raise GeometryError(
@@ -199,9 +220,10 @@ _CENTER_WORDS = (
     "body", "part", "handle", "region", "spot", "mass center", "center of mass",
 )  # fmt: skip
 _AXIS_WORDS = (
-    "axis", "heading direction", "heading", "direction", "long axis", "main axis",
-    "principal axis", "axis of rotation", "rotation axis", "line", "orientation",
+    "heading direction", "heading", "direction", "long axis", "main axis", "principal axis",
+    "line", "orientation", "length", "lengthwise direction",
 )  # fmt: skip
+_SYMMETRY_AXIS_WORDS = ("axis", "axis of rotation", "rotation axis", "symmetry axis", "axis of symmetry")
 _NORMAL_WORDS = ("normal", "normal direction", "normal vector", "surface normal")
 _BINORMAL_WORDS = ("binormal", "binormal direction")
 _PLANE_WORDS = ("plane", "surface", "face", "flat surface")
@@ -217,6 +239,7 @@ _SIDE_NOUNS = ("", "edge", "point", "area", "side", "end", "corner", "part", "ti
 class _Extract(enum.Enum):
     CENTER = "center"
     AXIS = "axis"
+    SYMMETRY_AXIS = "symmetry axis"
     NORMAL = "normal"
     BINORMAL = "binormal"
     PLANE = "plane"
@@ -228,6 +251,8 @@ def _build_vocabulary() -> dict[str, tuple[FeatureKind, _Extract | Side]]:
         vocab[w] = (FeatureKind.POINT, _Extract.CENTER)
     for w in _AXIS_WORDS:
         vocab[w] = (FeatureKind.DIRECTION, _Extract.AXIS)
+    for w in _SYMMETRY_AXIS_WORDS:
+        vocab[w] = (FeatureKind.DIRECTION, _Extract.SYMMETRY_AXIS)
     for w in _NORMAL_WORDS:
         vocab[w] = (FeatureKind.DIRECTION, _Extract.NORMAL)
     for w in _BINORMAL_WORDS:
@@ -304,6 +329,8 @@ def compute_feature(points: NDArray[np.float64], word: str) -> Feature:
         return Feature(FeatureKind.POINT, c)
     if how is _Extract.AXIS:
         return Feature(FeatureKind.DIRECTION, c, axis(points))
+    if how is _Extract.SYMMETRY_AXIS:
+        return Feature(FeatureKind.DIRECTION, c, symmetry_axis(points))
     if how is _Extract.NORMAL:
         return Feature(FeatureKind.DIRECTION, c, normal(points))
     if how is _Extract.BINORMAL:
