@@ -6,6 +6,8 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from geomanip.constraints.code_terms import (
     CodeRequest,
@@ -129,6 +131,26 @@ def test_gradient_is_one_batched_central_difference(session: CostCodeSession) ->
     np.testing.assert_allclose(g[:3], d / np.linalg.norm(d), atol=1e-6)
     np.testing.assert_allclose(g[3:], 0.0, atol=1e-6)  # the centre does not depend on rotation
     assert term.value(x_at(t, np.array([0.1, 0.2, -0.3]))) == c and term.requests == before + 1
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    d=st.tuples(*[st.floats(-0.5, 0.5)] * 3).filter(lambda v: np.linalg.norm(v) > 0.05),
+    w=st.tuples(*[st.floats(-1.0, 1.0)] * 3),
+)
+def test_gradient_matches_analytic_everywhere(
+    session: CostCodeSession, d: tuple[float, float, float], w: tuple[float, float, float]
+) -> None:
+    """For any pose away from the kink, the central differences equal the analytic gradient."""
+    dv = np.array(d)
+    if abs(np.linalg.norm(dv) - 0.2) < 1e-3:
+        return  # at the kink |‖d‖ - r| the two one-sided slopes differ
+    term = CodeTerm("sphere", "stage_1_subgoal_constraint1", session)
+    c, g = term.value_and_grad(x_at(CUP_CENTER + dv, np.array(w)))
+    sign = np.sign(np.linalg.norm(dv) - 0.2)
+    assert c == pytest.approx(abs(np.linalg.norm(dv) - 0.2), abs=1e-12)
+    np.testing.assert_allclose(g[:3], sign * dv / np.linalg.norm(dv), atol=1e-5)
+    np.testing.assert_allclose(g[3:], 0.0, atol=1e-5)
 
 
 def test_rotation_gradient_matches_parent_side_differences(session: CostCodeSession) -> None:

@@ -184,3 +184,16 @@ def test_runaway_function_is_killed_and_repaired(server: ScriptedServer, client:
     assert np.array_equal(out, _expected_left_half(np.asarray(sel.candidate.mask)))
     assert proc.last is not None
     assert "CPU-time limit" in (proc.last.attempts[0].error or "")
+
+
+def test_upside_down_camera_is_processed_as_displayed(server: ScriptedServer, client: LLMClient) -> None:
+    """On an upside-down camera 'left' is left on the displayed picture: the function sees the
+    mask turned by π, and its result is turned back (the camera image's right half)."""
+    obs = make_observation(upside_down=True)
+    sel = _door_selection()
+    server.push(LEFT_HALF)
+    out = VLMProcessor(client).process(sel.candidate.mask, sel, obs)
+    m = np.asarray(sel.candidate.mask)
+    assert np.array_equal(out, np.rot90(_expected_left_half(np.rot90(m, 2)), 2))
+    cols = np.nonzero(out.any(axis=0))[0]
+    assert cols.min() > np.nonzero(m.any(axis=0))[0].min()  # the camera-left columns are gone
