@@ -142,6 +142,8 @@ def test_no_usable_code_raises(server: ScriptedServer, client: LLMClient) -> Non
 
 def test_stage_text_is_numbered_and_messages_carry_the_image() -> None:
     assert "(stage 3)" in stage_text(STAGE, 3)
+    empty_move = Stage("wait", StageKind.MOVE)  # the printer refuses a move stage without constraints
+    assert stage_text(empty_move, 4).startswith('- "wait" stage: (stage 4)')
     from geomanip.constraints.code_terms import CodeFunction, CodeRequest, code_clouds
 
     req = CodeRequest(1, STAGE, (CodeFunction("stage_1_subgoal_constraint1", STAGE.subgoals[0]),),

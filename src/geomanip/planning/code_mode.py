@@ -30,6 +30,7 @@ from typing import Any
 from numpy.typing import NDArray
 
 from geomanip.constraints.code_terms import CodeRequest, open_code_session
+from geomanip.errors import ProgramError
 from geomanip.llm.answers import extract_code
 from geomanip.llm.client import LLMClient, Message
 from geomanip.llm.images import image_part, text_part
@@ -61,8 +62,17 @@ def constraint_tuple(kind: ConstraintKind, refs: tuple[str, ...], description: s
 
 
 def stage_text(stage: Stage, number: int) -> str:
-    """The stage in the paper's text form, numbered as in its program."""
-    text = print_program(TaskProgram("", (stage,)))
+    """The stage in the paper's text form, numbered as in its program (its constraint tuples
+    one per line when the printer refuses the stage)."""
+    try:
+        text = print_program(TaskProgram("", (stage,)))
+    except ProgramError:
+        lines = [f'- "{stage.name}" stage: (stage 1)']
+        lines += [
+            "    - " + constraint_tuple(c.kind, tuple(r.text for r in c.refs), c.description)
+            for c in stage.constraints
+        ]
+        text = "\n".join(lines)
     return text.replace("(stage 1)", f"(stage {number})", 1).rstrip()
 
 
