@@ -27,9 +27,8 @@ from typing import Any
 import numpy as np
 
 from geomanip.envs.base import Observation
-from geomanip.errors import ConfigError, PerceptionError
+from geomanip.errors import ConfigError
 from geomanip.execution.executor import ExecutorConfig, Perception, StageExecutor
-from geomanip.geometry.clouds import PartClouds
 from geomanip.program.ir import PartRef, TaskProgram
 
 log = logging.getLogger(__name__)
@@ -146,73 +145,31 @@ class EpisodeResult:
 
 
 class LabelPerceiver:
-    """Offline select-process perception for a simulated scene.
+    """Offline select-process perception of a simulated scene.
 
-    Uses :class:`geomanip.perception.parser.GeometryParser` (label selector + mask processing)
-    when that module is present; otherwise selects with the label selector and back-projects
-    the selected mask directly. A part with fewer than ``min_points`` visible points falls
-    back to its ground-truth mask rendered alone (``env.isolated_view``), recorded as such.
+    :class:`~geomanip.perception.parser.GeometryParser` with the offline
+    :class:`~geomanip.perception.selection.LabelSelector` (program words → the scene's part
+    labels) and the default mask processor; parts whose selected mask is smaller than
+    ``min_pixels`` fall back to the ground-truth mask rendered alone (``env.isolated_view``),
+    the paper's rule for parts too small to select. Every fallback is in the report.
     """
 
-    def __init__(self, env: Any, task: str, *, min_points: int = 12) -> None:
+    def __init__(self, env: Any, task: str, *, min_pixels: int | None = None) -> None:
+        from geomanip.perception.parser import DEFAULT_MIN_PIXELS, GeometryParser
         from geomanip.perception.selection import LabelSelector
 
-        self.env = env
-        self.task = task
-        self.min_points = min_points
-        self.selector = LabelSelector.for_metaworld(task, env.candidate_parts())
-        self._parser = self._make_parser()
-
-    def _make_parser(self) -> Any | None:
-        try:
-            from geomanip.perception.parser import GeometryParser  # type: ignore[import-not-found]
-        except ImportError:
-            return None
-        try:
-            from geomanip.perception.processing import (  # type: ignore[import-not-found]
-                OfflineProcessor,
-            )
-
-            return GeometryParser(self.selector, OfflineProcessor(), env=self.env)
-        except Exception:  # interface not as expected: use the direct path
-            log.debug("GeometryParser not usable here; selecting and back-projecting directly",
-                      exc_info=True)
-            return None
+        selector = LabelSelector.for_metaworld(task, env.candidate_parts())
+        self.parser = GeometryParser(
+            selector, fallback=env,
+            min_pixels=DEFAULT_MIN_PIXELS if min_pixels is None else min_pixels,
+        )
 
     def __call__(self, obs: Observation, parts: Sequence[PartRef]) -> Perception:
         t0 = time.perf_counter()
-        if self._parser is not None:
-            clouds, report = self._parser.parse(list(parts), obs)
-            rep = report.to_json() if hasattr(report, "to_json") else dict(vars(report))
-            rep["perceive_s"] = round(time.perf_counter() - t0, 4)
-            return Perception(clouds=clouds, report=rep)
-        from geomanip.perception.backproject import backproject_observation
-        from geomanip.perception.candidates import candidates
-
-        masks = candidates(obs)
-        current: dict[PartRef, np.ndarray] = {}
-        entries: list[dict[str, Any]] = []
-        for part in parts:
-            sel = self.selector.select(part, obs, masks)
-            pts = backproject_observation(obs, np.asarray(sel.candidate.mask))
-            fallback = False
-            if len(pts) < self.min_points:
-                mask, depth = self.env.isolated_view(obs.camera, sel.members)
-                from geomanip.perception.backproject import backproject
-
-                pts = backproject(mask, depth, obs.intrinsics, obs.T_world_camera)
-                fallback = True
-            if len(pts) == 0:
-                raise PerceptionError(f"{part.key!r} has no points from camera {obs.camera!r}, "
-                                      "not even in its ground-truth mask")
-            current[part] = pts
-            entries.append({"part": part.key, "labels": sel.candidate.label,
-                            "points": int(len(pts)), "gt_mask_fallback": fallback,
-                            "reason": sel.reason})
-        return Perception(
-            clouds=PartClouds(current=current),
-            report={"parts": entries, "perceive_s": round(time.perf_counter() - t0, 4)},
-        )
+        clouds, report = self.parser.parse(list(parts), obs)
+        rep = report.to_json()
+        rep["perceive_s"] = round(time.perf_counter() - t0, 4)
+        return Perception(clouds=clouds, report=rep)
 
 
 def _gt_parts(reports: Sequence[Mapping[str, Any]]) -> list[str]:

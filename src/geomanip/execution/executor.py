@@ -106,6 +106,8 @@ class ExecutorConfig:
         settle_passes: extra single-waypoint passes to a precise point (the pre-grasp and the
             grasp point) while the horizontal error exceeds ``final_tolerance_m`` (a vertical
             stop — the table, the reach limit — is accepted).
+        empty_closed_opening: gripper opening at or below which a closed hand holds nothing
+            (used only when the environment has no ``holding()``).
         solver: sub-goal / path solver settings (translation-only in MetaWorld).
     """
 
@@ -122,6 +124,7 @@ class ExecutorConfig:
     min_grasp_z_m: float = 0.0
     grasp_depth_m: float = 0.0
     settle_passes: int = 2
+    empty_closed_opening: float = 0.3
     solver: SolverConfig = field(default_factory=lambda: SolverConfig(translation_only=True))
 
 
@@ -575,18 +578,13 @@ class StageExecutor:
         return True, "sub-goal reached" + ("" if res.satisfied else " (solve not satisfied)")
 
     def _dropped(self, obs: Observation) -> bool:
-        """The hand no longer holds its object: the fingers closed (almost) fully."""
+        """The hand no longer holds its object, by proprioception: the environment's
+        ``holding()`` (opening / pad touch) when it has one, else a (nearly) fully closed
+        gripper (opening below :attr:`ExecutorConfig.empty_closed_opening`)."""
         from_env = getattr(self.env, "holding", None)
         if callable(from_env):
             return not bool(from_env())
-        empty = getattr(type(self.env), "EMPTY_CLOSED_OPENING", None)
-        try:
-            from geomanip.envs.metaworld import EMPTY_CLOSED_OPENING, GRASP_MARGIN
-
-            empty = EMPTY_CLOSED_OPENING + GRASP_MARGIN / 2
-        except ImportError:  # pragma: no cover
-            empty = empty or 0.3
-        return float(obs.gripper_opening) <= float(empty)
+        return float(obs.gripper_opening) <= self.config.empty_closed_opening
 
     # ----------------------------------------------------------------- bookkeeping
     def begin(self) -> None:
