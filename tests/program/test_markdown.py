@@ -177,3 +177,18 @@ def test_two_tasks_error_points_at_the_second_task() -> None:
     with pytest.raises(ProgramError) as info:
         extract_program(answer)
     assert (info.value.line, info.value.column) == (5, 1)
+
+
+def test_prefixed_tuples_and_arrow_notes() -> None:
+    answer = (
+        "**Stage 1 - Grasp the mug**\n"
+        'Sub-goal constraint 1: <"grasp", "the handle of the mug">\n'
+        "**Stage 2 - Carry it**\n"
+        '- Flow constraint: <"flow constraints", "the mug is above the coaster"> -> go to stage 3'
+        " if satisfied\n"
+    )
+    p = extract_program(answer)
+    assert [s.name for s in p.stages] == ["grasp the mug", "carry it"]
+    assert p.stages[1].flow == FlowConstraint(
+        "the mug is above the coaster", "go to stage 3 if satisfied"
+    )

@@ -257,6 +257,7 @@ MALFORMED: list[tuple[str, str, str]] = [
     ("empty flow condition", '- "s" stage:\n  - <"flow constraints", "">\n', "empty"),
     ("non-string element", '- "s" stage:\n  - <"grasp", the cup>\n', "quoted string"),
     ("missing comma", '- "s" stage:\n  - <"release" "x">\n', "unknown tuple type"),
+    ("markdown heading in text mode", '### Stage 1: grasp\n- <"release">\n', "Markdown"),
     ("garbage grasp target", '- "s" stage:\n  - <"grasp", "of">\n', "empty"),
     (
         "two tasks for parse_program",

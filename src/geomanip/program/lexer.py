@@ -9,8 +9,9 @@ item, except a tuple, which may continue over several lines between its elements
   tokens. Several tuples may share a line, separated by spaces, ``,`` or ``;``. Text after the
   last ``>`` of a line is the tuple's *note*: ``(remain from the previous constraints)`` is
   stored without its parentheses; unparenthesised text is stored after dropping leading
-  ``, ; : -`` separators. A further ``>`` there is an error (unbalanced bracket). A line that
-  is only a parenthesised remark, right after a tuple line without a note, is that note.
+  ``, ; : - = > →`` separators (so "-> go to stage 2" works). A ``>`` right after the tuple
+  is an error (unbalanced bracket). A line that is only a parenthesised remark, right after
+  a tuple line without a note, is that note.
 * **string** — opened by ``"``, ``'``, ``“`` or ``‘`` and closed by the matching quote (``"``
   for ``“``, ``'`` for ``‘`` also accepted) *when that quote is followed by optional spaces and
   then ``,``, ``>`` or the end of the line*. Any other quote inside is content, so the sloppy
@@ -25,7 +26,9 @@ item, except a tuple, which may continue over several lines between its elements
 * **Markdown header** (Markdown mode only) — a ``#`` heading, a line that is only bold text, a
   list item, or a line starting "Stage N:" / "Step N:"; "Task: …" lines are task headers.
   Section labels whose text is a tuple type ("**Sub-goal constraints:**") are prose.
-* **prose** — anything else. In text mode a line starting with ``#`` is a comment.
+* **prose** — anything else. In text mode a line starting with ``#`` is a comment, unless it
+  carries a stage marker ("## Stage 2: …"), which is an error: Markdown belongs to
+  :func:`~geomanip.program.markdown.extract_program`.
 
 Lines that look like a broken tuple (a quoted tuple type followed by ``,`` or ``>`` without
 ``<``; in text mode also ``<`` without a quote, or a quoted line that is not a header) raise
@@ -304,7 +307,7 @@ def _note(rest: str, markdown: bool) -> str | None:
     if markdown:
         r = _NOTE_RIGHT_MD.sub("", _NOTE_LEFT_MD.sub("", r))
     r = r.rstrip(" .,;")
-    inner = r[1:-1] if r.startswith("(") and r.endswith(")") else r.lstrip(" ,;:-–—")
+    inner = r[1:-1] if r.startswith("(") and r.endswith(")") else r.lstrip(" ,;:-–—=>→⇒")
     return normalize_note(inner)
 
 
@@ -433,10 +436,17 @@ def lex(text: str, markdown: bool) -> list[Item]:
     while li < len(lines):
         line = lines[li]
         s = line.strip()
+        col0 = len(line) - len(line.lstrip())
+        if s and not markdown and s[0] == "#" and _MARK_ANY.search(s):
+            raise ProgramError(
+                "a Markdown stage heading in the text form (a '#' line is a comment here)",
+                li + 1,
+                col0 + 1,
+                "a quoted stage header, or extract_program() for Markdown answers",
+            )
         if not s or (markdown and s.startswith(("```", "~~~"))) or (not markdown and s[0] == "#"):
             li += 1
             continue
-        col0 = len(line) - len(line.lstrip())
         hdr = quoted_header(line, li, col0)
         if hdr is None and markdown and _TUPLE_START.search(line) is None:
             cleaned = _MD_NOISE.sub("", line)
