@@ -56,3 +56,24 @@ def test_zero_at_reference_and_positive_off_it() -> None:
     assert reg.value_and_grad(x_ref + np.array([0, 0, 0, 0, 0.2, 0]))[0] > 0.014
     tr, rot = reg.parts(x_ref + np.array([0.1, 0, 0, 0, 0.2, 0]))
     assert abs(tr - 0.02 * 0.1) < 3e-5 and abs(rot - 0.075 * 0.2) < 1e-4
+
+
+from hypothesis import assume, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_angle = st.floats(-1.5, 1.5, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.tuples(_angle, _angle, _angle), st.tuples(_angle, _angle, _angle),
+       st.tuples(_angle, _angle, _angle))  # fmt: skip
+def test_gradient_matches_finite_differences_property(w, q, t) -> None:
+    """Gradient matches central differences wherever the Euler angles are smooth."""
+    Q = so3_exp(np.array(q))
+    x = np.concatenate([np.array(t) * 0.2, np.array(w)])
+    e = euler_xyz(so3_exp(x[3:]) @ Q)
+    assume(abs(e[1]) < 1.4 and np.all(np.abs(np.abs(e) - np.pi) > 0.05))  # away from gimbal lock / wrap
+    reg = Regularizer(np.zeros(3), Q, 0.02, 0.075, 1e-3, 1e-3)
+    _, g = reg.value_and_grad(x)
+    fd = _central(lambda z: reg.value_and_grad(z)[0], x, h=1e-7)
+    np.testing.assert_allclose(g, fd, atol=2e-5)

@@ -78,11 +78,16 @@ class Objective:
         val, grad = self.regularizer.value_and_grad(x, with_rotation=not self.translation_only)
         if self.terms:
             inv_k = 1.0 / len(self.terms)
+            csum = 0.0
+            gsum = np.zeros(POSE_DIM)
             for term in self.terms:
                 c, g = term.value_and_grad(x)
-                val += inv_k * float(c)
-                grad = grad + inv_k * np.asarray(g, dtype=np.float64)
-        if not math.isfinite(val) or not np.all(np.isfinite(grad)):
+                csum += float(c)
+                gsum += g
+            val += inv_k * csum
+            grad += inv_k * gsum
+        # NaN or inf anywhere makes the sum non-finite
+        if not math.isfinite(val) or not math.isfinite(float(grad.sum())):
             raise SolverError(
                 f"the objective is not finite at x = {np.round(x, 6).tolist()} "
                 f"(value {val}); every cost term must return finite values and gradients"

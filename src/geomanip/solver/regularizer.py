@@ -26,13 +26,14 @@ at θ → 0 it is ``[e_k]×``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
+from geomanip.constraints.vec3 import M3, m3, matmul, v3
+from geomanip.constraints.vec3 import exp_and_left_jacobian as exp_and_left_jacobian_f
 from geomanip.geometry.pose import hat, so3_exp
-from geomanip.geometry.so3_jac import exp_and_left_jacobian
 
 
 def _skew_columns(C: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -116,6 +117,10 @@ class Regularizer:
     beta: float
     eps_m: float
     eps_rad: float
+    _Q3: M3 = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_Q3", m3(self.Q))
 
     def parts(self, x: NDArray[np.float64]) -> tuple[float, float]:
         """The (translation, rotation) regulariser values, weights included."""
@@ -141,9 +146,10 @@ class Regularizer:
         k = self.alpha / nd
         g[0], g[1], g[2] = k * dx, k * dy, k * dz
         if with_rotation and self.beta > 0.0:
-            E, Jl = exp_and_left_jacobian(x[3:6])
-            M = E @ self.Q
-            m00, m10, m20, m21, m22 = M[0, 0], M[1, 0], M[2, 0], M[2, 1], M[2, 2]
+            # plain floats: a handful of 3×3 products, where numpy's per-call cost dominates
+            E, Jl = exp_and_left_jacobian_f(v3(x[3:6]))
+            M = matmul(E, self._Q3)
+            m00, m10, m20, m21, m22 = M[0][0], M[1][0], M[2][0], M[2][1], M[2][2]
             eps2 = self.eps_rad * self.eps_rad
             r2 = m21 * m21 + m22 * m22 + 1e-30
             r = math.sqrt(r2)
@@ -153,13 +159,19 @@ class Regularizer:
             sa, sb, sc = math.sqrt(ea * ea + eps2), math.sqrt(eb * eb + eps2), math.sqrt(ec * ec + eps2)
             val += self.beta * (sa + sb + sc - 3.0 * self.eps_rad)
             da, db, dc = self.beta * ea / sa, self.beta * eb / sb, self.beta * ec / sc
-            G = np.zeros((3, 3))
-            G[0, 0] = -dc * m10 / q2
-            G[1, 0] = dc * m00 / q2
-            G[2, 0] = -db * r / s2
-            G[2, 1] = da * m22 / r2 + db * (m20 / s2) * (m21 / r)
-            G[2, 2] = -da * m21 / r2 + db * (m20 / s2) * (m22 / r)
-            A = G @ M.T
-            v = np.array([A[2, 1] - A[1, 2], A[0, 2] - A[2, 0], A[1, 0] - A[0, 1]])
-            g[3:] = Jl.T @ v
+            # G = ∂f/∂M is non-zero only at (0,0), (1,0) and row 2
+            g00 = -dc * m10 / q2
+            g10 = dc * m00 / q2
+            g20 = -db * r / s2
+            g21 = da * m22 / r2 + db * (m20 / s2) * (m21 / r)
+            g22 = -da * m21 / r2 + db * (m20 / s2) * (m22 / r)
+            # A = G Mᵀ;  v = vee(A − Aᵀ) = (A21 − A12, A02 − A20, A10 − A01)
+            M0, M1 = M[0], M[1]
+            a21 = g20 * M1[0] + g21 * M1[1] + g22 * M1[2]
+            a20 = g20 * M0[0] + g21 * M0[1] + g22 * M0[2]
+            v0, v1, v2 = a21 - g10 * m20, g00 * m20 - a20, g10 * m00 - g00 * m10
+            J0, J1, J2 = Jl
+            g[3] = J0[0] * v0 + J1[0] * v1 + J2[0] * v2
+            g[4] = J0[1] * v0 + J1[1] * v1 + J2[1] * v2
+            g[5] = J0[2] * v0 + J1[2] * v1 + J2[2] * v2
         return val, g
