@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from geomanip.geometry.pose import so3_exp
@@ -58,8 +60,6 @@ def test_zero_at_reference_and_positive_off_it() -> None:
     assert abs(tr - 0.02 * 0.1) < 3e-5 and abs(rot - 0.075 * 0.2) < 1e-4
 
 
-from hypothesis import assume, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
 
 _angle = st.floats(-1.5, 1.5, allow_nan=False)
 
