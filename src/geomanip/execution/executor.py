@@ -460,11 +460,14 @@ class StageExecutor:
         assert self._clouds is not None
         lifted = float(h1[2] - h0[2])
         moved: float | None = None
-        d = np.zeros(3)
+        # The part stood still until the fingers closed, then moved with the hand: attach it
+        # by the hand's displacement since the close. The ICP estimate (well conditioned in
+        # height, not along an elongated part seen in part) only checks that it rose.
+        d = h1 - h0
         if target in self._clouds and len(self._clouds.get(target)) >= 10:
-            d, rms = estimate_translation(pre, np.asarray(self._clouds.get(target)),
-                                          initial=h1 - hand)
-            moved = float(d[2])
+            d_icp, _rms = estimate_translation(pre, np.asarray(self._clouds.get(target)),
+                                               initial=h1 - h0)
+            moved = float(d_icp[2])
         check = {"fingers_closed_on_object": fingers, "hand_lift_m": round(lifted, 4),
                  "part_lift_m": None if moved is None else round(moved, 4)}
         record.solves[-1]["verify"] = check
