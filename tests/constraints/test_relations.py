@@ -416,3 +416,60 @@ def test_angles_are_radians_and_lengths_metres() -> None:
     assert isinstance(rel, Orbit) and rel.angle_rad == pytest.approx(1.5)
     rel2 = parse_description("the center of the body of the ball is above the center of the body of the cup by 25 mm")
     assert isinstance(rel2, Positional) and rel2.band == Band.exactly(0.025, Dimension.LENGTH)
+
+
+# --- property: parse ∘ describe is the identity on generated relations
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_OBJECTS = ("teapot", "cup", "red block", "kitchen knife", "door", "hoop")
+_PARTS = ("handle", "body", "rim", "blade", "teapot spout", "cup opening")
+_POINT_GEOMS = ("center", "area", "left edge", "top point")
+_DIR_GEOMS = ("axis", "heading direction", "normal", "binormal", "plane")
+
+point_refs = st.builds(G, st.sampled_from(_POINT_GEOMS), st.sampled_from(_PARTS), st.sampled_from(_OBJECTS))
+dir_refs = st.builds(G, st.sampled_from(_DIR_GEOMS), st.sampled_from(_PARTS), st.sampled_from(_OBJECTS))
+robot_dirs = st.sampled_from([APPROACH, BINORMAL])
+any_refs = st.one_of(point_refs, dir_refs)
+lengths = st.floats(0.001, 0.9, allow_nan=False)
+angles = st.floats(-3.0, 3.0, allow_nan=False).filter(lambda a: abs(a) > 1e-6)
+
+
+@st.composite
+def bands(draw):  # type: ignore[no-untyped-def]
+    kind = draw(st.sampled_from(["exactly", "around", "more", "less", "between"]))
+    a = draw(lengths)
+    if kind == "exactly":
+        return Band.exactly(a)
+    if kind == "around":
+        return Band.around(a)
+    if kind == "more":
+        return Band.more_than(a)
+    if kind == "less":
+        return Band.less_than(a)
+    b = draw(lengths.filter(lambda b: b != a))
+    return Band.between(a, b)
+
+
+relations = st.one_of(
+    st.builds(Angular, st.sampled_from([PAR, PERP]), st.one_of(dir_refs, robot_dirs), st.one_of(dir_refs, st.none())),
+    st.builds(Positional, point_refs, point_refs, st.sampled_from(list(Side)), st.one_of(bands(), st.none()), st.booleans()),
+    st.builds(
+        lambda a, s, b, d: Positional(a, a, s, b, d, True),
+        point_refs, st.sampled_from(list(Side)), st.one_of(bands(), st.none()), st.booleans(),
+    ),
+    st.builds(Distance, point_refs, any_refs, st.one_of(bands(), st.none())),
+    st.builds(Colinear, st.one_of(dir_refs, robot_dirs), point_refs, st.one_of(bands(), st.none())),
+    st.builds(Coincide, point_refs, any_refs),
+    st.builds(Intersect, point_refs, any_refs),
+    st.builds(Rotate, any_refs, dir_refs, angles),
+    st.builds(Orbit, point_refs, any_refs, angles),
+    st.builds(Move, point_refs, point_refs, st.booleans(), st.one_of(bands(), st.none())),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.one_of(relations, relations.map(Remains)))
+def test_parse_of_describe_is_identity(rel) -> None:
+    assert parse_description(rel.describe()) == rel

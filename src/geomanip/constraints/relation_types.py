@@ -155,7 +155,8 @@ class Rotate:
     angle_rad: float
 
     def describe(self, verb: str = "is") -> str:
-        return f"{self.a.text} rotates around {self.axis.text} by {self.angle_rad!r} rad"
+        v = "rotates" if verb == "is" else f"{verb} rotating"
+        return f"{self.a.text} {v} around {self.axis.text} by {self.angle_rad!r} rad"
 
 
 @dataclass(frozen=True)
@@ -171,7 +172,8 @@ class Orbit:
     angle_rad: float
 
     def describe(self, verb: str = "is") -> str:
-        return f"{self.a.text} orbits {self.center.text} by {self.angle_rad!r} rad"
+        v = "orbits" if verb == "is" else f"{verb} orbiting"
+        return f"{self.a.text} {v} {self.center.text} by {self.angle_rad!r} rad"
 
 
 @dataclass(frozen=True)
@@ -192,7 +194,8 @@ class Move:
     def describe(self, verb: str = "is") -> str:
         how = "towards" if self.toward else "away from"
         tail = f" {self.band.describe()}" if self.band is not None else ""
-        return f"{self.a.text} moves {how} {self.b.text}{tail}"
+        v = "moves" if verb == "is" else f"{verb} moving"
+        return f"{self.a.text} {v} {how} {self.b.text}{tail}"
 
 
 @dataclass(frozen=True)

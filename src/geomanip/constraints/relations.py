@@ -54,6 +54,7 @@ from geomanip.constraints.units import Band, Dimension, find_quantity
 from geomanip.errors import GeometryError, ProgramError, RelationError
 from geomanip.geometry.features import FeatureKind, Side, geometry_kind
 from geomanip.program.ir import DEFAULT_GEOMETRY, ROBOT_OBJECT, Constraint, GeometricRef
+from geomanip.program.refs import parse_ref
 
 log = logging.getLogger(__name__)
 
@@ -78,7 +79,8 @@ GRIPPER_CENTER = GeometricRef("center", "gripper", ROBOT_OBJECT)
 # --------------------------------------------------------------------------- references
 
 def _private_split_ref(text: str) -> GeometricRef:
-    """Fallback reader "the g of the p of the o" (used only if the program parser is absent)."""
+    """Plain reader "the g of the p of the o" that keeps one-letter objects ("the center of A"),
+    which the program parser reads as an article; used when that parser refuses a text."""
     pieces = [re.sub(r"^(?:the\s+)+", "", p.strip()) for p in re.split(r"\bof\b", text)]
     pieces = [p for p in pieces if p]
     if not pieces:
@@ -101,10 +103,6 @@ def read_ref(text: str) -> GeometricRef:
     text = text.strip().strip(",;:").strip()
     if not text:
         raise RelationError("a reference is missing\n" + SUPPORTED_FORMS)
-    try:
-        from geomanip.program.refs import parse_ref
-    except ImportError:  # pragma: no cover - the program parser ships with the package
-        return _private_split_ref(text)
     try:
         return parse_ref(text)
     except ProgramError as exc:
@@ -303,7 +301,7 @@ _REACH = re.compile(
 )
 _DISTANCE = re.compile(
     r"^(?:the\s+)?distance\s+(?:between|from)\s+(?P<a>.+?)\s+(?:and|to)\s+(?P<b>.+?)"
-    r"(?:\s+(?:is|are|should be|must be|be|equals?|stays?)(?P<rest>.*))?$"
+    r"(?:\s+(?:is|are|should be|must be|be|equals?|stays?)\b(?P<rest>.*))?$"
 )
 _DISTANCE_FROM = re.compile(r"^(?P<a>.+?)\s+(?:is|are|be|stays?)\s+(?:away\s+)?from\s+(?P<b>.+)$")
 _UNCHANGED = re.compile(r"\b(?:unchanged|the same|same|constant|fixed|unchanging|as before|invariant)\b")
