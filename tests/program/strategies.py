@@ -55,12 +55,14 @@ word = (
     .filter(lambda w: not re.search(r"\bof\b", w) and not w.startswith(("'", "‘", "’")))
     .filter(lambda w: not w.endswith(("'", "‘", "’")))
 )
+alnum_word = word.filter(lambda w: any(c.isalnum() for c in w))
 """One word of a reference segment."""
 
-segment = st.lists(word, min_size=1, max_size=3).map(" ".join)
-part_segment = st.lists(word.filter(lambda w: w not in _GEOMETRYISH), min_size=1, max_size=3).map(
-    " ".join
-)
+segment = st.tuples(alnum_word, st.lists(word, max_size=2)).map(lambda t: " ".join([t[0], *t[1]]))
+_part_word = word.filter(lambda w: w not in _GEOMETRYISH)
+part_segment = st.tuples(
+    _part_word.filter(lambda w: any(c.isalnum() for c in w)), st.lists(_part_word, max_size=2)
+).map(lambda t: " ".join([t[0], *t[1]]))
 part_name = st.lists(part_segment, min_size=1, max_size=2).map(" of ".join)
 
 geometric_refs = st.builds(GeometricRef, segment, part_name, segment)

@@ -57,7 +57,7 @@ def test_parse_part_examples(text: str, expected: tuple[str, str]) -> None:
 
 @pytest.mark.parametrize(
     "text", ["", "   ", "the", "`` \"\"", "of", "the center of", "of the cup", "the center of of the cup",
-             "the center"],
+             "the center", "the center of the ???", "!!"],
 )  # fmt: skip
 def test_parse_ref_rejects_empty_and_garbage(text: str) -> None:
     with pytest.raises(ProgramError) as info:

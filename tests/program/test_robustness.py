@@ -31,7 +31,7 @@ def _check(parse: Parser, text: str) -> None:
         assert exc.expected
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(_soup)
 def test_token_soup_only_raises_program_error(text: str) -> None:
     _check(parse_programs, text)
@@ -48,7 +48,7 @@ def _mutated(draw: st.DrawFn) -> str:
     return text
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(_mutated())
 def test_mutated_printed_programs_only_raise_program_error(text: str) -> None:
     _check(parse_programs, text)

@@ -23,6 +23,7 @@ Reading a :class:`PartRef` (a grasp target): a leading geometry segment is dropp
 object and the segments before it the part; one segment is the whole body
 ("the teapot" → ``("body", "teapot")``).
 
+Every segment must hold a letter or a digit ("the center of the ???" is an error).
 A reference is *canonical* when its printed text reads back as itself
 (:func:`is_canonical_ref`); the printers only accept canonical references.
 """
@@ -78,10 +79,15 @@ def _segments(text: str, form: str) -> list[str]:
     pieces = _OF.split(raw)
     segments = [normalize_segment(p) for p in pieces]
     for i, seg in enumerate(segments):
+        where = "first" if i == 0 else "last" if i == len(segments) - 1 else f"#{i + 1}"
         if not seg:
-            where = "first" if i == 0 else "last" if i == len(segments) - 1 else f"#{i + 1}"
             raise ProgramError(
                 f"the reference {text!r} has an empty {where} segment around 'of'", expected=form
+            )
+        if not any(c.isalnum() for c in seg):
+            raise ProgramError(
+                f"the {where} segment {seg!r} of the reference {text!r} has no letter or digit",
+                expected=form,
             )
     return segments
 
