@@ -473,3 +473,24 @@ relations = st.one_of(
 @given(st.one_of(relations, relations.map(Remains)))
 def test_parse_of_describe_is_identity(rel) -> None:
     assert parse_description(rel.describe()) == rel
+
+
+_WORDS = (
+    "the", "of", "center", "axis", "normal", "plane", "handle", "cup", "teapot", "robot", "gripper",
+    "approach", "is", "directly", "above", "below", "to", "left", "right", "in", "front", "behind",
+    "by", "around", "10", "cm", "0.1", "30", "degrees", "between", "and", "more", "than", "parallel",
+    "perpendicular", "colinear", "with", "reaches", "rotates", "orbits", "moves", "towards", "away",
+    "from", "distance", "remains", "unchanged", "its", "initial", "position", "intersects", "up", "a",
+    "vertical", "at", "°", "-", "x",
+)  # fmt: skip
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.sampled_from(_WORDS), min_size=0, max_size=16).map(" ".join))
+def test_parser_fails_only_with_relation_errors(text) -> None:
+    """Any word salad either parses or raises RelationError (never another exception)."""
+    try:
+        rel = parse_description(text)
+    except RelationError:
+        return
+    assert rel.describe()
