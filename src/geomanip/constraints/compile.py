@@ -29,6 +29,15 @@ come from ``start_pose``.
 plane is a PLANE geometry word ("plane", "surface", "face") or the default geometry "area" of
 a surface-like part ("the surface of the table", "the front face of the drawer").
 
+**Points of directions.** Where a relation needs a point of a direction or plane reference
+(a distance to "the axis of the hinge"), it uses the feature's anchor, the part's centre.
+
+**Costs and tolerances.** Every cost is ≥ 0, 0 exactly when the relation holds, and grows
+about linearly with the violation: 1 per metre for lengths, ≈ 1 per radian for angles. Each
+term carries ``tolerance``: 1 cm for length terms, sin 1° for angle terms, 2 cm-equivalent for
+rotate / orbit (position plus orientation error). A rotate / orbit whose subject does not move
+with the gripper compiles to a constant cost (logged as a warning).
+
 **Grasp stages** get one extra sub-goal term first: the gripper centre reaches the centre of
 the grasp target's cloud (``grasp_reach=False`` leaves it out). Release stages have no terms.
 
