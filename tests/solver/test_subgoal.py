@@ -129,3 +129,25 @@ def test_polish_drives_smooth_costs_below_the_regularised_optimum() -> None:
     always = solve_subgoal(terms, START, SolverConfig(polish="always", translation_only=True))
     assert never.costs["tip at target"] > 0.0
     assert always.costs["tip at target"] < never.costs["tip at target"]
+
+
+class _NoToleranceTerm:
+    """A term without a ``tolerance`` attribute: the default tolerance applies."""
+
+    name = "centre at target"
+
+    def __init__(self) -> None:
+        self.inner = PointAt(self.name, R0, np.zeros(3), np.array([0.2, 0.0, 0.3]))
+
+    def value(self, x):
+        return self.inner.value(x)
+
+    def value_and_grad(self, x):
+        return self.inner.value_and_grad(x)
+
+
+def test_a_term_without_tolerance_gets_the_default() -> None:
+    cfg = SolverConfig(default_tolerance=1e-5)
+    res = solve_subgoal([_NoToleranceTerm()], START, cfg)
+    assert res.tolerances["centre at target"] == 1e-5
+    assert res.satisfied and res.costs["centre at target"] < 1e-5

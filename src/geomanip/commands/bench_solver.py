@@ -13,6 +13,7 @@ from geomanip.errors import ConfigError
 log = logging.getLogger(__name__)
 
 DEFAULT_OUT = "benchmarks/results/solver.json"
+QUICK_OUT = "benchmarks/results/solver_quick.json"
 
 
 def register(subparsers: Any, bench_subparsers: Any) -> None:
@@ -22,8 +23,10 @@ def register(subparsers: Any, bench_subparsers: Any) -> None:
         help="sub-goal/path solvers vs the published-style baseline",
         description=__doc__.splitlines()[0],
     )
-    p.add_argument("--out", default=DEFAULT_OUT, metavar="FILE",
-                   help=f"results JSON (default {DEFAULT_OUT}); a Markdown table is written next to it")
+    p.add_argument("--out", default=None, metavar="FILE",
+                   help=f"results JSON (default {DEFAULT_OUT}, or {QUICK_OUT} with --quick, so a "
+                        "smoke test never overwrites the committed results); a Markdown table "
+                        "is written next to it")
     p.add_argument("--quick", action="store_true",
                    help="2 small problems, 1 repeat, a short annealing (a smoke test)")
     p.add_argument("--repeats", type=int, default=3, help="timed repeats of our solves (median kept)")
@@ -49,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
         repeats = args.repeats
     results = run_benchmark(problems, repeats=repeats, baseline_config=bcfg, progress=not args.no_progress)
     results["quick"] = bool(args.quick)
-    out = Path(args.out)
+    out = Path(args.out or (QUICK_OUT if args.quick else DEFAULT_OUT))
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2) + "\n")
     md = out.with_suffix(".md")

@@ -110,7 +110,7 @@ def _draw(path: Path, clouds: Any, moving: frozenset[Any], start: Pose, solved: 
             ax.scatter(*sub.T, s=1, c=c, alpha=0.15)
             ax.scatter(*T.apply(sub).T, s=2, c=c, label=f"{part.key} (solved)")
         else:
-            ax.scatter(*sub.T, s=1, c=c, alpha=0.35 if part.part != "surface" else 0.08, label=part.key)
+            ax.scatter(*sub.T, s=2, c=c, alpha=0.6 if part.part != "surface" else 0.1, label=part.key)
     for pose, label, alpha in ((start, "start", 0.4), (solved, "solved", 1.0)):
         t = pose.translation
         a, b = pose.rotation[:, 2] * 0.08, pose.rotation[:, 1] * 0.05
