@@ -355,3 +355,22 @@ def test_articulation_anchors_do_not_move_with_the_grasped_object() -> None:
 def test_any_robot_part_comes_from_the_pose() -> None:
     term = _term("the center of the hand of the robot reaches the center of the body of the cup", None)
     assert term.value(_x(CUP_C)) < 1e-12
+
+
+def test_rotation_target_is_relative_to_the_initial_pose() -> None:
+    """When the held part turned since t = −2, "rotate by θ" is measured from t = −2."""
+    cur = CLOUDS.get(HANDLE)
+    c_cur = center(cur)
+    Q = so3_exp(np.array([0.0, 0.0, 0.4]))
+    c_init = c_cur + np.array([0.02, -0.01, 0.0])
+    init = (cur - c_cur) @ Q.T + c_init  # the same tracked points, earlier
+    clouds = PartClouds(dict(CLOUDS.current), {HANDLE: init})
+    desc = "the area of the handle of the teapot rotates around the normal of the handle of the teapot by 30 degrees"
+    term = compile_stage(_stage(desc), clouds, START, HANDLE).subgoal[0]
+    c_ax, u = center(init), normal(init)
+    Rt = _rot_about(u, math.radians(30))
+    target0 = c_ax + Rt @ (c_init - c_ax)
+    w = so3_log(Rt @ Q)
+    t = target0 - Rt @ Q @ (c_cur - T0)
+    assert term.value(_x(t, w)) < 1e-9
+    assert term.value(_x(_ROT_T, _ROT_W)) > term.tolerance  # the answer ignoring t = −2 is wrong

@@ -5,7 +5,8 @@ With ``ε = EPS`` (1 mm for lengths, 1 mrad for angles — costs mix them in one
 * hinge ``h(x)``: 0 for ``x ≤ 0``; ``x²/(2ε)`` for ``0 < x < ε``; ``x − ε/2`` for ``x ≥ ε``
   (Huber-smoothed ``max(0, x)``: C¹, 0 exactly where ``x ≤ 0``, slope 1 beyond ε);
 * absolute value ``|x|_ε = h(x) + h(−x)`` (the Huber loss: 0 exactly at 0, slope ±1 beyond ε);
-* norm ``‖v‖_ε = sqrt(‖v‖² + ε²) − ε`` (0 exactly at 0, ≈ ‖v‖ − ε beyond a few ε);
+* norm ``‖v‖_ε = sqrt(‖v‖² + ε²) − ε`` (0 exactly at 0 — in floating point also below
+  ‖v‖ ≈ 1e-11, far under any sensor's resolution — and ≈ ‖v‖ − ε beyond a few ε);
 * band ``b(s; [lo, hi]) = h(lo − s) + h(s − hi)`` (0 exactly inside the band; infinite ends
   drop out); an exact band ``lo = hi = c`` is ``|s − c|_ε``;
 * magnitude band: a length ``‖v‖`` (or ``|s|``) against a band uses the smooth magnitude
