@@ -297,6 +297,7 @@ def test_release_and_path_only() -> None:
     full = compile_stage(st_, CLOUDS, START, BALL)
     only = compile_stage(st_, CLOUDS, START, BALL, path_only=True)
     assert len(full.subgoal) == 1 and len(full.path) == 1 and full.path[0].kind == "path"
+    assert full.path[0].constraint is st_.paths[0] and full.subgoal[0].constraint is st_.subgoals[0]
     assert only.subgoal == () and len(only.path) == 1
     np.testing.assert_allclose(full.x0, np.concatenate([T0, np.zeros(3)]))
     assert set(full.costs(full.x0)) == {t.name for t in full.terms}

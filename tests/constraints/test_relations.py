@@ -402,6 +402,10 @@ def test_resolve_keeps_unmatched_refs_and_robot_parts() -> None:
         ("the center of the body of the ball is above the center of the body of the cup by 10", "no unit"),
         ("the center of the body of the ball is colinear with the center of the body of the cup", "axis, normal or heading"),
         ("the center of the body of the ball rotates by 30 degrees", "axis"),
+        (
+            "the center of the body of the ball is directly above the center of the body of the cup by 10 cm and the axis of the body of the ball is vertical",
+            "one relation per constraint",
+        ),
     ],
 )
 def test_unsupported_descriptions_raise_with_the_supported_list(description, match) -> None:

@@ -527,6 +527,7 @@ def _compile_constraint(
     kind = "path" if c.kind is ConstraintKind.PATH else "sub-goal"
     try:
         term = compile_relation(rel, *rs_args, name=c.description, kind=kind, kinematics=kin)
+        term.constraint = c
     except GeometryError as exc:
         raise GeometryError(f"constraint {c.description!r}: {exc}") from exc
     except RelationError as exc:

@@ -132,6 +132,8 @@ class GeometricTerm:
         fn: world vectors → (cost, gradients w.r.t. each of them).
         relation: the typed relation this term encodes (for reports).
         kind: "sub-goal" or "path".
+        constraint: the constraint tuple it came from (``None`` for a synthesised term, e.g.
+            a grasp stage's reach term).
         info: extras (the target keypoints of a rotation, …) for reports and debugging.
     """
 
@@ -142,6 +144,7 @@ class GeometricTerm:
     fn: ResidualFn
     relation: Any = None
     kind: str = "sub-goal"
+    constraint: Any = None
     info: dict[str, Any] = field(default_factory=dict)
 
     def _world(self, st: PoseState) -> list[V3]:

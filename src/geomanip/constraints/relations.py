@@ -226,6 +226,8 @@ def _cut_quantity(text: str, dim: Dimension | None) -> tuple[str, Band | None]:
     return " ".join(rest.split()), q.band
 
 
+_STRAY_VERB = re.compile(r"\b(?:is|are|should|must|remains?)\b")
+
 _INITIAL = re.compile(
     r"^(?:its|the|their|his|her)?\s*(?:own\s+)?(?:initial|original|previous|starting|start|old|former)"
     r"\s+(?:position|pose|location|place|height)(?:\s+of\s+.+)?$|^where it (?:was|started)$"
@@ -240,6 +242,11 @@ class _Reader:
 
     def ref(self, chunk: str, subject: GeometricRef | None = None) -> GeometricRef:
         chunk = _clean(chunk)
+        if _STRAY_VERB.search(chunk):
+            raise RelationError(
+                f"the reference {chunk!r} still holds a verb: write one relation per constraint, "
+                "its references as 'the <geometry> of the <part> of the <object>'"
+            )
         if subject is not None:
             if chunk in ("it", "itself"):
                 return subject
