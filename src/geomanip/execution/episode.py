@@ -290,6 +290,13 @@ def run_metaworld_episode(
                           + ", ".join(env.cameras))
     t0 = time.perf_counter()
     env.reset(config.seed)
+    # MetaWorld's reset_model moves some bodies in the *model* (the assembly peg, the faucet,
+    # the door's frame) after its last forward pass, so until one step is taken the data —
+    # and any render — still shows the previous layout. One idle step makes the first
+    # observation current.
+    hold = getattr(env, "hold", None)
+    if callable(hold):
+        hold(1, gripper_closed=False)
     t_reset = time.perf_counter() - t0
     perceiver = LabelPerceiver(env, config.task)
     executor = StageExecutor(

@@ -264,6 +264,7 @@ class StageExecutor:
         self._last_grasp_stage: int | None = None
         self._lost_object = False
         self._execute_params: set[str] | None = None
+        self._closed = False
 
     # ----------------------------------------------------------------- properties
     @property
@@ -354,6 +355,10 @@ class StageExecutor:
             raise EpisodeOver("episode over")
         return rep
 
+    def _open(self) -> None:
+        self.env.release()
+        self._closed = False
+
     def _goto(self, point: NDArray[np.float64], rot: NDArray[np.float64], record: StageRecord,
               *, closed: bool, label: str) -> ExecutionReport:
         """Move to one point precisely: one waypoint, then up to ``settle_passes`` more passes
@@ -411,6 +416,7 @@ class StageExecutor:
         if stage.grasp_target is None:
             record.attempts = 1
             self.env.grasp()
+            self._closed = True
             if self.done:
                 raise EpisodeOver("episode over")
             return True, "gripper closed"
@@ -428,7 +434,7 @@ class StageExecutor:
 
     def _grasp_once(self, target: PartRef, record: StageRecord) -> tuple[bool, str]:
         if self._attached is not None:
-            self.env.release()
+            self._open()
             self._attached = None
         obs, clouds = self._fresh()
         if target not in clouds:
@@ -443,13 +449,14 @@ class StageExecutor:
         safe_z = max(hand[2], above[2])
         record.solves.append({"grasp_point": _vec(g), "target": target.key,
                               "points": int(len(pre))})
-        self.env.release()
+        self._open()
         self._track([Pose(rot, np.array([hand[0], hand[1], safe_z])),
                      Pose(rot, np.array([above[0], above[1], safe_z]))],
                     record, closed=False, label="approach")
         self._goto(above, rot, record, closed=False, label="over the grasp point")
         self._goto(g, rot, record, closed=False, label="descend")
         fingers = bool(self.env.grasp())
+        self._closed = True
         if self.done:
             raise EpisodeOver("episode over")
         h0 = self._hand()
@@ -481,7 +488,7 @@ class StageExecutor:
             self._stage_start_clouds = {k: v.copy() for k, v in attached.items()}
             self._perceive_refresh_attached()
             return True, f"holding {target.key}"
-        self.env.release()
+        self._open()
         up = self._hand() + np.array([0.0, 0.0, self.config.release_lift_m])
         self._track([Pose(rot, up)], record, closed=False, label="back off")
         why = "the fingers closed on nothing" if not fingers else (
@@ -498,7 +505,7 @@ class StageExecutor:
     # ----------------------------------------------------------------- release
     def _release_stage(self, record: StageRecord) -> tuple[bool, str]:
         record.attempts = 1
-        self.env.release()
+        self._open()
         self._attached = None
         if self.done:
             raise EpisodeOver("episode over")
@@ -566,8 +573,10 @@ class StageExecutor:
             "path_satisfied": bool(path.satisfied), "path_waypoints": len(path.waypoints),
         })
         held = self.holding
-        waypoints = list(path.waypoints[1:]) or [goal]
-        rep = self._track(waypoints, record, closed=held is not None, label="move")
+        # Without path constraints the path is the straight line, which the environment's own
+        # controller follows: send the goal alone (fewer slow-downs at via points).
+        waypoints = (list(path.waypoints[1:]) or [goal]) if compiled.path else [goal]
+        rep = self._track(waypoints, record, closed=self._closed, label="move")
         obs2 = self._perceive()
         if held is not None and self._dropped(obs2):
             self._attached = None
