@@ -9,8 +9,8 @@ from geomanip.cli import main
 
 def test_solver_demo_writes_picture_and_costs(tmp_path) -> None:
     assert main(["demo", "--solver-only", "--out", str(tmp_path)]) == 0
-    png = tmp_path / "solver_demo.png"
+    png = tmp_path / "solver" / "solver_demo.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
-    summary = json.loads((tmp_path / "solver_demo.json").read_text())
+    summary = json.loads((tmp_path / "solver" / "solver_demo.json").read_text())
     assert summary["satisfied"] is True and len(summary["costs"]) == 3
     assert all(summary["costs"][k] < summary["tolerances"][k] for k in summary["costs"])

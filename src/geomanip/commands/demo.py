@@ -1,11 +1,15 @@
-"""``geomanip demo``: solve the paper's knife-above-carrot stage and draw it.
+"""``geomanip demo``: the main job on built-in defaults — a MetaWorld episode and a solver picture.
+
+The episode is ``geomanip run metaworld:basketball --seed 0 --camera corner --video`` into
+``DIR/metaworld-basketball-seed0``. The solver picture: the paper's knife-above-carrot stage,
+solved and drawn into ``DIR/solver``.
 
 The stage is parsed from the paper's text form (:func:`geomanip.program.text.parse_program`),
 compiled against synthetic clouds of a table, a carrot and a grasped kitchen knife
 (:mod:`geomanip.bench.solver_problems`), solved with :func:`solve_subgoal`, and drawn offscreen
 (matplotlib's Agg canvas, no display needed): the parts at the start and at the solved pose and
 the gripper's approach (red) and binormal (green) axes. ``--solver-only`` (or
-:func:`solver_demo`) is this solver demo; a later demo builds on it.
+:func:`solver_demo`) runs only this part.
 """
 
 from __future__ import annotations
@@ -134,20 +138,43 @@ def _draw(path: Path, clouds: Any, moving: frozenset[Any], start: Pose, solved: 
 
 def register(subparsers: Any, bench_subparsers: Any) -> None:
     """Add the ``demo`` command."""
-    p = subparsers.add_parser("demo", help="solve the knife-above-carrot stage and draw it",
-                              description=__doc__.splitlines()[0])  # fmt: skip
+    p = subparsers.add_parser(
+        "demo",
+        help="run one MetaWorld episode (basketball, seed 0) with video, and the solver demo",
+        description="Run the main job on its built-in defaults: one MetaWorld episode "
+        "(basketball, seed 0, camera corner, the built-in program) with a video, plus the "
+        "knife-above-carrot solver picture.",
+    )
     p.add_argument("--out", default="runs/demo", metavar="DIR", help="output folder (default runs/demo)")
+    p.add_argument("--task", default="basketball", help="MetaWorld task (default basketball)")
+    p.add_argument("--seed", type=int, default=0, help="layout seed (default 0)")
+    p.add_argument("--camera", default="corner", help="camera (default corner)")
     p.add_argument("--solver-only", action="store_true",
-                   help="only the solver demo (no simulator); currently the whole demo")  # fmt: skip
+                   help="only the solver demo (no simulator)")  # fmt: skip
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the solver demo and print where it wrote."""
-    res = solver_demo(Path(args.out))
+    """Run the episode (unless ``--solver-only``) and the solver demo; print where they wrote."""
+    out = Path(args.out)
+    res = solver_demo(out / "solver")
     r = res.result
     for name, cost in r.costs.items():
         print(f"{cost:9.2e}  (tol {r.tolerances[name]:.0e})  {name}")
     print(f"satisfied: {r.satisfied}; {1000 * r.wall_time_s:.1f} ms; restarts {r.restarts_used}")
-    print(f"wrote {res.image} and {res.summary}")
-    return 0
+    print(f"solver demo: wrote {res.image} and {res.summary}")
+    if args.solver_only:
+        return 0
+    from geomanip.commands import run as run_command
+
+    episode_dir = out / f"metaworld-{args.task}-seed{args.seed}"
+    episode_args = argparse.Namespace(
+        target=f"metaworld:{args.task}", seed=args.seed, camera=args.camera,
+        out=str(episode_dir), video=True, max_replans=5, max_steps=500, image_size="320x240",
+    )  # fmt: skip
+    for name, value in vars(args).items():  # planner flags etc., when the parser has them
+        if not hasattr(episode_args, name):
+            setattr(episode_args, name, value)
+    status = run_command.run(episode_args)
+    print(f"episode: video {episode_dir / 'video.mp4'}, result {episode_dir / 'result.json'}")
+    return status
