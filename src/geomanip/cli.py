@@ -21,6 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "geomanip.commands.demo",
     "geomanip.commands.plan",
     "geomanip.commands.bench_solver",
+    "geomanip.commands.bench_readme",
     "geomanip.commands.run",
     "geomanip.commands.bench_metaworld",
 )
@@ -35,12 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="run a benchmark and write its JSON results")
     bench_sub = bench.add_subparsers(dest="bench_target", required=True, metavar="TARGET")
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:  # not written yet; its command is simply absent
-                continue
-            raise
+        module = importlib.import_module(name)
         module.register(sub, bench_sub)
     return parser
 
