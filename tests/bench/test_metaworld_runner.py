@@ -48,12 +48,6 @@ def dying_episode(spec: EpisodeSpec) -> dict[str, Any]:
     return fake_episode(spec)
 
 
-def real_expert_episode(spec: EpisodeSpec) -> dict[str, Any]:
-    """A real MetaWorld episode (the scripted expert) for both kinds of row."""
-    return default_episode(EpisodeSpec("expert", spec.task, None, spec.seed,
-                                       max_steps=spec.max_steps))
-
-
 def _rows(out: Path) -> list[dict[str, Any]]:
     return json.loads(out.read_text())["rows"]
 
@@ -166,15 +160,18 @@ def test_markdown_lists_paper_baselines() -> None:
 
 
 def test_resume_with_real_metaworld_episodes(tmp_path: Path) -> None:
-    """Resume over real MetaWorld episodes: the first run's rows survive bit-for-bit and the
-    second run adds only the new seed."""
+    """Resume over real episodes (GeoManip and the scripted expert): the first run's rows
+    survive bit-for-bit and the second run adds only the new seed's two rows."""
     out = tmp_path / "r.json"
-    p1 = BenchProtocol(tasks=("button-press-topdown",), cameras=("corner",), seeds=(0,))
-    run_benchmark(p1, out, workers=1, episode_fn=real_expert_episode, progress=False)
+    p1 = BenchProtocol(tasks=("button-press-topdown",), cameras=("corner",), seeds=(0,),
+                       image_size=(240, 180))
+    run_benchmark(p1, out, workers=1, episode_fn=default_episode, progress=False)
     first = {row_key(r): r for r in _rows(out)}
     assert len(first) == 2 and all(r["success"] for r in first.values())
-    p2 = BenchProtocol(tasks=("button-press-topdown",), cameras=("corner",), seeds=(0, 1))
-    res = run_benchmark(p2, out, workers=1, episode_fn=real_expert_episode, progress=False)
+    assert {r["kind"] for r in first.values()} == {"geomanip", "expert"}
+    p2 = BenchProtocol(tasks=("button-press-topdown",), cameras=("corner",), seeds=(0, 1),
+                       image_size=(240, 180))
+    res = run_benchmark(p2, out, workers=1, episode_fn=default_episode, progress=False)
     rows = {row_key(r): r for r in _rows(out)}
     assert res.ran == 2 and len(rows) == 4
     assert all(rows[k] == v for k, v in first.items())

@@ -69,10 +69,10 @@ def run_expert_episode(task: str, seed: int, max_steps: int = MAX_STEPS) -> Expe
         raise ConfigError(f"no scripted expert for task {task!r}; valid tasks: {valid}")
     t0 = time.perf_counter()
     try:
-        env = ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE[f"{name}-goal-observable"](seed=seed)
+        env = ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE[f"{name}-goal-observable"](seed=seed)  # type: ignore[call-arg]
     except Exception as exc:  # pragma: no cover - depends on the installed metaworld
         raise EnvError(f"could not build MetaWorld env {name!r}: {exc}") from exc
-    policy = ENV_POLICY_MAP[name]()
+    policy = ENV_POLICY_MAP[name]()  # type: ignore[abstract]
     success = False
     steps = 0
     t1 = time.perf_counter()

@@ -334,7 +334,7 @@ def write_text_atomic(path: Path, text: str) -> None:
 # ----------------------------------------------------------------------------- summary
 
 
-def _median(values: Iterable[float]) -> float | None:
+def _median(values: Iterable[Any]) -> float | None:
     vals = [float(v) for v in values if v is not None]
     return statistics.median(vals) if vals else None
 
@@ -385,7 +385,7 @@ def summarize(
                 per_cell.setdefault(t, {})[c] = sum(bool(r["success"]) for r in cell) / len(cell)
     per_task = {t: statistics.fmean(cams.values()) for t, cams in per_cell.items()}
     all_cells = [v for cams in per_cell.values() for v in cams.values()]
-    best = {t: max(cams, key=lambda c, cams=cams: cams[c]) for t, cams in per_cell.items()}
+    best = {t: max(cams.items(), key=lambda kv: kv[1])[0] for t, cams in per_cell.items()}
     paper_cells = [v for t in PAPER_TASKS if t in per_cell for v in per_cell[t].values()]
     expected = len(tasks) * len(cameras) * len(seeds)
     return {
@@ -576,27 +576,32 @@ def _run_pool(
     record: Callable[[dict[str, Any]], None],
     max_attempts: int,
 ) -> None:
-    """Keep ``workers`` episodes in flight; rebuild the pool if a worker dies."""
+    """Keep ``workers`` episodes in flight; rebuild the pool if a worker dies.
+
+    When a worker process dies, every episode in flight with it is a suspect; suspects are then
+    re-run one at a time, so an episode that kills its worker alone (``max_attempts`` times) is
+    recorded as an error and the innocent ones finish normally.
+    """
     ctx = multiprocessing.get_context("spawn")
     queue = list(reversed(pending))
-    attempts: dict[str, int] = {}
-    while queue:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+    suspects: list[EpisodeSpec] = []
+    solo_deaths: dict[str, int] = {}
+    while queue or suspects:
+        solo = bool(suspects)
+        limit = 1 if solo else workers
+        pool = ProcessPoolExecutor(max_workers=limit, mp_context=ctx, initializer=_worker_init)
         in_flight: dict[Future[dict[str, Any]], EpisodeSpec] = {}
         broken = False
         try:
-            while queue or in_flight:
-                while queue and len(in_flight) < workers and not broken:
-                    spec = queue.pop()
-                    attempts[spec.key] = attempts.get(spec.key, 0) + 1
+            while (suspects if solo else queue) or in_flight:
+                source = suspects if solo else queue
+                while source and len(in_flight) < limit and not broken:
+                    spec = source.pop()
                     try:
                         in_flight[pool.submit(_run_guarded, episode_fn, spec)] = spec
                     except BrokenProcessPool:
                         broken = True
-                        attempts[spec.key] -= 1  # never started: not an attempt
-                        queue.append(spec)
-                if broken and not in_flight:
-                    break
+                        source.append(spec)
                 if not in_flight:
                     break
                 finished, _ = wait(in_flight, return_when=FIRST_COMPLETED)
@@ -606,29 +611,25 @@ def _run_pool(
                         record(fut.result())
                     except BrokenProcessPool:
                         broken = True
-                        _retry_or_fail(spec, attempts, max_attempts, queue, record)
+                        if solo:
+                            n = solo_deaths[spec.key] = solo_deaths.get(spec.key, 0) + 1
+                            if n >= max_attempts:
+                                record(_error_row(spec, "the worker process running this "
+                                                        f"episode died ({n} times, alone)"))
+                            else:
+                                suspects.append(spec)
+                        else:
+                            suspects.append(spec)
                     except Exception:
                         record(_error_row(spec, traceback.format_exc(limit=20)))
                 if broken:
-                    for fut, spec in list(in_flight.items()):
-                        in_flight.pop(fut)
-                        _retry_or_fail(spec, attempts, max_attempts, queue, record)
+                    suspects.extend(in_flight.values())
+                    in_flight.clear()
+                    break
+                if not solo and suspects:
                     break
         finally:
             pool.shutdown(wait=not broken, cancel_futures=True)
-
-
-def _retry_or_fail(
-    spec: EpisodeSpec,
-    attempts: dict[str, int],
-    max_attempts: int,
-    queue: list[EpisodeSpec],
-    record: Callable[[dict[str, Any]], None],
-) -> None:
-    if attempts.get(spec.key, 0) < max_attempts:
-        queue.append(spec)
-    else:
-        record(_error_row(spec, "the worker process running this episode died"))
 
 
 def _error_row(spec: EpisodeSpec, error: str) -> dict[str, Any]:

@@ -220,13 +220,13 @@ def make_env(config: EpisodeConfig) -> Any:
 def cached_env(config: EpisodeConfig) -> Any:
     """The process's environment for ``config``'s task and settings, built on first use (a
     benchmark worker builds one environment per task and reuses it across seeds)."""
-    key = (config.task, tuple(config.image_size), config.max_steps, config.video, config.camera
-           if config.video else "")
+    size = (int(config.image_size[0]), int(config.image_size[1]))
+    key = (config.task, size, config.max_steps, config.video, config.camera if config.video else "")
     env = _ENV_CACHE.get(key)
     if env is None:
         close_cached_envs()  # one environment per process at a time
         env = make_env(config)
-        _ENV_CACHE[key] = env  # type: ignore[index]
+        _ENV_CACHE[key] = env
         global _ATEXIT
         if not _ATEXIT:  # registered after the GL backend's own exit hook, so it runs first
             atexit.register(close_cached_envs)
@@ -343,4 +343,4 @@ def write_video(frames: Sequence[np.ndarray], path: Path, fps: int = 40) -> None
     with imageio.get_writer(str(path), fps=fps, codec="libx264", quality=7,
                             macro_block_size=8) as writer:
         for frame in frames:
-            writer.append_data(np.ascontiguousarray(frame))
+            writer.append_data(np.ascontiguousarray(frame))  # type: ignore[attr-defined]

@@ -1,0 +1,84 @@
+"""``geomanip run`` and ``geomanip bench metaworld`` through the real command line."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from geomanip.cli import main  # noqa: E402
+
+RESULT_KEYS = {"task", "seed", "camera", "success", "steps", "replans", "replan_reasons",
+               "protocol", "program", "stages", "perception", "timings", "wall_s"}
+
+
+def test_run_writes_result_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """result.json carries the documented keys: success, steps, replans, the program's source
+    and text, per-stage solve results, the perception report with its fallback parts."""
+    out = tmp_path / "run"
+    rc = main(["run", "metaworld:button-press-topdown", "--seed", "1", "--camera", "corner2",
+               "--out", str(out), "--image-size", "240x180"])
+    assert rc == 0
+    doc = json.loads((out / "result.json").read_text())
+    assert set(doc) >= RESULT_KEYS
+    assert doc["success"] is True and doc["task"] == "button-press-topdown"
+    assert doc["program"]["source"] == "library"
+    assert '<"grasp", "">' in doc["program"]["text"]
+    assert doc["protocol"] == {"max_replans": 5, "max_steps": 500, "image_size": [240, 180]}
+    moves = [s for s in doc["stages"] if s["kind"] == "move"]
+    assert moves and all("costs" in so and "satisfied" in so for s in moves for so in s["solves"])
+    assert isinstance(doc["perception"]["gt_mask_parts"], list)
+    assert doc["perception"]["reports"][0]["parts"][0]["part"] == "the button of the red button"
+    assert doc["timings"]["total_s"] > 0
+    assert "success" in capsys.readouterr().out
+
+
+def test_run_video_is_written(tmp_path: Path) -> None:
+    """--video writes an MP4 of upright frames beside result.json."""
+    out = tmp_path / "vid"
+    assert main(["run", "metaworld:handle-press", "--seed", "0", "--out", str(out), "--video",
+                 "--image-size", "160x120"]) == 0
+    video = out / "video.mp4"
+    assert video.stat().st_size > 1000
+    import imageio.v2 as imageio
+
+    frames = imageio.mimread(str(video))
+    assert len(frames) > 5 and frames[0].shape == (120, 160, 3)
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["run", "metaworld:nonsense", "--out", "x"], "valid tasks: assembly, basketball"),
+        (["run", "robosuite:door", "--out", "x"], "suite one of metaworld"),
+        (["run", "metaworld:basketball", "--camera", "behindGripper", "--out", "x"],
+         "valid cameras: corner, corner2, corner3"),
+        (["run", "metaworld:basketball", "--image-size", "big", "--out", "x"], "WIDTHxHEIGHT"),
+        (["bench", "metaworld", "--tasks", "nonsense"], "valid tasks: basketball"),
+        (["bench", "metaworld", "--cameras", "side"], "valid cameras: corner"),
+        (["bench", "metaworld", "--seeds", "x-y"], "0-24"),
+    ],
+)
+def test_bad_arguments_list_the_valid_ones(argv: list[str], needle: str,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """A bad task, suite, camera, size or seed list exits with status 2 and says what is valid."""
+    assert main(argv) == 2
+    assert needle in capsys.readouterr().err
+
+
+def test_bench_metaworld_tiny_run(tmp_path: Path) -> None:
+    """``bench metaworld`` on one task × one camera × one seed writes the JSON summary (with the
+    protocol and the expert yardstick) and the Markdown table."""
+    out = tmp_path / "mw.json"
+    rc = main(["bench", "metaworld", "--tasks", "handle-press", "--cameras", "corner",
+               "--seeds", "0", "--workers", "1", "--out", str(out), "--no-progress"])
+    assert rc == 0
+    s = json.loads(out.read_text())["summary"]
+    assert s["protocol"]["cameras"] == ["corner"] and s["protocol"]["max_replans"] == 5
+    assert s["episodes"] == 1 and s["mean_success"] == 1.0
+    assert s["expert_median_episode_wall_s"] > 0 and s["median_episode_wall_s"] > 0
+    assert "| handle-press |" in out.with_suffix(".md").read_text()

@@ -1,0 +1,119 @@
+"""The MetaWorld executor end to end (real MuJoCo, real perception), plus its geometry helpers.
+
+One short episode per task family: press (button-press-topdown), pick-and-place
+(basketball), insert (assembly), articulated push (door-open). Fixed seeds, small images.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from geomanip.execution.episode import (  # noqa: E402
+    EpisodeConfig,
+    close_cached_envs,
+    perceived_parts,
+    run_metaworld_episode,
+)
+from geomanip.execution.executor import grasp_point  # noqa: E402
+from geomanip.execution.replan import ReplanBudget, estimate_translation  # noqa: E402
+from geomanip.planning.library import load_program  # noqa: E402
+from geomanip.program.ir import PartRef  # noqa: E402
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _close_envs():
+    yield
+    close_cached_envs()
+
+
+@pytest.mark.parametrize(
+    ("task", "seed", "camera"),
+    [
+        ("button-press-topdown", 3, "corner"),
+        ("basketball", 4, "corner2"),
+        ("assembly", 5, "corner3"),
+        ("door-open", 6, "corner"),
+    ],
+)
+def test_episode_succeeds_within_budget(task: str, seed: int, camera: str) -> None:
+    """The library program solves the task from one camera, within 500 steps and 5 replans,
+    and the record says what happened."""
+    res = run_metaworld_episode(EpisodeConfig(task=task, seed=seed, camera=camera,
+                                              image_size=(240, 180)))
+    assert res.success, [(s["stage"], s["message"]) for s in res.stages]
+    assert 0 < res.steps <= 500 and res.replans <= 5
+    assert res.program_source == "library"
+    assert [s["stage"] for s in res.stages] == list(range(1, len(res.stages) + 1))
+    move_solves = [so for s in res.stages if s["kind"] == "move" for so in s["solves"]]
+    assert move_solves and all(so["satisfied"] for so in move_solves)
+    assert res.perceptions >= 2  # perceived at the start and again after stages
+
+
+def test_program_is_not_changed_by_an_episode() -> None:
+    """The episode runs the library program as loaded: the program afterwards is equal."""
+    lib = load_program("metaworld", "handle-press")
+    before = lib.program
+    res = run_metaworld_episode(EpisodeConfig(task="handle-press", seed=2, camera="corner"),
+                                program=lib.program, program_text=lib.text)
+    assert res.success
+    assert lib.program == before and res.program_text == lib.text
+
+
+def test_a_grasped_part_is_tracked_with_the_hand() -> None:
+    """After the grasp the executor carries the grasped object's parts with the hand; the
+    basketball it dropped over the hoop went through (success) without re-grasping."""
+    res = run_metaworld_episode(EpisodeConfig(task="basketball", seed=1, camera="corner"))
+    grasp = res.stages[0]
+    assert grasp["kind"] == "grasp" and grasp["ok"]
+    verify = grasp["solves"][-1]["verify"]
+    assert verify["fingers_closed_on_object"]
+    assert verify["part_lift_m"] > 0.5 * verify["hand_lift_m"] > 0.0
+    assert res.success
+
+
+def test_perceived_parts_skip_robot_and_approach_references() -> None:
+    """Only object parts are perceived; the table named by a grasp stage's approach
+    constraint is not."""
+    prog = load_program("metaworld", "basketball").program
+    parts = perceived_parts(prog)
+    assert PartRef("body", "basketball") in parts and PartRef("rim", "hoop") in parts
+    assert all(not p.is_robot for p in parts)
+    assert PartRef("surface", "table") not in parts
+
+
+def test_grasp_point_is_the_middle_of_the_extent() -> None:
+    """A one-sided view (points only on the near half of a box) still gives the box's
+    horizontal middle within the percentile trim, and z is the mean height."""
+    rng = np.random.default_rng(0)
+    full = rng.uniform([-0.02, -0.02, 0.0], [0.02, 0.02, 0.04], size=(2000, 3))
+    g = grasp_point(full)
+    assert np.allclose(g[:2], 0.0, atol=0.003)
+    assert g[2] == pytest.approx(full[:, 2].mean())
+    shifted = grasp_point(full + np.array([0.3, -0.1, 0.0]))
+    assert np.allclose(shifted - g, [0.3, -0.1, 0.0], atol=1e-9)
+
+
+def test_translation_icp_recovers_motion_from_a_partial_view() -> None:
+    """A cloud moved by d and seen only in part (half occluded) registers back to d, where
+    the centroid difference would be biased."""
+    rng = np.random.default_rng(1)
+    u = rng.normal(size=(1500, 3))
+    sphere = 0.03 * u / np.linalg.norm(u, axis=1, keepdims=True)
+    d = np.array([0.01, -0.02, 0.05])
+    seen = sphere[sphere[:, 0] > 0.0] + d
+    est, rms = estimate_translation(sphere, seen, initial=d + 0.005)
+    assert np.allclose(est, d, atol=2e-3) and rms < 3e-3
+    centroid_error = np.linalg.norm(seen.mean(0) - sphere.mean(0) - d)
+    assert centroid_error > 5e-3  # the naive estimate is visibly off
+
+
+def test_replan_budget_is_bounded() -> None:
+    """The budget allows exactly ``limit`` replans and records why each was made."""
+    b = ReplanBudget(2)
+    assert b.take("a") and b.take("b") and not b.take("c")
+    assert b.used == 2 and b.left == 0 and b.reasons == ["a", "b"]
