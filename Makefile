@@ -6,9 +6,10 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: demo test lint typecheck bench-solver clean-venv
+.PHONY: demo test lint bench-solver bench-metaworld readme-tables clean-venv
 
-$(STAMP): pyproject.toml Makefile
+$(STAMP): pyproject.toml Makefile scripts/ensure-system-packages.sh
+	@scripts/ensure-system-packages.sh
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev]'
@@ -27,6 +28,12 @@ lint: $(STAMP)
 
 bench-solver: $(STAMP)
 	$(VENV)/bin/geomanip bench solver --out benchmarks/results/solver.json
+
+bench-metaworld: $(STAMP)
+	$(VENV)/bin/geomanip bench metaworld --out benchmarks/results/metaworld.json
+
+readme-tables: $(STAMP)
+	$(VENV)/bin/geomanip bench readme
 
 clean-venv:
 	rm -rf $(VENV)
