@@ -401,6 +401,10 @@ def summarize(
         "mean_replans": _median_or_mean([r.get("replans") for r in mine]),
         "median_episode_wall_s": _median(r.get("wall_s") for r in mine),
         "expert_median_episode_wall_s": _median(r.get("wall_s") for r in experts),
+        "expert_median_episode_wall_with_construction_s": _median(
+            (r.get("wall_s") or 0.0) + (r.get("construct_s") or 0.0) for r in experts
+        ),
+        "median_perceive_s": _median(r.get("perceive_s") for r in mine),
         "expert_success": (sum(bool(r["success"]) for r in experts) / len(experts))
         if experts else None,
         "machine": machine,
@@ -461,12 +465,21 @@ def markdown_table(summary: dict[str, Any]) -> str:
                           for c in proto["cameras"])
         lines.append(f"| {t} | {vals} | {pct(t)} | {best[t]} |")
     ms = summary["mean_success"]
+
+    def sec(key: str) -> str:
+        v = summary.get(key)
+        return "–" if v is None else f"{v:.3f}"
+
     lines += [
         "",
         f"Mean over task × camera: **{100 * ms:.1f}%**" if ms is not None else "",
         "",
-        f"Median episode wall time: {summary['median_episode_wall_s']} s; scripted expert "
-        f"(same tasks and seeds, same machine): {summary['expert_median_episode_wall_s']} s.",
+        f"Median episode wall time: {sec('median_episode_wall_s')} s; scripted expert "
+        f"(same tasks and seeds, same machine, reset and steps only, as ours): "
+        f"{sec('expert_median_episode_wall_s')} s; the expert including building its "
+        f"seeded environment: {sec('expert_median_episode_wall_with_construction_s')} s. "
+        f"Median time in perception (rendering RGB-D + segmentation, parsing) per episode: "
+        f"{sec('median_perceive_s')} s.",
         f"Machine: {summary['machine'].get('platform')}, {summary['machine'].get('cpu_count')} "
         f"CPUs, {summary['machine'].get('workers')} workers.",
         "",

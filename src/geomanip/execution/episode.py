@@ -133,6 +133,7 @@ class EpisodeResult:
             "steps": self.steps,
             "replans": self.replans,
             "wall_s": round(self.wall_s, 4),
+            "perceive_s": round(self.timings.get("perceive_s", 0.0), 4),
             "perceptions": self.perceptions,
             "gt_mask_parts": self.gt_mask_parts,
             "failed_stage": failed[-1]["stage"] if failed else None,
