@@ -516,33 +516,50 @@ class StageExecutor:
 
     # ----------------------------------------------------------------- move
     def _move_stage(self, number: int, stage: Stage, record: StageRecord) -> tuple[bool, str]:
+        """Solve and track the stage; on failure re-perceive and re-solve from the current
+        state (one replan each). A dropped object is grasped again first (one replan per
+        grasp attempt), once it has come to rest."""
         message = ""
         while True:
             record.attempts += 1
             ok, message = self._move_once(stage, record)
             if ok:
                 return True, message
-            if self._attached is None and self._needs_regrasp(stage):
-                regrasp = self._regrasp(record)
-                if regrasp is not None:
-                    return False, regrasp
+            if self._lost_object and self._last_grasp_stage is not None:
+                target = self.program.stage(self._last_grasp_stage).grasp_target
+                assert target is not None
+                while self._lost_object:
+                    if not self.budget.take(f"stage {number}: re-grasp {target.key} ({message})"):
+                        return False, f"{message}; no replan left"
+                    self._wait_until_still(target)
+                    held, why = self._grasp_once(target, record)
+                    if held:
+                        self._lost_object = False
+                    else:
+                        message = f"re-grasp failed: {why}"
+                continue
             if not self.budget.take(f"stage {number}: {message}"):
                 return False, f"{message}; no replan left"
 
-    def _needs_regrasp(self, stage: Stage) -> bool:
-        """The stage moves a part that the program grasped earlier but the hand lost."""
-        return self._last_grasp_stage is not None and self._lost_object
-
-    def _regrasp(self, record: StageRecord) -> str | None:
-        """Grasp the lost object again (one replan); a message when that is impossible."""
-        assert self._last_grasp_stage is not None
-        grasp = self.program.stage(self._last_grasp_stage)
-        assert grasp.grasp_target is not None
-        if not self.budget.take(f"re-grasp {grasp.grasp_target.key} (dropped)"):
-            return "the grasped object was dropped and no replan is left"
-        self._lost_object = False
-        ok, why = self._grasp_once(grasp.grasp_target, record)
-        return None if ok else f"re-grasp failed: {why}"
+    def _wait_until_still(self, part: PartRef, *, checks: int = 3, steps: int = 8,
+                          still_m: float = 0.005) -> None:
+        """Let a dropped part come to rest: perceive, idle ``steps`` steps, perceive again,
+        until its cloud's centre moved less than ``still_m`` (at most ``checks`` times). Uses
+        the environment's ``hold`` when it has one; otherwise returns at once."""
+        hold = getattr(self.env, "hold", None)
+        if not callable(hold):
+            return
+        _obs, clouds = self._fresh()
+        before = np.asarray(clouds.get(part)).mean(axis=0) if part in clouds else None
+        for _ in range(checks):
+            if self.done:
+                raise EpisodeOver("episode over")
+            hold(steps, gripper_closed=self._closed)
+            _obs, clouds = self._fresh()
+            now = np.asarray(clouds.get(part)).mean(axis=0) if part in clouds else None
+            if before is not None and now is not None and np.linalg.norm(now - before) < still_m:
+                return
+            before = now
 
     def _move_once(self, stage: Stage, record: StageRecord) -> tuple[bool, str]:
         obs, clouds = self._fresh()
