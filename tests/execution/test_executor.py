@@ -98,6 +98,21 @@ def test_grasp_point_is_the_middle_of_the_extent() -> None:
     assert np.allclose(shifted - g, [0.3, -0.1, 0.0], atol=1e-9)
 
 
+def test_grasp_point_completes_the_hidden_side_of_a_ball() -> None:
+    """A ball seen only from a camera on one side: its mean is pulled toward the camera by
+    more than 1 cm; with the camera position the grasp point is within 3 mm of the centre."""
+    rng = np.random.default_rng(2)
+    u = rng.normal(size=(4000, 3))
+    ball = 0.025 * u / np.linalg.norm(u, axis=1, keepdims=True) + np.array([0.1, 0.7, 0.03])
+    camera = np.array([0.9, 0.1, 0.6])
+    normals = (ball - np.array([0.1, 0.7, 0.03])) / 0.025
+    seen = ball[np.einsum("ij,ij->i", normals, camera - ball) > 0]
+    centre = np.array([0.1, 0.7, 0.03])
+    assert np.linalg.norm(seen.mean(0)[:2] - centre[:2]) > 0.01
+    g = grasp_point(seen, camera)
+    assert np.linalg.norm(g[:2] - centre[:2]) < 0.003
+
+
 def test_translation_icp_recovers_motion_from_a_partial_view() -> None:
     """A cloud moved by d and seen only in part (half occluded) registers back to d, where
     the centroid difference would be biased."""

@@ -12,9 +12,8 @@ gripper keeps its rotation, so rotation constraints are left to the solver's fix
   dense waypoints are tracked with ``env.execute``. The scene is then re-perceived; a stage
   whose end was not reached, or that lost the grasped object, is re-perceived and re-solved
   from the current state (one replan each).
-* **grasp** (with a target) — the grasp point ``g`` is the centre of the target part's cloud
-  (xy: the middle of the cloud's robust extent, which a one-sided view biases less than the
-  mean; z: the cloud's mean height). The gripper opens, rises to ``max(z_now, g_z + h)``,
+* **grasp** (with a target) — the grasp point ``g`` is the centre of the target part's cloud,
+  completed for the side the camera cannot see (:func:`grasp_point`; z: the mean height). The gripper opens, rises to ``max(z_now, g_z + h)``,
   moves over ``g + h e_z`` (``h`` = :attr:`ExecutorConfig.approach_height_m`), descends to
   ``g``, closes, and lifts by :attr:`ExecutorConfig.verify_lift_m`. The grasp holds when the
   fingers stopped on something **and** the part's re-perceived cloud moved up with the hand
@@ -202,18 +201,44 @@ def _tracking_json(rep: ExecutionReport, waypoints: int) -> dict[str, Any]:
     }
 
 
-def grasp_point(points: NDArray[np.float64]) -> NDArray[np.float64]:
+def grasp_point(
+    points: NDArray[np.float64], camera_position: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
     """The point to close the fingers at for a part seen as ``points`` (N, 3), metres.
 
-    xy is the middle of the 5th–95th percentile extent (a one-sided view shifts the mean
-    toward the camera; the extent's middle much less), z is the mean height.
+    z is the mean height. Horizontally a camera sees only the near side of a part, so the
+    mean is pulled toward the camera. Without ``camera_position``, xy is the middle of the
+    2nd–98th percentile extent along the world axes. With it, the horizontal viewing direction
+    ``v`` (camera → cloud) and the lateral direction ``l ⟂ v`` are used: along ``l`` the
+    silhouette is complete, so its middle is the centre; along ``v`` the visible depth
+    ``e_v`` may be only the near part, and the part is completed symmetrically,
+
+        c_v = s_min + max(e_v, min(L, 2 e_v)) / 2,   L the lateral extent,
+
+    i.e. a part at least as deep as it is wide where only its front is seen (a ball: the
+    visible cap is shallower than the ball is wide) while a part seen in full depth (a
+    handle lying along the view) keeps the middle of what is seen.
     """
     P = np.asarray(points, dtype=np.float64)
     if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
         raise GeometryError(f"cannot grasp a part with an empty or malformed cloud {P.shape}")
-    lo = np.percentile(P[:, :2], 5, axis=0)
-    hi = np.percentile(P[:, :2], 95, axis=0)
-    return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, float(P[:, 2].mean())])
+    z = float(P[:, 2].mean())
+    if camera_position is not None:
+        v = P.mean(axis=0) - np.asarray(camera_position, dtype=np.float64)
+        v[2] = 0.0
+        n = float(np.linalg.norm(v))
+        if n > 1e-9:
+            v /= n
+            lat = np.array([-v[1], v[0], 0.0])
+            s_min, s_max = np.percentile(P @ v, [2, 98])
+            l_min, l_max = np.percentile(P @ lat, [2, 98])
+            e_v, width = s_max - s_min, l_max - l_min
+            c_v = s_min + max(e_v, min(width, 2.0 * e_v)) / 2.0
+            xy = v * c_v + lat * (l_min + l_max) / 2.0
+            return np.array([xy[0], xy[1], z])
+    lo = np.percentile(P[:, :2], 2, axis=0)
+    hi = np.percentile(P[:, :2], 98, axis=0)
+    return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, z])
 
 
 class StageExecutor:
@@ -441,7 +466,7 @@ class StageExecutor:
             return False, f"{target.key} was not perceived"
         pre = np.asarray(clouds.get(target))
         pre_all = dict(clouds.current)
-        g = grasp_point(pre)
+        g = grasp_point(pre, np.asarray(obs.T_world_camera)[:3, 3])
         g[2] = max(g[2] - self.config.grasp_depth_m, self.config.min_grasp_z_m)
         rot = np.asarray(obs.ee_pose.rotation)
         hand = np.asarray(obs.ee_pose.translation, dtype=np.float64)
