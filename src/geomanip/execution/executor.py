@@ -446,6 +446,10 @@ class StageExecutor:
                 raise EpisodeOver("episode over")
             return True, "gripper closed"
         self._last_grasp_stage = number
+        record.solves.append({
+            "approach": "from above (the gripper's approach is fixed, pointing down)",
+            "approach_constraints": [c.description for c in stage.subgoals],
+        })
         tries = 1 + self.config.grasp_retries
         message = ""
         for attempt in range(tries):
