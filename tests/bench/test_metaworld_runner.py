@@ -96,9 +96,25 @@ def test_resume_after_interrupt_loses_and_duplicates_nothing(tmp_path: Path) -> 
     # A third run has nothing to do.
     res3 = run_benchmark(proto, out, workers=1, episode_fn=fake_episode, progress=False)
     assert res3.ran == 0 and len(_rows(out)) == 18
-    # The journal has one line per row (no duplicates appended).
-    lines = journal_path(out).read_text().splitlines()
-    assert len(lines) == 18
+    # A finished run leaves no journal: every row is in the result file.
+    assert not journal_path(out).exists()
+
+
+def test_a_killed_run_resumes_from_its_journal(tmp_path: Path) -> None:
+    """A run killed before writing its result file (only the journal survives, with a torn
+    last line) resumes from the journal: nothing lost, nothing duplicated."""
+    proto = BenchProtocol(tasks=("basketball",), cameras=("corner",), seeds=(0, 1, 2, 4),
+                          expert=False)
+    out = tmp_path / "r.json"
+    run_benchmark(proto, out, workers=1, episode_fn=fake_episode, progress=False)
+    rows = _rows(out)
+    out.unlink()  # as if the result file had never been written
+    jpath = journal_path(out)
+    jpath.write_text("".join(json.dumps(r) + "\n" for r in rows[:2]) + '{"kind": "geo')
+    res = run_benchmark(proto, out, workers=1, episode_fn=fake_episode, progress=False)
+    assert res.skipped == 2 and res.ran == 2
+    keys = [row_key(r) for r in _rows(out)]
+    assert len(keys) == len(set(keys)) == 4
 
 
 def test_two_workers_run_in_separate_processes(tmp_path: Path) -> None:

@@ -7,9 +7,11 @@ scripted experts run on the same tasks and seeds in the same run as the wall-tim
 
 Durability: every finished episode is appended as one JSON line to a journal beside the
 result file (``<out>.jsonl``, flushed and fsync'd) by the parent process only; the result
-JSON itself is rewritten through a temporary file and :func:`os.replace`, so it is always
-either the old or the new complete file. A re-run reads both, skips every episode already
-recorded (errors included, unless ``retry_errors``), and never duplicates a row.
+JSON itself is rewritten through a temporary file and :func:`os.replace` at the end (also
+after an interruption), so it is always either the old or the new complete file. A re-run
+reads both, skips every episode already recorded (errors included, unless
+``retry_errors``), and never duplicates a row. The journal is deleted once a run has
+finished and its rows are in the result file; it survives only a run that was killed.
 
 A crashing episode becomes an error row (``"error": "<traceback>"``) and the run goes on. A
 worker process that dies outright breaks its pool; the pool is rebuilt and the episodes that
@@ -405,10 +407,20 @@ def summarize(
             (r.get("wall_s") or 0.0) + (r.get("construct_s") or 0.0) for r in experts
         ),
         "median_perceive_s": _median(r.get("perceive_s") for r in mine),
+        "gt_mask_fallback_episodes": _fallback_counts(mine),
         "expert_success": (sum(bool(r["success"]) for r in experts) / len(experts))
         if experts else None,
         "machine": machine,
     }
+
+
+def _fallback_counts(rows: Sequence[dict[str, Any]]) -> dict[str, int]:
+    """Part → number of episodes in which it used the ground-truth-mask fallback."""
+    counts: dict[str, int] = {}
+    for r in rows:
+        for part in r.get("gt_mask_parts") or []:
+            counts[part] = counts.get(part, 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
 
 def _median_or_mean(values: Sequence[Any]) -> float | None:
@@ -432,7 +444,8 @@ def markdown_table(summary: dict[str, Any]) -> str:
         f"Episodes: {summary['episodes']} of {summary['episodes_expected']}, "
         f"errors: {summary['errors']}.",
         "",
-        "## The paper's six tasks (success %, ours = mean over cameras; best camera in brackets)",
+        "## The paper's six tasks (success %; ours: the mean over the cameras, and the best "
+        "camera per task, which is how the paper reports)",
         "",
         "| method | " + " | ".join(PAPER_TASKS) + " | overall |",
         "|---|" + "---|" * (len(PAPER_TASKS) + 1),
@@ -480,6 +493,14 @@ def markdown_table(summary: dict[str, Any]) -> str:
         f"seeded environment: {sec('expert_median_episode_wall_with_construction_s')} s. "
         f"Median time in perception (rendering RGB-D + segmentation, parsing) per episode: "
         f"{sec('median_perceive_s')} s.",
+        "The experts read the simulator state (they are the wall-time yardstick, not a method): "
+        "they run on MetaWorld's goal-observable layouts of the same seed numbers.",
+        "",
+        "Parts that used the ground-truth-mask fallback (too few pixels to select; the paper's "
+        "rule for tiny parts), episodes: "
+        + (", ".join(f"{k} {v}" for k, v in (summary.get("gt_mask_fallback_episodes") or {}).items())
+           or "none") + ".",
+        "",
         f"Machine: {summary['machine'].get('platform')}, {summary['machine'].get('cpu_count')} "
         f"CPUs, {summary['machine'].get('workers')} workers.",
         "",
@@ -541,10 +562,6 @@ def run_benchmark(
     pending = [s for s in specs if s.key not in done]
     skipped = len(specs) - len(pending)
     log.info("%d episodes to run, %d already recorded in %s", len(pending), skipped, out)
-    # Make the journal reflect everything known before appending (covers a JSON-only start).
-    if done and not jpath.exists():
-        for row in done.values():
-            _append_journal(jpath, row)
 
     from tqdm import tqdm
 
@@ -562,12 +579,14 @@ def run_benchmark(
         if n:
             bar.set_postfix_str(f"success {ok}/{n}")
 
+    finished = False
     try:
         if workers == 1:
             for spec in pending:
                 record(_run_guarded(episode_fn, spec))
         else:
             _run_pool(pending, workers, episode_fn, record, max_attempts)
+        finished = True
     finally:
         bar.close()
         rows = sorted(done.values(), key=_sort_key)
@@ -575,6 +594,8 @@ def run_benchmark(
         write_json_atomic(out, {"summary": summary, "rows": rows})
         if markdown is not None:
             write_text_atomic(Path(markdown), markdown_table(summary))
+        if finished:  # every row is in the result file now; the journal is redundant
+            jpath.unlink(missing_ok=True)
     return BenchOutcome(summary=summary, ran=len(new_rows), skipped=skipped, rows=rows)
 
 
