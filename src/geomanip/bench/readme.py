@@ -88,7 +88,7 @@ def update_readme(readme: Path, results_dir: Path) -> list[str]:
                 f"add the two marker lines where the {name} table belongs"
             )
         block = f"{BEGIN.format(name=name)}\n{body}\n{END.format(name=name)}"
-        text = pattern.sub(lambda _m, b=block: b, text)
+        text = pattern.sub(lambda _m: block, text)  # noqa: B023 (used at once)
         done.append(name)
     readme.write_text(text)
     return done
