@@ -13,8 +13,8 @@ gripper keeps its rotation, so rotation constraints are left to the solver's fix
   whose end was not reached, or that lost the grasped object, is re-perceived and re-solved
   from the current state (one replan each).
 * **grasp** (with a target) — the grasp point ``g`` is the centre of the target part's cloud,
-  completed for the side the camera cannot see (:func:`grasp_point`; z: the mean height). The gripper opens, rises to ``max(z_now, g_z + h)``,
-  moves over ``g + h e_z`` (``h`` = :attr:`ExecutorConfig.approach_height_m`), descends to
+  completed for the side the camera cannot see (:func:`grasp_point`; z: the mean height).
+  The gripper opens, rises to ``max(z_now, g_z + h)``, moves over ``g + h e_z`` (``h`` = :attr:`ExecutorConfig.approach_height_m`), descends to
   ``g``, closes, and lifts by :attr:`ExecutorConfig.verify_lift_m`. The grasp holds when the
   fingers stopped on something **and** the part's re-perceived cloud moved up with the hand
   (translation-only ICP against the pre-grasp cloud). A failed grasp is retried once, as a
@@ -25,9 +25,10 @@ gripper keeps its rotation, so rotation constraints are left to the solver's fix
 * **release** — open, then move up by :attr:`ExecutorConfig.release_lift_m`.
 
 A grasped object is occluded by the hand, so its parts are not re-perceived after the grasp:
-each is kept as its cloud at the grasp (corrected by the ICP translation measured after the
-lift) rigidly attached to the hand, ``P(t) = P_grasp + (h(t) − h_grasp)`` — the paper's
-moving-part transform with ``R = R0``.
+each is kept as its last unoccluded cloud moved by the hand's displacement since the fingers
+closed, i.e. rigidly attached to the hand, ``P(t) = P_before + (h(t) − h_close)`` — the
+paper's moving-part transform with ``R = R0``. A drop (the environment's ``holding()``, or a
+fully closed gripper) detaches it; the object is re-perceived and grasped again once still.
 
 Geometry comes only from observations; the environment's success flag is read only to stop
 the episode. The episode stops at the first success, when the step budget is spent, or when a
@@ -397,11 +398,6 @@ class StageExecutor:
             rep = self._track([pose], record, closed=closed, label=label + " (settle)")
         return rep
 
-    def _line(self, start: NDArray[np.float64], goal: NDArray[np.float64], rot: NDArray[np.float64],
-              step_m: float = 0.02) -> list[Pose]:
-        n = max(1, int(np.ceil(np.linalg.norm(goal - start) / step_m)))
-        return [Pose(rot, start + (goal - start) * (k / n)) for k in range(1, n + 1)]
-
     # ----------------------------------------------------------------- entry point
     def __call__(self, number: int, stage: Stage, context: StageContext) -> StageOutcome:
         """Run stage ``number`` (the stage machine's ``execute_stage``)."""
@@ -416,7 +412,8 @@ class StageExecutor:
                 return StageOutcome.done(message=record.message)
             ok, message = self._run_stage(number, stage, record)
         except EpisodeOver:
-            ok, message = True, "episode over during the stage"
+            ok = bool(self.env.success())
+            message = "task success observed" if ok else "the step budget ran out"
         finally:
             record.wall_s = time.perf_counter() - t0
             record.steps = self.env.steps - steps0
