@@ -132,3 +132,34 @@ def test_replan_budget_is_bounded() -> None:
     b = ReplanBudget(2)
     assert b.take("a") and b.take("b") and not b.take("c")
     assert b.used == 2 and b.left == 0 and b.reasons == ["a", "b"]
+
+
+class _SensorsOnly:
+    """The environment seen through its adapter interface only: the simulator (``_mw``) and
+    its ground truth are out of reach, so an episode that succeeds through this proxy took
+    its geometry from the camera (plus the recorded ground-truth-mask fallback)."""
+
+    ALLOWED = frozenset({
+        "name", "cameras", "translation_only", "reset", "observe", "execute", "grasp",
+        "release", "success", "steps", "max_steps", "close", "ee_pose", "holding", "hold",
+        "candidate_parts", "isolated_view", "frames", "gripper_opening",
+    })
+
+    def __init__(self, env: object) -> None:
+        object.__setattr__(self, "_env", env)
+
+    def __getattr__(self, name: str) -> object:
+        if name not in self.ALLOWED:
+            raise AssertionError(f"the executor read {name!r}, which is not a sensor")
+        return getattr(object.__getattribute__(self, "_env"), name)
+
+
+def test_geometry_comes_only_from_the_adapter_interface() -> None:
+    """With the simulator state hidden behind a sensors-only proxy the episode still
+    succeeds: nothing but observations and proprioception drove it."""
+    from geomanip.execution.episode import cached_env
+
+    config = EpisodeConfig(task="assembly", seed=7, camera="corner2")
+    env = _SensorsOnly(cached_env(config))
+    res = run_metaworld_episode(config, env=env)
+    assert res.success
