@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from geomanip.errors import ConfigError
+from geomanip.planning.planner import PlannerSpec
 
 log = logging.getLogger(__name__)
 
@@ -116,6 +117,7 @@ class BenchProtocol:
     max_steps: int = 500
     image_size: tuple[int, int] = (320, 240)
     expert: bool = True
+    planner: PlannerSpec = field(default_factory=PlannerSpec)
 
     def to_json(self) -> dict[str, Any]:
         """The protocol as recorded in the summary."""
@@ -126,6 +128,7 @@ class BenchProtocol:
             "max_replans": self.max_replans,
             "max_steps": self.max_steps,
             "image_size": list(self.image_size),
+            "planner": self.planner.to_json(),
         }
 
 
@@ -141,6 +144,7 @@ class EpisodeSpec:
         max_replans: replans allowed.
         max_steps: steps allowed.
         image_size: (width, height) in pixels.
+        planner: where the episode's program comes from (the built-in library by default).
     """
 
     kind: str
@@ -150,12 +154,13 @@ class EpisodeSpec:
     max_replans: int = 5
     max_steps: int = 500
     image_size: tuple[int, int] = (320, 240)
+    planner: PlannerSpec = field(default_factory=PlannerSpec)
 
     @property
     def key(self) -> str:
-        """Identity of the episode in the journal: ``kind|task|camera|seed``."""
+        """Identity of the episode in the journal: ``kind|task|camera|seed[|planner]``."""
         return row_key({"kind": self.kind, "task": self.task, "camera": self.camera,
-                        "seed": self.seed})
+                        "seed": self.seed, "planner": self.planner.name})
 
 
 EpisodeFn = Callable[[EpisodeSpec], dict[str, Any]]
@@ -164,8 +169,12 @@ module-level function so a spawned worker can import it."""
 
 
 def row_key(row: dict[str, Any]) -> str:
-    """The identity of a row: ``kind|task|camera|seed``."""
-    return f"{row['kind']}|{row['task']}|{row.get('camera') or '-'}|{int(row['seed'])}"
+    """The identity of a row: ``kind|task|camera|seed``, plus ``|<planner>`` for a GeoManip
+    episode whose program did not come from the built-in library (so a resumed run never
+    mixes an LLM-planned episode with a library one)."""
+    key = f"{row['kind']}|{row['task']}|{row.get('camera') or '-'}|{int(row['seed'])}"
+    planner = row.get("planner") or "library"
+    return key if row["kind"] == "expert" or planner == "library" else f"{key}|{planner}"
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -205,7 +214,7 @@ def episode_specs(protocol: BenchProtocol) -> list[EpisodeSpec]:
     if protocol.expert:
         specs += [EpisodeSpec("expert", t, None, s, **common)  # type: ignore[arg-type]
                   for t in protocol.tasks for s in protocol.seeds]
-    specs += [EpisodeSpec("geomanip", t, c, s, **common)  # type: ignore[arg-type]
+    specs += [EpisodeSpec("geomanip", t, c, s, **common, planner=protocol.planner)  # type: ignore[arg-type]
               for t in protocol.tasks for c in protocol.cameras for s in protocol.seeds]
     return specs
 
@@ -221,17 +230,24 @@ def default_episode(spec: EpisodeSpec) -> dict[str, Any]:
     from geomanip.execution.episode import EpisodeConfig, run_metaworld_episode
 
     assert spec.camera is not None
-    result = run_metaworld_episode(
-        EpisodeConfig(
-            task=spec.task,
-            seed=spec.seed,
-            camera=spec.camera,
-            max_replans=spec.max_replans,
-            max_steps=spec.max_steps,
-            image_size=spec.image_size,
-        )
+    config = EpisodeConfig(
+        task=spec.task,
+        seed=spec.seed,
+        camera=spec.camera,
+        max_replans=spec.max_replans,
+        max_steps=spec.max_steps,
+        image_size=spec.image_size,
     )
-    return result.bench_row()
+    if spec.planner.name == "library":
+        return run_metaworld_episode(config).bench_row()
+    from geomanip.planning.planner import run_planned_episode
+
+    # Each episode records its model attempts in a folder of its own.
+    run_dir = None
+    if spec.planner.run_dir is not None:
+        run_dir = Path(spec.planner.run_dir) / f"{spec.task}-{spec.camera}-seed{spec.seed}"
+    result = run_planned_episode(spec.planner.build(run_dir=run_dir), config)
+    return {**result.bench_row(), "planner": spec.planner.name}
 
 
 def _run_guarded(fn: EpisodeFn, spec: EpisodeSpec) -> dict[str, Any]:

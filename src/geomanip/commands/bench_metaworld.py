@@ -50,6 +50,9 @@ def register(subparsers: Any, bench_subparsers: Any) -> None:
     p.add_argument("--retry-errors", action="store_true",
                    help="re-run episodes recorded as errors")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from geomanip.commands.planner_args import add_planner_arguments
+
+    add_planner_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -61,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
         parse_seeds,
         run_benchmark,
     )
+    from geomanip.commands.planner_args import planner_spec_from_args
     from geomanip.commands.run import PERCEPTION_CAMERAS, parse_image_size
 
     tasks = tuple(t.removesuffix("-v3") for t in args.tasks)
@@ -77,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
         tasks=tasks, cameras=tuple(args.cameras), seeds=parse_seeds(args.seeds),
         max_replans=args.max_replans, max_steps=args.max_steps,
         image_size=parse_image_size(args.image_size), expert=not args.no_expert,
+        planner=planner_spec_from_args(args, Path(args.out).parent / "llm"),
     )
     out = Path(args.out)
     md = Path(args.markdown) if args.markdown else out.with_suffix(".md")

@@ -1,4 +1,4 @@
-"""``geomanip run metaworld:<task>``: one episode with the library program, recorded.
+"""``geomanip run metaworld:<task>``: one episode, planned by the library (default) or a model, recorded.
 
     geomanip run metaworld:basketball --seed 3 --camera corner2 --out runs/bb3 --video
 
@@ -64,8 +64,9 @@ def parse_target(text: str) -> tuple[str, str]:
 def register(subparsers: Any, bench_subparsers: Any) -> None:
     """Add the ``run`` command."""
     p = subparsers.add_parser(
-        "run", help="run one episode with the library program and record it",
-        description="Run one episode of a task with its library program; write result.json "
+        "run", help="run one episode (built-in program, or --planner llm) and record it",
+        description="Run one episode of a task with its library program (or one a model writes, "
+        "--planner llm); write result.json "
                     "(and video.mp4 with --video) into --out.",
     )
     p.add_argument("target", help="<suite>:<task>, e.g. metaworld:basketball")
@@ -78,6 +79,9 @@ def register(subparsers: Any, bench_subparsers: Any) -> None:
     p.add_argument("--max-replans", type=int, default=5, help="replans allowed (default 5)")
     p.add_argument("--max-steps", type=int, default=500, help="steps allowed (default 500)")
     p.add_argument("--image-size", default="320x240", help="WIDTHxHEIGHT (default 320x240)")
+    from geomanip.commands.planner_args import add_planner_arguments
+
+    add_planner_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -100,7 +104,14 @@ def run(args: argparse.Namespace) -> int:
     config = EpisodeConfig(task=task, seed=args.seed, camera=args.camera,
                            max_replans=args.max_replans, max_steps=args.max_steps,
                            image_size=size, video=bool(args.video))
-    result = run_metaworld_episode(config)
+    from geomanip.commands.planner_args import planner_from_args
+    from geomanip.planning.planner import LibraryPlanner, run_planned_episode
+
+    planner = planner_from_args(args, out / "llm")
+    if isinstance(planner, LibraryPlanner):
+        result = run_metaworld_episode(config)
+    else:
+        result = run_planned_episode(planner, config)
     doc = result.to_json()
     if args.video:
         video = out / "video.mp4"
