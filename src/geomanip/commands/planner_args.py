@@ -11,6 +11,12 @@ of :func:`geomanip.llm.config.add_llm_arguments` (``--llm-config FILE``, ``--end
 ``--model``, ``--api-key-env``, ``--llm-timeout``, ``--temperature``, ``--max-tokens``,
 ``--llm-retries``, ``--structured-output``, ``--repair-attempts``, ``--cache-dir``,
 ``--replay``, ``--reuse-cache``); a value in the ``--llm-config`` file counts as given.
+
+``--cost-mode {typed,auto,code}`` (default typed) says how constraints become costs: typed
+mode uses only the typed compiler (a program whose descriptions it cannot read goes back to
+the model for repair); auto mode accepts such a program and asks the same endpoint for
+Python cost code for each constraint the typed compiler rejects; code mode asks for code for
+every constraint. auto and code need ``--planner llm``.
 """
 
 from __future__ import annotations
@@ -21,9 +27,17 @@ from typing import Any
 
 from geomanip.errors import ConfigError
 from geomanip.llm.config import LLMConfig, add_llm_arguments, read_toml
-from geomanip.planning.planner import PLANNER_NAMES, Planner, PlannerSpec, make_planner
+from geomanip.planning.planner import (
+    COST_MODES,
+    PLANNER_NAMES,
+    Planner,
+    PlannerSpec,
+    check_cost_mode,
+    make_planner,
+)
 
 DEFAULT_PLANNER = "library"
+DEFAULT_COST_MODE = "typed"
 
 _LLM_FLAG_DESTS: dict[str, str] = {
     "llm_config": "--llm-config",
@@ -52,6 +66,32 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
              "once per episode with the task text and the camera image (default library)",
     )
     add_llm_arguments(parser, config_flags=("--llm-config",))
+    parser.add_argument(
+        "--cost-mode", choices=COST_MODES, default=None,
+        help="how constraints become costs: typed (the default) only the typed compiler; auto "
+             "model-written cost code for each constraint the typed compiler cannot read; code "
+             "cost code for every constraint (auto and code need --planner llm)",
+    )
+
+
+def cost_mode_from_args(args: argparse.Namespace) -> str:
+    """``--cost-mode`` (default typed), checked against ``--planner``.
+
+    Raises:
+        ConfigError: an unknown mode, or auto / code without ``--planner llm``.
+    """
+    mode = getattr(args, "cost_mode", None) or DEFAULT_COST_MODE
+    planner = getattr(args, "planner", DEFAULT_PLANNER) or DEFAULT_PLANNER
+    try:
+        check_cost_mode(mode, planner)
+    except ConfigError as exc:
+        if mode in COST_MODES:
+            raise ConfigError(
+                f"--cost-mode {mode} asks the model for cost code, so it needs --planner llm "
+                "(with --endpoint and --model); or drop --cost-mode"
+            ) from exc
+        raise
+    return mode
 
 
 def _given_llm_flags(args: argparse.Namespace) -> list[str]:
@@ -94,11 +134,13 @@ def planner_spec_from_args(args: argparse.Namespace, run_dir: str | Path | None 
     Raises:
         ConfigError: an unknown planner (valid ones listed); ``--planner llm`` without an
             endpoint or model (the missing flag named); endpoint flags with
-            ``--planner library`` (they would be silently ignored).
+            ``--planner library`` (they would be silently ignored); ``--cost-mode auto|code``
+            without ``--planner llm``.
     """
     name = getattr(args, "planner", DEFAULT_PLANNER) or DEFAULT_PLANNER
     if name not in PLANNER_NAMES:
         raise ConfigError(f"unknown planner {name!r}; valid planners: {', '.join(PLANNER_NAMES)}")
+    cost_mode = cost_mode_from_args(args)
     if name == "library":
         given = _given_llm_flags(args)
         if given:
@@ -107,7 +149,7 @@ def planner_spec_from_args(args: argparse.Namespace, run_dir: str | Path | None 
             )
         return PlannerSpec("library")
     return PlannerSpec("llm", llm_config_from_args(args),
-                       str(run_dir) if run_dir is not None else None)
+                       str(run_dir) if run_dir is not None else None, cost_mode)
 
 
 def planner_from_args(args: argparse.Namespace, run_dir: str | Path | None = None) -> Planner:
@@ -118,4 +160,4 @@ def planner_from_args(args: argparse.Namespace, run_dir: str | Path | None = Non
         run_dir: where an LLM planner records its attempts, e.g. ``<out>/llm``.
     """
     spec = planner_spec_from_args(args, run_dir)
-    return make_planner(spec.name, spec.llm, spec.run_dir)
+    return make_planner(spec.name, spec.llm, spec.run_dir, spec.cost_mode)

@@ -154,6 +154,23 @@ def check_relations(program: TaskProgram) -> None:
                 raise RelationError(f"stage {number} ({stage.name!r}): {exc}") from exc
 
 
+def check_for_cost_mode(cost_mode: str) -> Callable[[TaskProgram], None] | None:
+    """The program check of a cost mode: :func:`check_relations` in ``"typed"`` mode (every
+    description must be readable by the typed compiler, else the model is asked to repair
+    it); none in ``"auto"`` / ``"code"`` mode, where a description the typed compiler cannot
+    read becomes model-written cost code (:mod:`geomanip.constraints.code_terms`).
+
+    Raises:
+        ConfigError: an unknown mode (the valid ones listed).
+    """
+    from geomanip.constraints.code_terms import MODES
+    from geomanip.errors import ConfigError
+
+    if cost_mode not in MODES:
+        raise ConfigError(f"unknown cost mode {cost_mode!r}; valid modes: {', '.join(MODES)}")
+    return check_relations if cost_mode == "typed" else None
+
+
 class LLMPlanner:
     """Plans with a language model behind an OpenAI-compatible endpoint.
 

@@ -48,6 +48,23 @@ PlannerSource = Literal["library", "llm"]
 PLANNER_NAMES: tuple[str, ...] = ("library", "llm")
 """The planners :func:`make_planner` builds."""
 
+COST_MODES: tuple[str, ...] = ("typed", "auto", "code")
+"""How an episode's constraints become costs: ``"typed"`` (the default) only the typed
+compiler; ``"auto"`` model-written cost code for each constraint whose description the typed
+compiler rejects; ``"code"`` cost code for every constraint (see
+:mod:`geomanip.execution.code_compile`). ``"auto"`` and ``"code"`` need the llm planner."""
+
+
+def check_cost_mode(cost_mode: str, planner: str) -> None:
+    """Raise ConfigError for an unknown cost mode, or a code mode without the llm planner."""
+    if cost_mode not in COST_MODES:
+        raise ConfigError(f"unknown cost mode {cost_mode!r}; valid modes: {', '.join(COST_MODES)}")
+    if cost_mode != "typed" and planner != "llm":
+        raise ConfigError(
+            f"cost mode {cost_mode!r} asks the language model for cost code, so it needs the "
+            f"llm planner (--planner llm), not {planner!r}; or use cost mode 'typed'"
+        )
+
 TASK_TEXT: Mapping[str, str] = MappingProxyType({
     "assembly": "put the round ring onto the red stick",
     "basketball": "put the basketball into the hoop",
@@ -174,22 +191,41 @@ class LLMTaskPlanner:
     Args:
         config: the endpoint (``--endpoint``, ``--model``, …); with ``config.replay`` the
             answers come from the cache alone and the endpoint is never contacted.
-        run_dir: where the repair loop's attempts are recorded (``plan_001/``, …); None
-            records nothing. Never point this into the source tree.
+        run_dir: where the repair loop's attempts are recorded (``plan_001/``, …,
+            ``cost_code_001/``, …); None records nothing. Never point this into the source tree.
+        cost_mode: one of :data:`COST_MODES`. In ``"typed"`` mode a program whose
+            descriptions the typed compiler cannot read goes back to the model for repair; in
+            ``"auto"`` / ``"code"`` mode it is accepted and such constraints become cost code
+            asked of the same endpoint during the episode.
 
     Raises:
-        ConfigError: the API key variable is named but unset (outside replay).
+        ConfigError: the API key variable is named but unset (outside replay); an unknown
+            cost mode.
     """
 
     name = "llm"
 
-    def __init__(self, config: LLMConfig, run_dir: str | Path | None = None) -> None:
+    def __init__(
+        self, config: LLMConfig, run_dir: str | Path | None = None, cost_mode: str = "typed"
+    ) -> None:
         from geomanip.llm.client import LLMClient
-        from geomanip.planning.llm_planner import LLMPlanner
+        from geomanip.planning.llm_planner import LLMPlanner, check_for_cost_mode
 
         self.config = config
         self.run_dir = Path(run_dir) if run_dir is not None else None
-        self.planner = LLMPlanner(LLMClient(config), config, run_dir=self.run_dir)
+        self.cost_mode = cost_mode
+        self.planner = LLMPlanner(LLMClient(config), config, run_dir=self.run_dir,
+                                  check=check_for_cost_mode(cost_mode))
+
+    def code_source(self, task_text: str, observation: Observation | None) -> Any:
+        """An :class:`~geomanip.planning.code_mode.LLMCodeSource` on the planner's endpoint,
+        shown the task and the observation's upright image; its attempts are recorded in
+        ``run_dir`` (``cost_code_001/``, …)."""
+        from geomanip.planning.code_mode import LLMCodeSource
+
+        image = display_image(observation) if observation is not None else None
+        return LLMCodeSource(self.planner.client, task=task_text, image=image,
+                             max_attempts=self.config.repair_attempts, run_dir=self.run_dir)
 
     def plan(self, task_text: str, observation: Observation | None) -> PlannedProgram:
         """Ask the model for the program of ``task_text`` given the observation's image.
@@ -214,6 +250,7 @@ def make_planner(
     name: str,
     config: LLMConfig | None = None,
     run_dir: str | Path | None = None,
+    cost_mode: str = "typed",
 ) -> Planner:
     """The planner called ``name`` (one of :data:`PLANNER_NAMES`).
 
@@ -221,18 +258,20 @@ def make_planner(
         name: ``"library"`` or ``"llm"``.
         config: the endpoint, required for ``"llm"``.
         run_dir: where the LLM planner records its attempts.
+        cost_mode: one of :data:`COST_MODES` (``"auto"`` / ``"code"`` need ``"llm"``).
 
     Raises:
-        ConfigError: an unknown name (the message lists the valid ones), or ``"llm"``
-            without a config.
+        ConfigError: an unknown name (the message lists the valid ones), ``"llm"``
+            without a config, or a bad cost mode.
     """
+    check_cost_mode(cost_mode, name if name in PLANNER_NAMES else "llm")
     if name == "library":
         return LibraryPlanner()
     if name == "llm":
         if config is None:
             raise ConfigError("the llm planner needs an endpoint config (LLMConfig); "
                               "give --endpoint URL and --model NAME, or --llm-config FILE")
-        return LLMTaskPlanner(config, run_dir)
+        return LLMTaskPlanner(config, run_dir, cost_mode)
     raise ConfigError(f"unknown planner {name!r}; valid planners: {', '.join(PLANNER_NAMES)}")
 
 
@@ -244,11 +283,13 @@ class PlannerSpec:
         name: one of :data:`PLANNER_NAMES`.
         llm: the endpoint config (for ``"llm"``).
         run_dir: where the LLM planner records its attempts.
+        cost_mode: one of :data:`COST_MODES`.
     """
 
     name: str = "library"
     llm: LLMConfig | None = None
     run_dir: str | None = None
+    cost_mode: str = "typed"
 
     def __post_init__(self) -> None:
         if self.name not in PLANNER_NAMES:
@@ -257,10 +298,12 @@ class PlannerSpec:
             )
         if self.name == "llm" and self.llm is None:
             raise ConfigError("the llm planner needs an endpoint config (llm=LLMConfig(...))")
+        check_cost_mode(self.cost_mode, self.name)
 
     def build(self, run_dir: str | Path | None = None) -> Planner:
         """The planner (``run_dir`` overrides the spec's)."""
-        return make_planner(self.name, self.llm, run_dir if run_dir is not None else self.run_dir)
+        return make_planner(self.name, self.llm, run_dir if run_dir is not None else self.run_dir,
+                            self.cost_mode)
 
     def to_json(self) -> dict[str, Any]:
         """What to record about the planner (no key: only the key's variable name)."""
@@ -268,6 +311,8 @@ class PlannerSpec:
         if self.llm is not None and self.name == "llm":
             doc.update(endpoint=self.llm.base_url, model=self.llm.model,
                        structured_output=self.llm.structured_output, replay=self.llm.replay)
+        if self.cost_mode != "typed":
+            doc["cost_mode"] = self.cost_mode
         return doc
 
 
@@ -313,9 +358,27 @@ def run_planned_episode(
 
     ``env`` is used for both (default: the cached environment; with ``config.video`` the
     episode builds its own recording environment, as without a planner).
+
+    A planner with a cost mode other than ``"typed"`` (:class:`LLMTaskPlanner`) runs the
+    episode with model-written cost code for the constraints the typed compiler rejects
+    (``"auto"``) or for all (``"code"``), asked of the planner's endpoint with the same task
+    text and image (:func:`geomanip.execution.code_compile.run_code_mode_episode`); the
+    result is then a :class:`~geomanip.execution.code_compile.CodeEpisodeResult`, whose
+    ``cost_code`` records which constraints ran as code.
     """
     from geomanip.execution.episode import run_metaworld_episode
 
+    cost_mode = getattr(planner, "cost_mode", "typed")
+    if cost_mode != "typed" and isinstance(planner, LLMTaskPlanner):
+        from geomanip.execution.code_compile import run_code_mode_episode
+
+        text = task_text(config.task)
+        observation = first_observation(config, env)
+        planned = planner.plan(text, observation)
+        return run_code_mode_episode(
+            config, program=planned.program, code_source=planner.code_source(text, observation),
+            mode=cost_mode, program_text=planned.text, program_source=planned.source, env=env,
+        )
     planned = plan_episode(planner, config, env)
     return run_metaworld_episode(
         config, program=planned.program, program_text=planned.text,
