@@ -206,7 +206,7 @@ class CodeFallbackCompiler:
             self._code[number] = compiled.code
             answers = 0
             if source is not None and source.asked:
-                answers = len(getattr(self.code_source, "last_attempts", ())) or 1
+                answers = len(getattr(self.code_source, "last_attempts", ()))
             reasons = {r.function: r.error for r in compiled.rejected}
             for i, term in enumerate(compiled.code_terms):
                 rec = self._records.get(term.function)
