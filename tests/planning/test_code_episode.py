@@ -148,3 +148,24 @@ def test_auto_mode_episode_runs_the_rejected_constraint_as_code(tmp_path: Path) 
     goal3 = np.array(press["solves"][-1]["goal_m"])  # typed: 10 cm below the button's centre
     np.testing.assert_allclose(goal2[:2], goal3[:2], atol=0.02)
     assert goal2[2] - goal3[2] == pytest.approx(0.18, abs=0.02)
+
+
+@needs_hookup
+def test_run_command_with_cost_mode_auto_records_the_code(tmp_path: Path) -> None:
+    import json
+
+    from geomanip.cli import main
+
+    out = tmp_path / "episode"
+    with ScriptedServer() as server:
+        server.push(PROGRAM_ANSWER, COST_CODE)
+        status = main(["run", f"metaworld:{TASK}", "--seed", "1", "--camera", "corner",
+                       "--out", str(out), "--planner", "llm", "--cost-mode", "auto",
+                       "--endpoint", server.base_url, "--model", "scripted-vlm",
+                       "--api-key-env", "", "--cache-dir", str(tmp_path / "cache")])
+        assert len(server.requests) == 2
+    assert status == 0
+    doc = json.loads((out / "result.json").read_text())
+    assert doc["success"] is True
+    assert [c["function"] for c in doc["cost_code"]["constraints"]] == ["stage_2_subgoal_constraint1"]
+    assert (out / "llm" / "cost_code_001").is_dir()
