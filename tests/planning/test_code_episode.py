@@ -15,7 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from geomanip.commands.planner_args import add_planner_arguments, planner_spec_from_args
+from geomanip.commands.planner_args import (
+    add_planner_arguments,
+    planner_from_args,
+    planner_spec_from_args,
+)
 from geomanip.errors import ConfigError, RelationError
 from geomanip.execution.code_compile import CodeEpisodeResult, episode_takes_compile_fn
 from geomanip.execution.episode import EpisodeConfig
@@ -148,6 +152,16 @@ def test_auto_mode_episode_runs_the_rejected_constraint_as_code(tmp_path: Path) 
     goal3 = np.array(press["solves"][-1]["goal_m"])  # typed: 10 cm below the button's centre
     np.testing.assert_allclose(goal2[:2], goal3[:2], atol=0.02)
     assert goal2[2] - goal3[2] == pytest.approx(0.18, abs=0.02)
+
+    # Replay: the server is gone; the program and the cost code come from the cache.
+    args = _parser().parse_args(["--planner", "llm", "--model", "test-model", "--api-key-env", "",
+                                 "--replay", "--cache-dir", str(tmp_path / "cache"),
+                                 "--cost-mode", "auto"])
+    replayer = planner_from_args(args, tmp_path / "replay")
+    assert isinstance(replayer, LLMTaskPlanner) and replayer.cost_mode == "auto"
+    again = run_planned_episode(replayer, config)
+    assert isinstance(again, CodeEpisodeResult) and again.success
+    assert again.to_json()["cost_code"]["constraints"][0]["function"] == code["function"]
 
 
 @needs_hookup
