@@ -498,3 +498,17 @@ def test_parser_fails_only_with_relation_errors(text) -> None:
     except RelationError:
         return
     assert rel.describe()
+
+
+def test_a_verb_left_on_the_object_still_resolves_to_the_tuple_reference() -> None:
+    """ "… of the basketball hovers at 10 cm over …" names the tuple's basketball, not an
+    object called "basketball hovers" (which no camera could ever find)."""
+    from geomanip.constraints.relations import parse_relation
+    from geomanip.program.ir import Constraint, ConstraintKind
+    from geomanip.program.refs import parse_ref
+
+    ball, rim = parse_ref("the center of the body of the basketball"), parse_ref("the center of the rim of the hoop")
+    c = Constraint(ConstraintKind.SUBGOAL, (ball, rim),
+                   "the center of the body of the basketball hovers at 10 cm over the center of the rim of the hoop")
+    rel = parse_relation(c)
+    assert rel.a == ball and rel.b == rim  # type: ignore[attr-defined]

@@ -135,6 +135,10 @@ def _match_score(ref: GeometricRef, cand: GeometricRef) -> int:
         return 100
     if ref.part == cand.part and ref.obj == cand.obj:
         return 60
+    if ref.part == cand.part and ref.obj.startswith(cand.obj + " "):
+        # A verb the splitter left on the object: "… of the basketball hovers at 10 cm over …"
+        # reads object "basketball hovers"; the tuple names "basketball".
+        return 55
     if is_robot_part(ref):
         return 0  # the robot's own parts need no cloud: never re-matched
     words = f" {ref.geometry} {ref.part} {ref.obj} "
