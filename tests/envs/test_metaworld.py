@@ -209,6 +209,8 @@ def test_grasping_the_small_cube_is_detected_by_touch() -> None:
             gripper_closed=False,
         )
         assert env.grasp() is True
+        env.hold(10, gripper_closed=True)  # let the squeeze settle
+        assert env.holding()
         assert env.gripper_opening() < EMPTY_CLOSED_OPENING + GRASP_MARGIN  # opening alone would miss it
         env.execute([Pose(GRIPPER_ROTATION, env.ee_pose().translation + [0, 0, 0.1])], gripper_closed=True)
         assert env.holding()
@@ -270,3 +272,103 @@ def test_every_task_shows_its_parts(task: str) -> None:
         assert len(seen & main) >= len(main) - 1, f"{task}: saw {seen}, parts {main}"
     finally:
         env.close()
+
+
+def test_observation_without_colour_has_the_same_geometry(basketball: MetaWorldEnv) -> None:
+    """``observe(camera, rgb=False)`` skips the colour image (``None``, never a fake one) and
+    gives exactly the depth, segmentation and candidates of the full observation."""
+    basketball.reset(4)
+    full = basketball.observe("corner2")
+    bare = basketball.observe("corner2", rgb=False)
+    assert full.rgb is not None and full.rgb.any()
+    assert bare.rgb is None
+    np.testing.assert_array_equal(bare.depth_m, full.depth_m)
+    np.testing.assert_array_equal(bare.segmentation, full.segmentation)
+    assert bare.candidates == full.candidates
+
+
+@pytest.mark.parametrize(("task", "label"), [("assembly", "peg"), ("door-open", "doorlockB")])
+def test_first_observation_after_reset_shows_the_new_layout(task: str, label: str) -> None:
+    """MetaWorld's reset moves some bodies in the model without a forward pass; the adapter's
+    reset makes the very first render current: it equals the render after an idle step and
+    differs from the previous seed's layout."""
+    env = MetaWorldEnv(task, camera_size=(160, 120))
+    try:
+        sid = env._part_by_label(label).segment_id
+        env.reset(1)
+        old = env.observe("corner", rgb=False).segmentation == sid
+        env.reset(2)
+        first = env.observe("corner", rgb=False).segmentation == sid
+        env.hold(1, gripper_closed=False)
+        after_step = env.observe("corner", rgb=False).segmentation == sid
+        assert first.sum() > 20
+        assert (first ^ after_step).sum() <= 0.1 * first.sum()  # the same layout
+        assert (first ^ old).sum() > 0.5 * first.sum()  # not the previous one
+    finally:
+        env.close()
+
+
+def test_isolated_view_of_a_static_part_is_rendered_once_per_episode() -> None:
+    """The assembly's peg hangs on a body welded to the world: its isolated view is cached
+    (equal to a fresh render, a copy each time) until reset; a movable part (the ring) is not.
+    The door's hinge part is on the door's own (rotating) body, so it is not static."""
+    env = MetaWorldEnv("assembly", camera_size=(160, 120))
+    try:
+        env.reset(0)
+        peg = env._part_by_label("peg").segment_id
+        ring = env._part_by_label("asmbly_peg.ring").segment_id
+        assert env.part_is_static(peg) and not env.part_is_static(ring)
+        mask, depth = env.isolated_view("corner", [peg])
+        assert mask.sum() > 0
+        mask[:] = False  # callers get copies: the cache is not changed through them
+        again_mask, again_depth = env.isolated_view("corner", [peg])
+        env._isolated_cache.clear()
+        fresh_mask, fresh_depth = env.isolated_view("corner", [peg])
+        np.testing.assert_array_equal(again_mask, fresh_mask)
+        np.testing.assert_array_equal(again_depth, fresh_depth)
+        assert ("corner", (peg,)) in env._isolated_cache
+        env.isolated_view("corner", [ring])
+        assert ("corner", (ring,)) not in env._isolated_cache
+        env.reset(1)
+        assert not env._isolated_cache
+    finally:
+        env.close()
+    door = MetaWorldEnv("door-open", camera_size=(32, 24))
+    try:
+        assert not door.part_is_static(door._part_by_label("door_link.hinge").segment_id)
+    finally:
+        door.close()
+
+
+def test_tracking_stops_at_the_first_success() -> None:
+    """The episode is over at the first step with the success flag: ``execute`` returns there,
+    before the rest of the waypoints."""
+    env = MetaWorldEnv("button-press-topdown", camera_size=(64, 48))
+    try:
+        env.reset(0)
+        button = env.ground_truth.geom_position("button")
+        far = Pose(GRIPPER_ROTATION, env.ee_pose().translation)
+        report = env.execute(
+            [Pose(GRIPPER_ROTATION, button + [0, 0, 0.08]), Pose(GRIPPER_ROTATION, button - [0, 0, 0.1]), far],
+            gripper_closed=True,
+        )
+        assert report.success_seen and env.success()
+        assert any("task success" in n for n in report.notes)
+        assert np.linalg.norm(env.ee_pose().translation - far.translation) > 0.1  # never went back
+    finally:
+        env.close()
+
+
+def test_a_waypoint_outside_the_mocap_box_stops_at_the_nearest_reachable_point(basketball: MetaWorldEnv) -> None:
+    """Below the mocap box's floor the hand stops where the box allows (not after a stall),
+    and the report says the waypoint was clipped and not reached."""
+    basketball.reset(0)
+    start = basketball.ee_pose().translation
+    below = Pose(GRIPPER_ROTATION, np.array([start[0], start[1], -0.2]))
+    report = basketball.execute([below], gripper_closed=False)
+    assert not report.reached
+    assert any("clipped" in n for n in report.notes)
+    assert not any("stalled" in n for n in report.notes)
+    low_z = basketball._mw.mocap_low[2] - basketball._rest_offset[2]
+    assert abs(basketball.ee_pose().translation[2] - low_z) <= 0.01
+    assert report.steps < 40

@@ -9,6 +9,7 @@ import pytest
 
 from geomanip.envs.metaworld import MetaWorldEnv
 from geomanip.envs.render import (
+    GEOM_OBJTYPE,
     SceneRenderer,
     camera_intrinsics,
     camera_pose_cv,
@@ -67,7 +68,7 @@ def test_isolated_render_hides_everything_else_and_restores_groups(env: MetaWorl
     np.testing.assert_array_equal(model.geom_group, groups)
     assert set(np.unique(alone.geom_ids)) <= {-1, *button}
     assert np.all(alone.depth_m[alone.geom_ids < 0] == 0)
-    assert np.all(alone.rgb == 0)
+    assert alone.rgb is None  # no colour asked for: none given, not a black image
     assert (full.geom_ids >= 0).sum() > (alone.geom_ids >= 0).sum() > 0
 
 
@@ -77,3 +78,47 @@ def test_closed_renderer_refuses_to_render(env: MetaWorldEnv) -> None:
     renderer.close()  # idempotent
     with pytest.raises(EnvError, match="closed"):
         renderer.render(env._mw.data, "corner")
+
+
+def _separate_passes(renderer: SceneRenderer, data, camera: str):
+    """Depth, ids and colour from mujoco.Renderer's own three passes (the reference)."""
+    r = renderer.renderer
+    option = renderer._option
+    r.enable_depth_rendering()
+    r.update_scene(data, camera=camera, scene_option=option)
+    depth = np.asarray(r.render(), dtype=np.float32).copy()
+    r.disable_depth_rendering()
+    r.enable_segmentation_rendering()
+    r.update_scene(data, camera=camera, scene_option=option)
+    seg = np.asarray(r.render()).copy()
+    r.disable_segmentation_rendering()
+    r.update_scene(data, camera=camera, scene_option=option)
+    colour = np.asarray(r.render()).copy()
+    ids = np.where(seg[..., 1] == GEOM_OBJTYPE, seg[..., 0], -1)
+    depth[ids < 0] = 0.0
+    return depth, ids, colour
+
+
+@pytest.mark.parametrize("task", ["basketball", "door-open"])
+def test_one_pass_depth_and_ids_equal_the_separate_passes(task: str) -> None:
+    """The single segmentation-mode pass gives bit-identical depth and the same geom ids as
+    mujoco.Renderer's separate depth and segmentation passes, on every perception camera;
+    the colour pass is unchanged and skipped on request."""
+    e = MetaWorldEnv(task, camera_size=(160, 120))
+    try:
+        e.reset(3)
+        model, data = e._mw.model, e._mw.data
+        with SceneRenderer(model, 160, 120) as renderer:
+            for camera in ("corner", "corner2", "corner3", "topview"):
+                view = renderer.render(data, camera)
+                depth, ids, colour = _separate_passes(renderer, data, camera)
+                np.testing.assert_array_equal(view.geom_ids, ids)
+                np.testing.assert_array_equal(view.depth_m, depth)
+                np.testing.assert_array_equal(view.rgb, colour)
+                assert (ids >= 0).sum() > 1000 and depth.max() > 0.5  # a real scene, not blank
+                no_colour = renderer.render(data, camera, rgb=False)
+                assert no_colour.rgb is None
+                np.testing.assert_array_equal(no_colour.depth_m, view.depth_m)
+                np.testing.assert_array_equal(no_colour.geom_ids, view.geom_ids)
+    finally:
+        e.close()

@@ -163,3 +163,34 @@ def test_geometry_comes_only_from_the_adapter_interface() -> None:
     env = _SensorsOnly(cached_env(config))
     res = run_metaworld_episode(config, env=env)
     assert res.success
+
+
+class _RecordingEnv:
+    """The environment, with every ``observe`` call's colour flag recorded."""
+
+    def __init__(self, env: object) -> None:
+        self._env = env
+        self.rgb_flags: list[bool] = []
+
+    def observe(self, camera: str, *, rgb: bool = True) -> object:
+        self.rgb_flags.append(rgb)
+        return self._env.observe(camera, rgb=rgb)  # type: ignore[attr-defined]
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._env, name)
+
+
+def test_offline_episode_renders_no_colour_and_closes_on_nothing_without_waiting() -> None:
+    """The offline perceiver needs no colour: every perception of the episode asks for depth
+    and segmentation only. Closing the gripper on nothing takes no step of its own (the
+    fingers close during the next motion), and the press still succeeds."""
+    from geomanip.execution.episode import cached_env
+
+    config = EpisodeConfig(task="button-press", seed=1, camera="corner3")
+    env = _RecordingEnv(cached_env(config))
+    res = run_metaworld_episode(config, env=env)
+    assert res.success
+    assert env.rgb_flags and not any(env.rgb_flags)
+    assert len(env.rgb_flags) == res.perceptions
+    close = res.stages[0]
+    assert close["kind"] == "grasp" and close["ok"] and close["steps"] == 0

@@ -62,7 +62,10 @@ class Observation:
 
     Attributes:
         camera: the camera's name.
-        rgb: (H, W, 3) uint8, in the camera's natural orientation (not flipped for display).
+        rgb: (H, W, 3) uint8, in the camera's natural orientation (not flipped for display);
+            ``None`` when the colour image was not rendered (an adapter may skip it when only
+            geometry is needed, e.g. ``MetaWorldEnv.observe(camera, rgb=False)``); consumers
+            that need colour raise :class:`~geomanip.errors.PerceptionError` then.
         depth_m: (H, W) float32, metres along the optical axis; 0 or inf where nothing is hit.
         segmentation: (H, W) int32 candidate id per pixel, ``BACKGROUND`` where none.
         candidates: the candidate masks present in ``segmentation``.
@@ -74,7 +77,7 @@ class Observation:
     """
 
     camera: str
-    rgb: NDArray[np.uint8]
+    rgb: NDArray[np.uint8] | None
     depth_m: NDArray[np.float32]
     segmentation: NDArray[np.int32]
     candidates: tuple[CandidatePart, ...]

@@ -65,6 +65,10 @@ GRASP_MARGIN = 0.05
 """A closed gripper whose opening exceeds the empty value by this much holds something
 (0.05 = 5 mm of extra pad distance)."""
 
+BIAS_LIMIT_M = 0.08
+"""Largest integral correction of the mocap target per axis, metres (the hand lags the mocap
+by up to ~5 cm where the arm is near full reach)."""
+
 PERCEPTION_CAMERAS = ("corner", "corner2", "corner3", "corner4", "topview")
 """Cameras for perception (``behindGripper`` sits inside the arm; ``gripperPOV`` moves)."""
 
@@ -116,6 +120,23 @@ def _subtree(model: mujoco.MjModel, root: int) -> list[int]:
         if int(model.body_parentid[b]) in out:
             out.append(b)
     return out
+
+
+def _body_is_static(model: mujoco.MjModel, body: int) -> bool:
+    """True when ``body`` is welded to the world: no joint on it or on any ancestor, and no
+    mocap body among them (a model property: such a body cannot move)."""
+    b = body
+    while b > 0:
+        if int(model.body_jntnum[b]) > 0 or int(model.body_mocapid[b]) >= 0:
+            return False
+        b = int(model.body_parentid[b])
+    return True
+
+
+def _static_geoms(model: mujoco.MjModel) -> NDArray[np.bool_]:
+    """Per geom: whether its body is welded to the world (:func:`_body_is_static`)."""
+    static_body = np.array([_body_is_static(model, b) for b in range(model.nbody)], dtype=bool)
+    return static_body[np.asarray(model.geom_bodyid, dtype=np.int64)]
 
 
 def resolve_parts(model: mujoco.MjModel, spec: SceneSpec) -> tuple[_PartGeoms, ...]:
@@ -240,6 +261,11 @@ class MetaWorldEnv:
         self._robot_or_fixed_bodies = frozenset(
             {0, _body_id(model, "tablelink"), *_subtree(model, robot_root)}
         )
+        self._static_geom = _static_geoms(model)
+        self._static_cameras = frozenset(
+            c for c in self.cameras if _body_is_static(model, int(model.cam_bodyid[model.camera(c).id]))
+        )
+        self._isolated_cache: dict[tuple[str, tuple[int, ...]], tuple[NDArray[np.bool_], NDArray[np.float32]]] = {}
         self._record = record_video
         if record_video and video_camera not in camera_names(model):
             raise EnvError(f"unknown video camera {video_camera!r}; valid: {', '.join(camera_names(model))}")
@@ -260,6 +286,13 @@ class MetaWorldEnv:
         self._check_open()
         self._mw.seed(int(seed))
         obs, _ = self._mw.reset()
+        # MetaWorld's reset_model places some bodies by editing the *model* (body_pos of the
+        # assembly peg, the faucet, the door's frame, …) after its last forward pass, so the
+        # derived state (xpos, geom_xpos, cam_xpos) still shows the previous layout until the
+        # next step. One forward pass makes it current: the first render shows this layout.
+        # It recomputes positions only; the state (qpos, qvel, mocap) is untouched.
+        mujoco.mj_forward(self._mw.model, self._mw.data)
+        self._isolated_cache.clear()
         self._last_obs = np.asarray(obs, dtype=np.float64)
         self._rest_offset = np.asarray(self._mw.data.mocap_pos[0], dtype=np.float64) - self._centre()
         self._seed = int(seed)
@@ -294,13 +327,15 @@ class MetaWorldEnv:
         return tuple(CandidatePart(p.segment_id, p.label) for p in self._parts)
 
     # ------------------------------------------------------------------ sensing
-    def observe(self, camera: str) -> Observation:
-        """Render RGB, depth and candidate segmentation of ``camera`` plus proprioception."""
+    def observe(self, camera: str, *, rgb: bool = True) -> Observation:
+        """Render depth and candidate segmentation of ``camera`` (one render pass), the colour
+        image when ``rgb`` (a second pass; ``Observation.rgb`` is ``None`` without it), plus
+        proprioception."""
         self._check_episode()
         if camera not in self.cameras:
             raise EnvError(f"camera {camera!r} is not for perception; valid cameras: {', '.join(self.cameras)}")
         model, data = self._mw.model, self._mw.data
-        view = self._renderer.render(data, camera)
+        view = self._renderer.render(data, camera, rgb=rgb)
         seg = self._geom_to_segment[np.where(view.geom_ids >= 0, view.geom_ids, model.ngeom)]
         seg = self._carve(seg, view.depth_m, camera)
         present = set(np.unique(seg).tolist())
@@ -339,8 +374,19 @@ class MetaWorldEnv:
 
         This reads the simulator: it exists for the paper's fallback for parts too small or too
         hidden to select, and every use is recorded by the caller.
+
+        Caching: a part whose geoms all hang on bodies welded to the world (no joint between
+        them and the world body, no mocap — a property of the model, e.g. the door's hinge on
+        its fixed frame) cannot move within an episode, and the perception cameras are fixed,
+        so its isolated render is the same at every step; it is rendered once per episode and
+        reused (the cache is cleared by :meth:`reset`). Parts that can move are rendered anew.
+        Returned arrays are copies.
         """
         self._check_episode()
+        key = (camera, tuple(int(s) for s in segment_ids))
+        cached = self._isolated_cache.get(key)
+        if cached is not None:
+            return cached[0].copy(), cached[1].copy()
         geoms: list[int] = []
         for sid in segment_ids:
             geoms += list(self._part_by_segment(int(sid)).geom_ids)
@@ -350,7 +396,14 @@ class MetaWorldEnv:
         seg = self._carve(seg, view.depth_m, camera)
         mask = np.isin(seg, np.asarray(list(segment_ids))) & (view.depth_m > 0)
         depth = np.where(mask, view.depth_m, 0.0).astype(np.float32)
+        if all(self._static_geom[g] for g in geoms) and camera in self._static_cameras:
+            self._isolated_cache[key] = (mask.copy(), depth.copy())
         return mask, depth
+
+    def part_is_static(self, segment_id: int) -> bool:
+        """Whether candidate ``segment_id`` cannot move (all its geoms on world-welded bodies;
+        a property of the model, not of the state)."""
+        return all(self._static_geom[g] for g in self._part_by_segment(int(segment_id)).geom_ids)
 
     # ------------------------------------------------------------------ acting
     def execute(
@@ -361,20 +414,24 @@ class MetaWorldEnv:
         tolerance_m: float = 0.01,
         final_tolerance_m: float | None = None,
         max_steps_per_waypoint: int = 120,
-        stall_steps: int = 25,
+        stall_steps: int = 10,
     ) -> ExecutionReport:
         """Track the gripper centre through ``waypoints`` (their positions; rotations are
         ignored — MetaWorld is translation-only).
 
         Controller: the mocap target is steered at ≤ 1 cm per step towards
         ``p_goal + c + b``, with ``c`` the mocap–centre offset measured at rest after reset and ``b``
-        an integral correction (gain 0.3, ``‖b‖∞ ≤ 4 cm``) that takes out steady offsets once
-        the mocap has arrived (gravity, contact). A waypoint is reached when the TCP is within
+        an integral correction (gain 0.3, ``‖b‖∞ ≤`` :data:`BIAS_LIMIT_M`) that takes out steady offsets once
+        the mocap has arrived (gravity, contact). A waypoint whose mocap goal lies outside
+        MetaWorld's mocap box is replaced by the nearest point the box allows,
+        ``clip(p + c, low, high) − c`` (noted; it counts as reached only if the original is
+        within tolerance too). A waypoint is reached when the TCP is within
         ``tolerance_m`` (``final_tolerance_m`` for the last, default the same); a waypoint is
         abandoned after ``max_steps_per_waypoint`` steps or when the error has not shrunk by
         1 mm in ``stall_steps`` steps (pushing against something), and the report says so.
-        The gripper action (+1 closed, −1 open) is held throughout. Never exceeds the step
-        budget: when it runs out the report has ``truncated=True``.
+        The gripper action (+1 closed, −1 open) is held throughout. Tracking stops at the
+        first step that raises the task's success flag (the episode is over then). Never
+        exceeds the step budget: when it runs out the report has ``truncated=True``.
         """
         self._check_episode()
         final_tol = tolerance_m if final_tolerance_m is None else final_tolerance_m
@@ -391,12 +448,16 @@ class MetaWorldEnv:
             return ExecutionReport(steps=0, final_error_m=0.0, max_error_m=0.0, reached=True,
                                    success_seen=False, notes=("no waypoints",))
         for index, waypoint in enumerate(waypoints):
-            target = np.asarray(waypoint.translation, dtype=np.float64)
+            wanted = np.asarray(waypoint.translation, dtype=np.float64)
             low, high = self._mw.mocap_low, self._mw.mocap_high
             offset = self._rest_offset
-            goal_mocap = target + offset
-            if np.any(goal_mocap < low - 1e-9) or np.any(goal_mocap > high + 1e-9):
-                notes.append(f"waypoint {index} is outside the reachable box; clipped")
+            # The mocap cannot leave its box: steer to the nearest point it allows (the hand
+            # would only stall short of the waypoint otherwise).
+            target = np.clip(wanted + offset, low, high) - offset
+            clipped = bool(np.linalg.norm(target - wanted) > 1e-9)
+            if clipped:
+                notes.append(f"waypoint {index} is outside the reachable box; clipped "
+                             f"({np.linalg.norm(target - wanted) * 100:.1f} cm)")
             tol = final_tol if index == len(waypoints) - 1 else tolerance_m
             bias = np.zeros(3)
             best = np.inf
@@ -408,13 +469,15 @@ class MetaWorldEnv:
                     break
                 mocap_goal = target + offset + bias
                 delta = (mocap_goal - np.asarray(data.mocap_pos[0])) / ACTION_SCALE_M
-                success_here |= self._step(np.r_[np.clip(delta, -1.0, 1.0), grip])
+                if self._step(np.r_[np.clip(delta, -1.0, 1.0), grip]):
+                    success_here = True
+                    break
                 error_vec = target - np.asarray(self._centre())
                 last_error = float(np.linalg.norm(error_vec))
                 if np.linalg.norm(mocap_goal - np.asarray(data.mocap_pos[0])) < 1e-3:
-                    bias = np.clip(bias + 0.3 * error_vec, -0.04, 0.04)
+                    bias = np.clip(bias + 0.3 * error_vec, -BIAS_LIMIT_M, BIAS_LIMIT_M)
                 if last_error <= tol:
-                    reached = True
+                    reached = not clipped or float(np.linalg.norm(wanted - self._centre())) <= tol
                     break
                 if last_error < best - 1e-3:
                     best, best_step = last_error, k
@@ -424,6 +487,9 @@ class MetaWorldEnv:
             else:
                 notes.append(f"waypoint {index} not reached in {max_steps_per_waypoint} steps")
             errors_at_waypoints.append(last_error)
+            if success_here:
+                notes.append(f"task success at waypoint {index}: stopped there")
+                break
             if truncated:
                 notes.append(f"step budget of {self._max_steps} ran out at waypoint {index}")
                 break
@@ -439,24 +505,41 @@ class MetaWorldEnv:
         )
 
     def hold(self, steps: int, *, gripper_closed: bool) -> int:
-        """Keep the mocap where it is for ``steps`` steps (fewer if the budget runs out)."""
+        """Keep the mocap where it is for ``steps`` steps (fewer if the budget runs out or the
+        task's success flag is raised); returns the steps taken."""
         self._check_episode()
         grip = 1.0 if gripper_closed else -1.0
         done = 0
         for _ in range(steps):
             if self.steps >= self._max_steps:
                 break
-            self._step(np.array([0.0, 0.0, 0.0, grip]))
             done += 1
+            if self._step(np.array([0.0, 0.0, 0.0, grip])):
+                break
         return done
 
-    def grasp(self, steps: int = 20) -> bool:
-        """Close the gripper for ``steps`` steps holding position; True when the fingers stopped
-        on something: the opening stays above the empty-closed value by :data:`GRASP_MARGIN`,
-        or both finger pads touch the same object (touch is proprioception; thin or small
-        objects such as the 4 cm cube stop the fingers only ~2 mm short of empty-closed).
+    def grasp(self, steps: int = 20, *, min_steps: int = 8, touch_steps: int = 3) -> bool:
+        """Close the gripper holding position, for at most ``steps`` steps; True when the
+        fingers stopped on something: the opening stays above the empty-closed value by
+        :data:`GRASP_MARGIN`, or both finger pads touch the same object (touch is
+        proprioception; thin or small objects such as the 4 cm cube stop the fingers only
+        ~2 mm short of empty-closed).
+
+        Closing ends early, after at least ``min_steps`` steps, once both pads have touched
+        the same object for ``touch_steps`` consecutive steps (the fingers are stopped on it
+        and squeezing; the actuators keep squeezing while the gripper stays commanded closed).
         False when the step budget ran out before the fingers had time to close."""
-        done = self.hold(steps, gripper_closed=True)
+        self._check_episode()
+        touching = 0
+        done = 0
+        for _ in range(steps):
+            if self.steps >= self._max_steps:
+                break
+            done += 1
+            success = self._step(np.array([0.0, 0.0, 0.0, 1.0]))
+            touching = touching + 1 if self._pads_touch_same_object() else 0
+            if success or (done >= min_steps and touching >= touch_steps):
+                return self.holding()
         if done < steps:
             logger.warning("grasp: only %d of %d closing steps fit in the budget", done, steps)
             return False
@@ -530,6 +613,7 @@ class MetaWorldEnv:
     def _record_frame(self) -> None:
         model, data = self._mw.model, self._mw.data
         view = self._renderer.render(data, self._video_camera)
+        assert view.rgb is not None  # colour was asked for
         frame = upright(view.rgb, camera_pose_cv(model, data, self._video_camera))
         self._frames.append(np.asarray(frame, dtype=np.uint8))
 

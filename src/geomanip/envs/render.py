@@ -61,14 +61,35 @@ class RenderedView:
     """One camera's raw render.
 
     Attributes:
-        rgb: (H, W, 3) uint8, natural camera orientation (row 0 is the camera's top).
+        rgb: (H, W, 3) uint8, natural camera orientation (row 0 is the camera's top); ``None``
+            when the colour image was not asked for (it is never faked).
         depth_m: (H, W) float32, metres along the optical axis; 0 where nothing was hit.
         geom_ids: (H, W) int32 geom id per pixel, −1 where no geom was hit.
     """
 
-    rgb: NDArray[np.uint8]
+    rgb: NDArray[np.uint8] | None
     depth_m: NDArray[np.float32]
     geom_ids: NDArray[np.int32]
+
+
+def depth_from_zbuffer(zbuffer: NDArray[np.float32], znear_m: float, zfar_m: float) -> NDArray[np.float32]:
+    """Metric depth along the optical axis from MuJoCo's reverse-Z depth buffer, as
+    ``mujoco.Renderer`` converts it.
+
+    With ``n``, ``f`` the clipping distances (in float32, as ``glFrustum`` has them), the
+    OpenGL projection's ``c = −(f + n)/(f − n)`` and ``d = −2 f n/(f − n)`` become, in reverse-Z
+    mode, ``c' = −c/2 − 1/2`` and ``d' = −d/2``, and a window depth ``z`` (which equals the
+    NDC depth in reverse-Z mode) is at distance ``d' / (z + c')``, computed in float64 and
+    returned as float32.
+    """
+    zfar = np.float32(zfar_m)
+    znear = np.float32(znear_m)
+    c_coef = -(zfar + znear) / (zfar - znear)
+    d_coef = -(np.float32(2) * zfar * znear) / (zfar - znear)
+    c_coef = np.float32(-0.5) * c_coef - np.float32(0.5)
+    d_coef = np.float32(-0.5) * d_coef
+    z64 = np.asarray(zbuffer).astype(np.float64)
+    return np.asarray(d_coef / (z64 + c_coef), dtype=np.float32)
 
 
 def camera_id(model: mujoco.MjModel, camera: str) -> int:
@@ -173,8 +194,13 @@ class SceneRenderer:
     ) -> RenderedView:
         """Render ``camera``; with ``only_geoms``, every other geom is hidden for this render.
 
+        Depth and segmentation come from ONE render in segmentation mode (flat per-geom id
+        colours, ``mjRND_SEGMENT | mjRND_IDCOLOR``): its colour buffer holds the ids and its
+        depth buffer the depth — the same two buffers ``mujoco.Renderer`` reads in two separate
+        passes, both of which draw in segmentation mode. The colour image is a second, normal
+        render, made only when ``rgb`` is true (``RenderedView.rgb`` is ``None`` otherwise).
+
         Hiding moves the other geoms to group 5 (not drawn) and restores their groups after.
-        Without RGB (``rgb=False``) the colour image is all zeros.
         """
         camera_id(self.model, camera)
         r = self.renderer
@@ -191,25 +217,57 @@ class SceneRenderer:
             option.geomgroup[: 5] = 1
             # Kept geoms may be collision geoms (group 3/4): draw every group but 5.
         try:
+            colour: NDArray[np.uint8] | None = None
             if rgb:
                 r.update_scene(data, camera=camera, scene_option=option)
                 colour = np.asarray(r.render(), dtype=np.uint8).copy()
             else:
-                colour = np.zeros((self.height, self.width, 3), dtype=np.uint8)
-            r.enable_depth_rendering()
-            r.update_scene(data, camera=camera, scene_option=option)
-            depth = np.asarray(r.render(), dtype=np.float32).copy()
-            r.disable_depth_rendering()
-            r.enable_segmentation_rendering()
-            r.update_scene(data, camera=camera, scene_option=option)
-            seg = np.asarray(r.render())
-            r.disable_segmentation_rendering()
+                r.update_scene(data, camera=camera, scene_option=option)
+            depth, geom_ids = self._depth_and_ids()
         finally:
             if saved_groups is not None:
                 self.model.geom_group[:] = saved_groups
-        geom_ids = np.where(seg[..., 1] == GEOM_OBJTYPE, seg[..., 0], -1).astype(np.int32)
         depth[geom_ids < 0] = 0.0
         return RenderedView(rgb=colour, depth_m=depth, geom_ids=geom_ids)
+
+    def _depth_and_ids(self) -> tuple[NDArray[np.float32], NDArray[np.int32]]:
+        """Draw the updated scene once in segmentation mode and read both of its buffers.
+
+        Ids: each pixel's colour ``r + 256 g + 65536 b`` is ``segid + 1`` of the scene geom
+        drawn there (0: nothing); scene geom ``segid`` maps to its model object
+        (``objid``, ``objtype``), and only geoms (``objtype == mjOBJ_GEOM``) are kept. Depth:
+        :func:`depth_from_zbuffer`. Both images are flipped to row 0 = the camera's top.
+        """
+        r = self.renderer
+        scene = r.scene
+        context = r._mjr_context
+        rect = r._rect
+        gl = r._gl_context
+        if gl is not None:
+            gl.make_current()
+        ids_rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        zbuf = np.empty((self.height, self.width), dtype=np.float32)
+        saved = scene.flags.copy()
+        scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 1
+        scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 1
+        try:
+            mujoco.mjr_render(rect, scene, context)
+            mujoco.mjr_readPixels(ids_rgb, zbuf, rect, context)
+        finally:
+            np.copyto(scene.flags, saved)
+        extent = float(self.model.stat.extent)
+        depth = depth_from_zbuffer(zbuf, self.model.vis.map.znear * extent,
+                                   self.model.vis.map.zfar * extent)
+        code = ids_rgb.astype(np.int64)
+        segid = code[..., 0] + (code[..., 1] << 8) + (code[..., 2] << 16)
+        ngeom = int(scene.ngeom)
+        lookup = np.full(ngeom + 1, -1, dtype=np.int32)
+        for g in scene.geoms[:ngeom]:
+            if g.segid >= 0 and int(g.objtype) == GEOM_OBJTYPE:
+                lookup[g.segid + 1] = g.objid
+        geom_ids = lookup[np.clip(segid, 0, ngeom)]
+        geom_ids[segid > ngeom] = -1
+        return np.ascontiguousarray(depth[::-1]), np.ascontiguousarray(geom_ids[::-1])
 
     def close(self) -> None:
         """Free the GL context (idempotent)."""

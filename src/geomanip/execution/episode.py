@@ -153,7 +153,13 @@ class LabelPerceiver:
     labels) and the default mask processor; parts whose selected mask is smaller than
     ``min_pixels`` fall back to the ground-truth mask rendered alone (``env.isolated_view``),
     the paper's rule for parts too small to select. Every fallback is in the report.
+
+    It reads labels, depth and segmentation, never colour (:attr:`needs_rgb` is False), so
+    episodes with it render no colour image for perception.
     """
+
+    needs_rgb = False
+    """Whether this perceiver looks at ``Observation.rgb``."""
 
     def __init__(self, env: Any, task: str, *, min_pixels: int | None = None) -> None:
         from geomanip.perception.parser import DEFAULT_MIN_PIXELS, GeometryParser
@@ -290,19 +296,13 @@ def run_metaworld_episode(
         raise ConfigError(f"unknown camera {config.camera!r}; valid cameras: "
                           + ", ".join(env.cameras))
     t0 = time.perf_counter()
-    env.reset(config.seed)
-    # MetaWorld's reset_model moves some bodies in the *model* (the assembly peg, the faucet,
-    # the door's frame) after its last forward pass, so until one step is taken the data —
-    # and any render — still shows the previous layout. One idle step makes the first
-    # observation current.
-    hold = getattr(env, "hold", None)
-    if callable(hold):
-        hold(1, gripper_closed=False)
+    env.reset(config.seed)  # the adapter's reset makes the first render show this layout
     t_reset = time.perf_counter() - t0
     perceiver = LabelPerceiver(env, config.task)
     executor = StageExecutor(
         env, program, perceiver,
-        ExecutorConfig(camera=config.camera, max_replans=config.max_replans),
+        ExecutorConfig(camera=config.camera, max_replans=config.max_replans,
+                       observe_rgb=perceiver.needs_rgb),
         parts=perceived_parts(program),
     )
     executor.begin()

@@ -21,7 +21,8 @@ gripper keeps its rotation, so rotation constraints are left to the solver's fix
   replan. A grasp stage's approach-direction constraints: an approach *parallel to the table
   normal* (the default) approaches from above; others are recorded and not applied (the
   gripper rotation is fixed).
-* **grasp ""** — close the gripper on nothing (to press with the closed fingers).
+* **grasp ""** — close the gripper on nothing (to press with the closed fingers): the gripper
+  is commanded closed and the fingers close during the next motion, which keeps them closed.
 * **release** — open, then move up by :attr:`ExecutorConfig.release_lift_m`.
 
 A grasped object is occluded by the hand, so its parts are not re-perceived after the grasp:
@@ -108,6 +109,11 @@ class ExecutorConfig:
             stop — the table, the reach limit — is accepted).
         empty_closed_opening: gripper opening at or below which a closed hand holds nothing
             (used only when the environment has no ``holding()``).
+        observe_rgb: render the colour image at each perception. Geometry needs only depth
+            and segmentation; colour is for perceivers, planners or flow conditions that look
+            at the image (a VLM selector, an image question). With False the executor asks
+            the environment for no colour (``observe(camera, rgb=False)``, where it takes
+            that argument) and ``Observation.rgb`` is ``None``.
         solver: sub-goal / path solver settings (translation-only in MetaWorld).
     """
 
@@ -125,6 +131,7 @@ class ExecutorConfig:
     grasp_depth_m: float = 0.0
     settle_passes: int = 2
     empty_closed_opening: float = 0.3
+    observe_rgb: bool = True
     solver: SolverConfig = field(default_factory=lambda: SolverConfig(translation_only=True))
 
 
@@ -290,6 +297,7 @@ class StageExecutor:
         self._last_grasp_stage: int | None = None
         self._lost_object = False
         self._execute_params: set[str] | None = None
+        self._observe_takes_rgb: bool | None = None
         self._closed = False
 
     # ----------------------------------------------------------------- properties
@@ -321,7 +329,7 @@ class StageExecutor:
     def _perceive(self) -> Observation:
         """Render the episode's camera and rebuild the current part clouds."""
         t0 = time.perf_counter()
-        obs = self.env.observe(self.config.camera)
+        obs = self._observe()
         hand = np.asarray(obs.ee_pose.translation, dtype=np.float64)
         attached_parts = set(self._attached.clouds) if self._attached else set()
         wanted = [p for p in self._parts if p not in attached_parts]
@@ -340,6 +348,23 @@ class StageExecutor:
         self.perceptions += 1
         self.timings["perceive_s"] += time.perf_counter() - t0
         return obs
+
+    def _observe(self) -> Observation:
+        """The episode camera's observation, without colour when ``observe_rgb`` is off and the
+        environment's ``observe`` takes ``rgb``."""
+        if self.config.observe_rgb:
+            return self.env.observe(self.config.camera)
+        if self._observe_takes_rgb is None:
+            import inspect
+
+            try:
+                self._observe_takes_rgb = "rgb" in inspect.signature(self.env.observe).parameters
+            except (TypeError, ValueError):
+                self._observe_takes_rgb = False
+        if self._observe_takes_rgb:
+            obs: Observation = self.env.observe(self.config.camera, rgb=False)  # type: ignore[call-arg]
+            return obs
+        return self.env.observe(self.config.camera)
 
     def _fresh(self) -> tuple[Observation, PartClouds]:
         """The current observation and clouds, perceiving only if the world has moved."""
@@ -436,12 +461,12 @@ class StageExecutor:
     # ----------------------------------------------------------------- grasp
     def _grasp_stage(self, number: int, stage: Stage, record: StageRecord) -> tuple[bool, str]:
         if stage.grasp_target is None:
+            # Closing on nothing holds nothing: the gripper is commanded closed and the
+            # fingers close (~15 steps) while the next motion starts, which keeps them
+            # commanded closed — as MetaWorld's scripted experts press with closed fingers.
             record.attempts = 1
-            self.env.grasp()
             self._closed = True
-            if self.done:
-                raise EpisodeOver("episode over")
-            return True, "gripper closed"
+            return True, "gripper commanded closed (the fingers close during the next motion)"
         self._last_grasp_stage = number
         record.solves.append({
             "approach": "from above (the gripper's approach is fixed, pointing down)",
@@ -475,7 +500,8 @@ class StageExecutor:
         safe_z = max(hand[2], above[2])
         record.solves.append({"grasp_point": _vec(g), "target": target.key,
                               "points": int(len(pre))})
-        self._open()
+        if self._closed:  # an open hand needs no opening time; the approach keeps it open
+            self._open()
         self._track([Pose(rot, np.array([hand[0], hand[1], safe_z])),
                      Pose(rot, np.array([above[0], above[1], safe_z]))],
                     record, closed=False, label="approach")

@@ -355,7 +355,17 @@ class CroppedSelector:
         return part.obj
 
     def crop(self, part: PartRef, obs: Observation, candidates: Sequence[CandidateMask]) -> list[CandidateMask]:
-        """The candidates the crop step keeps for ``part``."""
+        """The candidates the crop step keeps for ``part``.
+
+        Raises:
+            PerceptionError: the observation has no colour image (rendered without RGB).
+        """
+        if obs.rgb is None:
+            raise PerceptionError(
+                f"the detector crop step needs the colour image, but the observation of camera "
+                f"{obs.camera!r} has none; observe with RGB (e.g. MetaWorldEnv.observe(camera, "
+                f"rgb=True), the default)"
+            )
         boxes = self.detector.detect(np.asarray(obs.rgb), self.phrase(part))
         self.last_box = None
         if not boxes:

@@ -127,7 +127,17 @@ class VLMSelector:
     def pictures(
         self, obs: Observation, shown: Sequence[CandidateMask]
     ) -> tuple[NDArray[np.uint8], list[NDArray[np.bool_]]]:
-        """The image and the masks as shown to the model (display orientation, optional crop)."""
+        """The image and the masks as shown to the model (display orientation, optional crop).
+
+        Raises:
+            PerceptionError: the observation has no colour image (rendered without RGB).
+        """
+        if obs.rgb is None:
+            raise PerceptionError(
+                f"the vision-language selector needs the colour image, but the observation of "
+                f"camera {obs.camera!r} has none; observe with RGB (e.g. MetaWorldEnv.observe"
+                f"(camera, rgb=True), the default)"
+            )
         image = np.asarray(obs.rgb, dtype=np.uint8)
         masks = [np.asarray(c.mask, dtype=bool) for c in shown]
         if is_upside_down(obs):

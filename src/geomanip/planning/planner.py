@@ -179,9 +179,21 @@ class LibraryPlanner:
 
 def display_image(observation: Observation) -> NDArray[np.uint8]:
     """The observation's RGB image turned upright for display (by π for an upside-down
-    camera, e.g. MetaWorld's ``corner``); a copy."""
+    camera, e.g. MetaWorld's ``corner``); a copy.
+
+    Raises:
+        PerceptionError: the observation has no colour image (rendered without RGB).
+    """
     from geomanip.envs.render import upright
 
+    if observation.rgb is None:
+        from geomanip.errors import PerceptionError
+
+        raise PerceptionError(
+            f"the planner needs the colour image, but the observation of camera "
+            f"{observation.camera!r} has none; observe with RGB (e.g. MetaWorldEnv.observe"
+            f"(camera, rgb=True), the default)"
+        )
     return np.asarray(upright(observation.rgb, observation.T_world_camera), dtype=np.uint8)
 
 
