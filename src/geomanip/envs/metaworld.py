@@ -338,7 +338,7 @@ class MetaWorldEnv:
         view = self._renderer.render(data, camera, rgb=rgb)
         seg = self._geom_to_segment[np.where(view.geom_ids >= 0, view.geom_ids, model.ngeom)]
         seg = self._carve(seg, view.depth_m, camera)
-        present = set(np.unique(seg).tolist())
+        present = set(np.flatnonzero(np.bincount(seg.ravel() + 1)) - 1)
         candidates = tuple(
             CandidatePart(p.segment_id, p.label) for p in self._parts if p.segment_id in present
         )
@@ -414,7 +414,7 @@ class MetaWorldEnv:
         tolerance_m: float = 0.01,
         final_tolerance_m: float | None = None,
         max_steps_per_waypoint: int = 120,
-        stall_steps: int = 10,
+        stall_steps: int = 25,
     ) -> ExecutionReport:
         """Track the gripper centre through ``waypoints`` (their positions; rotations are
         ignored — MetaWorld is translation-only).

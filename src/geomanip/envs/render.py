@@ -258,8 +258,9 @@ class SceneRenderer:
         extent = float(self.model.stat.extent)
         depth = depth_from_zbuffer(zbuf, self.model.vis.map.znear * extent,
                                    self.model.vis.map.zfar * extent)
-        code = ids_rgb.astype(np.int64)
-        segid = code[..., 0] + (code[..., 1] << 8) + (code[..., 2] << 16)
+        segid = ids_rgb[..., 0].astype(np.int32)
+        if ids_rgb[..., 1:].any():  # more than 255 scene geoms
+            segid += (ids_rgb[..., 1].astype(np.int32) << 8) + (ids_rgb[..., 2].astype(np.int32) << 16)
         ngeom = int(scene.ngeom)
         lookup = np.full(ngeom + 1, -1, dtype=np.int32)
         for g in scene.geoms[:ngeom]:

@@ -260,6 +260,31 @@ def perceived_parts(program: TaskProgram) -> tuple[PartRef, ...]:
     return tuple(sorted(p for p in found if not p.is_robot))
 
 
+_LIBRARY_CACHE: dict[tuple[str, str], tuple[Any, tuple[int, int]]] = {}
+
+
+def _library_program(task: str, load: Any) -> Any:
+    """The library program of ``task``, parsed once per process (per library folder) and
+    parsed again only when its file changed (modification time or size); the parsed program is
+    an immutable value."""
+    from geomanip.planning.library import library_root
+
+    key = (task, str(library_root(None)))
+    cached = _LIBRARY_CACHE.get(key)
+    if cached is not None:
+        lib, stamp = cached
+        try:
+            st = Path(lib.path).stat()
+            if (st.st_mtime_ns, st.st_size) == stamp:
+                return lib
+        except OSError:
+            pass
+    lib = load("metaworld", task)
+    st = Path(lib.path).stat()
+    _LIBRARY_CACHE[key] = (lib, (st.st_mtime_ns, st.st_size))
+    return lib
+
+
 def run_metaworld_episode(
     config: EpisodeConfig,
     *,
@@ -285,7 +310,7 @@ def run_metaworld_episode(
     from geomanip.planning.library import load_program
 
     if program is None:
-        lib = load_program("metaworld", config.task)
+        lib = _library_program(config.task, load_program)
         program, program_text, program_source = lib.program, lib.text, lib.source
     if program_text is None:
         from geomanip.program.text import print_program

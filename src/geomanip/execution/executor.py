@@ -14,7 +14,9 @@ gripper keeps its rotation, so rotation constraints are left to the solver's fix
   from the current state (one replan each).
 * **grasp** (with a target) — the grasp point ``g`` is the centre of the target part's cloud,
   completed for the side the camera cannot see (:func:`grasp_point`; z: the mean height).
-  The gripper opens, rises to ``max(z_now, g_z + h)``, moves over ``g + h e_z`` (``h`` = :attr:`ExecutorConfig.approach_height_m`), descends to
+  The gripper opens (if it was closed), rises to ``g_z + h`` if it is lower, moves in a
+  straight line to ``g + h e_z`` (``h`` = :attr:`ExecutorConfig.approach_height_m`; from
+  at or above that height the line never goes below it), descends to
   ``g``, closes, and lifts by :attr:`ExecutorConfig.verify_lift_m`. The grasp holds when the
   fingers stopped on something **and** the part's re-perceived cloud moved up with the hand
   (translation-only ICP against the pre-grasp cloud). A failed grasp is retried once, as a
@@ -502,9 +504,10 @@ class StageExecutor:
                               "points": int(len(pre))})
         if self._closed:  # an open hand needs no opening time; the approach keeps it open
             self._open()
-        self._track([Pose(rot, np.array([hand[0], hand[1], safe_z])),
-                     Pose(rot, np.array([above[0], above[1], safe_z]))],
-                    record, closed=False, label="approach")
+        if hand[2] < safe_z - 1e-3:  # rise first, so the hand never sweeps low
+            self._track([Pose(rot, np.array([hand[0], hand[1], safe_z]))],
+                        record, closed=False, label="approach (rise)")
+        # From at or above the pre-grasp height the straight line to it stays above it.
         self._goto(above, rot, record, closed=False, label="over the grasp point")
         self._goto(g, rot, record, closed=False, label="descend")
         fingers = bool(self.env.grasp())
