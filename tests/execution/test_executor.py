@@ -194,3 +194,24 @@ def test_offline_episode_renders_no_colour_and_closes_on_nothing_without_waiting
     assert len(env.rgb_flags) == res.perceptions
     close = res.stages[0]
     assert close["kind"] == "grasp" and close["ok"] and close["steps"] == 0
+
+
+def test_each_stage_is_solved_from_an_observation_of_its_own_start() -> None:
+    """Perception is lazy but never stale: every stage that reads object parts parses them
+    from a render made at the step the stage started (the previous stage's end); stages that
+    read only the robot (door-open's relative moves) need no render of their own."""
+    res = run_metaworld_episode(EpisodeConfig(task="door-open", seed=2, camera="corner"))
+    assert res.success
+    lib = load_program("metaworld", "door-open").program
+    parsed_at = {rep["step"] for rep in res.perception}
+    step = 0
+    needs_parts = 0
+    for record in res.stages:
+        stage = lib.stage(record["stage"])
+        named = {r.part_ref for c in stage.constraints for r in c.refs if not r.part_ref.is_robot}
+        if stage.kind.value == "move" and named:
+            needs_parts += 1
+            assert step in parsed_at, (record["stage"], step, sorted(parsed_at))
+        step += record["steps"]
+    assert needs_parts == 2
+    assert res.perceptions == 2 < len(res.stages)

@@ -33,6 +33,15 @@ closed, i.e. rigidly attached to the hand, ``P(t) = P_before + (h(t) − h_close
 paper's moving-part transform with ``R = R0``. A drop (the environment's ``holding()``, or a
 fully closed gripper) detaches it; the object is re-perceived and grasped again once still.
 
+When perception happens: at the start of the episode and whenever a stage ends (or an object
+moved), the next solve uses a view of the scene at that instant. The render is made lazily —
+when the next stage (or a replan) asks for the parts it reads, before any further step, so it
+is the same simulator instant and the same image as rendering at the stage end — and only the
+parts that stage reads are parsed from it (:meth:`StageExecutor._stage_parts`: a move
+stage's constraint parts; a grasp's target object). A stage that reads only the robot (e.g.
+"the gripper moves forward by 9 cm") is solved from proprioception and needs no render; a
+stage with a flow condition has the whole scene perceived at its end, for the condition.
+
 Geometry comes only from observations; the environment's success flag is read only to stop
 the episode. The episode stops at the first success, when the step budget is spent, or when a
 stage fails with no replan left.
@@ -326,16 +335,33 @@ class StageExecutor:
             pose = pose_fn()
             assert isinstance(pose, Pose)
             return pose
-        return self._perceive().ee_pose
+        return self._perceive(()).ee_pose
 
-    def _perceive(self) -> Observation:
-        """Render the episode's camera and rebuild the current part clouds."""
+    def _perceive(self, parts: Sequence[PartRef]) -> Observation:
+        """Render the episode's camera now and parse ``parts`` from it (the current clouds are
+        the parsed parts plus the attached ones)."""
         t0 = time.perf_counter()
         obs = self._observe()
+        self._obs = obs
+        self._clouds = None
+        self.perceptions += 1
+        self.timings["perceive_s"] += time.perf_counter() - t0
+        self._parse(parts)
+        return obs
+
+    def _parse(self, parts: Sequence[PartRef]) -> None:
+        """Parse the ``parts`` not yet parsed from the current observation (the same simulator
+        instant: no step since it was rendered), and refresh the attached ones."""
+        assert self._obs is not None and self._obs.step == self.env.steps
+        t0 = time.perf_counter()
+        obs = self._obs
         hand = np.asarray(obs.ee_pose.translation, dtype=np.float64)
         attached_parts = set(self._attached.clouds) if self._attached else set()
-        wanted = [p for p in self._parts if p not in attached_parts]
-        current: dict[PartRef, NDArray[np.float64]] = {}
+        current: dict[PartRef, NDArray[np.float64]] = (
+            {k: v for k, v in self._clouds.current.items() if k not in attached_parts}
+            if self._clouds is not None else {})
+        wanted = [p for p in dict.fromkeys(parts)
+                  if p not in attached_parts and p not in current and not p.is_robot]
         if wanted:
             perception = self.perceive_fn(obs, wanted)
             current.update({p: np.asarray(perception.clouds.get(p)) for p in wanted
@@ -345,11 +371,8 @@ class StageExecutor:
             self.perception_reports.append(report)
         if self._attached is not None:
             current.update(self._attached.at(hand))
-        self._obs = obs
         self._clouds = PartClouds(current=current, initial=self._stage_start_clouds)
-        self.perceptions += 1
         self.timings["perceive_s"] += time.perf_counter() - t0
-        return obs
 
     def _observe(self) -> Observation:
         """The episode camera's observation, without colour when ``observe_rgb`` is off and the
@@ -368,12 +391,29 @@ class StageExecutor:
             return obs
         return self.env.observe(self.config.camera)
 
-    def _fresh(self) -> tuple[Observation, PartClouds]:
-        """The current observation and clouds, perceiving only if the world has moved."""
-        if self._obs is None or self._clouds is None or self._obs.step != self.env.steps:
-            self._perceive()
+    def _fresh(self, parts: Sequence[PartRef]) -> tuple[Observation, PartClouds]:
+        """The current observation and the clouds of ``parts``: rendered anew only if the world
+        has moved since the last render, else parsed (what is missing) from that render."""
+        if self._obs is None or self._obs.step != self.env.steps:
+            self._perceive(parts)
+        else:
+            self._parse(parts)
         assert self._obs is not None and self._clouds is not None
         return self._obs, self._clouds
+
+    def _stage_parts(self, stage: Stage) -> tuple[PartRef, ...]:
+        """The perceived parts ``stage`` reads: for a grasp, every part of the target's object
+        (they are carried with the hand afterwards); for a move, the parts its constraints
+        name. Robot parts come from proprioception."""
+        if stage.kind is StageKind.GRASP:
+            target = stage.grasp_target
+            if target is None:
+                return ()
+            return tuple(dict.fromkeys([target, *(p for p in self._parts if p.obj == target.obj)]))
+        if stage.kind is StageKind.MOVE:
+            named = {r.part_ref for c in stage.constraints for r in c.refs}
+            return tuple(p for p in self._parts if p in named)
+        return ()
 
     # ----------------------------------------------------------------- motion
     def _track_kwargs(self, final_m: float | None) -> dict[str, float]:
@@ -449,6 +489,8 @@ class StageExecutor:
             return StageOutcome.done(steps=record.steps, message="task success observed")
         if not ok:
             return StageOutcome.fail(message, steps=record.steps)
+        if stage.flow is not None:  # its condition may look at the scene: perceive it all now
+            self._fresh(self._parts)
         return StageOutcome.done(steps=record.steps, message=message,
                                  observation=self._obs,
                                  state={"clouds": self._clouds} if self._clouds else {})
@@ -489,7 +531,7 @@ class StageExecutor:
         if self._attached is not None:
             self._open()
             self._attached = None
-        obs, clouds = self._fresh()
+        obs, clouds = self._fresh([target, *(p for p in self._parts if p.obj == target.obj)])
         if target not in clouds:
             return False, f"{target.key} was not perceived"
         pre = np.asarray(clouds.get(target))
@@ -517,7 +559,7 @@ class StageExecutor:
         h0 = self._hand()
         lift_goal = h0 + np.array([0.0, 0.0, self.config.verify_lift_m])
         self._track([Pose(rot, lift_goal)], record, closed=True, label="verify lift")
-        obs2 = self._perceive()
+        obs2 = self._perceive([target])
         h1 = np.asarray(obs2.ee_pose.translation, dtype=np.float64)
         assert self._clouds is not None
         lifted = float(h1[2] - h0[2])
@@ -604,21 +646,28 @@ class StageExecutor:
         hold = getattr(self.env, "hold", None)
         if not callable(hold):
             return
-        _obs, clouds = self._fresh()
+        _obs, clouds = self._fresh([part])
         before = np.asarray(clouds.get(part)).mean(axis=0) if part in clouds else None
         for _ in range(checks):
             if self.done:
                 raise EpisodeOver("episode over")
             hold(steps, gripper_closed=self._closed)
-            _obs, clouds = self._fresh()
+            _obs, clouds = self._fresh([part])
             now = np.asarray(clouds.get(part)).mean(axis=0) if part in clouds else None
             if before is not None and now is not None and np.linalg.norm(now - before) < still_m:
                 return
             before = now
 
     def _move_once(self, stage: Stage, record: StageRecord) -> tuple[bool, str]:
-        obs, clouds = self._fresh()
-        start = obs.ee_pose
+        parts = self._stage_parts(stage)
+        attached = set(self._attached.clouds) if self._attached else set()
+        if any(p not in attached for p in parts):
+            obs, clouds = self._fresh(parts)
+            start = obs.ee_pose
+        else:  # only the robot and carried parts: proprioception is the whole observation
+            start = self.observe_pose()
+            carried = self._attached.at(np.asarray(start.translation)) if self._attached else {}
+            clouds = PartClouds(current=carried, initial=self._stage_start_clouds)
         self._stage_start_clouds = {k: np.asarray(v).copy() for k, v in clouds.current.items()}
         clouds = clouds.with_initial(self._stage_start_clouds)
         t0 = time.perf_counter()
@@ -649,28 +698,31 @@ class StageExecutor:
         # controller follows: send the goal alone (fewer slow-downs at via points).
         waypoints = (list(path.waypoints[1:]) or [goal]) if compiled.path else [goal]
         rep = self._track(waypoints, record, closed=self._closed, label="move")
-        obs2 = self._perceive()
-        if held is not None and self._dropped(obs2):
+        # The stage-end observation is taken when the next stage (or this one's replan) asks
+        # for its parts, before any further step: the same simulator instant as now.
+        if held is not None and self._dropped():
             self._attached = None
             self._lost_object = True
-            self._obs = None  # its parts must be perceived again, not carried
+            self._obs, self._clouds = None, None  # its parts must be perceived again
             return False, f"{held.key} slipped out of the gripper"
-        err = float(np.linalg.norm(np.asarray(obs2.ee_pose.translation) - goal.translation))
+        err = float(np.linalg.norm(self._hand() - goal.translation))
         if err > self.config.reach_tolerance_m:
             return False, f"the sub-goal was not reached ({err * 100:.1f} cm off; " + (
                 "; ".join(rep.notes[-2:]) or "blocked") + ")"
         return True, "sub-goal reached" + ("" if res.satisfied else " (solve not satisfied)")
 
-    def _dropped(self, obs: Observation) -> bool:
+    def _dropped(self) -> bool:
         """The hand no longer holds its object, by proprioception: the environment's
         ``holding()`` (opening / pad touch) when it has one, else a (nearly) fully closed
         gripper (opening below :attr:`ExecutorConfig.empty_closed_opening`)."""
         from_env = getattr(self.env, "holding", None)
         if callable(from_env):
             return not bool(from_env())
+        obs, _ = self._fresh(())
         return float(obs.gripper_opening) <= self.config.empty_closed_opening
 
     # ----------------------------------------------------------------- bookkeeping
     def begin(self) -> None:
-        """Perceive the initial scene (call once after ``env.reset``)."""
-        self._perceive()
+        """Perceive the initial scene (call once after ``env.reset``): render it; the first
+        stage parses the parts it needs from this render."""
+        self._perceive(())
