@@ -76,6 +76,7 @@ def run_expert_episode(task: str, seed: int, max_steps: int = MAX_STEPS) -> Expe
     success = False
     steps = 0
     t1 = time.perf_counter()
+    t2 = t1
     try:
         obs, _ = env.reset()
         with warnings.catch_warnings():
@@ -88,6 +89,7 @@ def run_expert_episode(task: str, seed: int, max_steps: int = MAX_STEPS) -> Expe
                     break
                 if truncated:
                     break
+        t2 = time.perf_counter()  # reset and steps only: closing is not part of the episode
     finally:
         env.close()
     return ExpertResult(
@@ -95,6 +97,6 @@ def run_expert_episode(task: str, seed: int, max_steps: int = MAX_STEPS) -> Expe
         seed=seed,
         success=success,
         steps=steps,
-        wall_s=time.perf_counter() - t1,
+        wall_s=t2 - t1,
         construct_s=t1 - t0,
     )
