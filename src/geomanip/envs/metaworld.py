@@ -253,6 +253,7 @@ class MetaWorldEnv:
         self._renderer = SceneRenderer(model, width, height)
         self._width, self._height = width, height
         self._parts = resolve_parts(model, self.spec)
+        self._hand_body = _body_id(model, "hand")
         self._geom_to_segment = np.full(model.ngeom + 1, BACKGROUND, dtype=np.int32)
         for part in self._parts:
             if part.carve_from is None:
@@ -360,7 +361,7 @@ class MetaWorldEnv:
         return Pose(GRIPPER_ROTATION, self._centre())
 
     def _centre(self) -> NDArray[np.float64]:
-        return np.array(self._mw.data.body("hand").xpos, dtype=np.float64)
+        return np.array(self._mw.data.xpos[self._hand_body], dtype=np.float64)
 
     def gripper_opening(self) -> float:
         assert self._last_obs is not None
@@ -469,7 +470,10 @@ class MetaWorldEnv:
                     break
                 mocap_goal = target + offset + bias
                 delta = (mocap_goal - np.asarray(data.mocap_pos[0])) / ACTION_SCALE_M
-                if self._step(np.r_[np.clip(delta, -1.0, 1.0), grip]):
+                action = np.empty(4)
+                action[:3] = np.clip(delta, -1.0, 1.0)
+                action[3] = grip
+                if self._step(action):
                     success_here = True
                     break
                 error_vec = target - np.asarray(self._centre())

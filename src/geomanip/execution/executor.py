@@ -679,7 +679,8 @@ class StageExecutor:
         res = solve_subgoal(list(compiled.subgoal), start, self.config.solver)
         t2 = time.perf_counter()
         goal = Pose(np.asarray(start.rotation), np.asarray(res.pose.translation))
-        path = solve_path(list(compiled.path), start, goal, self.config.solver)
+        # Without path terms the path is the straight line to the goal: nothing to solve.
+        path = solve_path(list(compiled.path), start, goal, self.config.solver) if compiled.path else None
         t3 = time.perf_counter()
         self.timings["compile_s"] += t1 - t0
         self.timings["solve_s"] += t2 - t1
@@ -691,12 +692,13 @@ class StageExecutor:
             "tolerances": {k: float(v) for k, v in res.tolerances.items()},
             "objective": round(float(res.objective), 6), "iterations": res.iterations,
             "restarts": res.restarts_used, "solve_s": round(res.wall_time_s, 4),
-            "path_satisfied": bool(path.satisfied), "path_waypoints": len(path.waypoints),
+            "path_satisfied": True if path is None else bool(path.satisfied),
+            "path_waypoints": 1 if path is None else len(path.waypoints),
         })
         held = self.holding
         # Without path constraints the path is the straight line, which the environment's own
         # controller follows: send the goal alone (fewer slow-downs at via points).
-        waypoints = (list(path.waypoints[1:]) or [goal]) if compiled.path else [goal]
+        waypoints = (list(path.waypoints[1:]) or [goal]) if path is not None else [goal]
         rep = self._track(waypoints, record, closed=self._closed, label="move")
         # The stage-end observation is taken when the next stage (or this one's replan) asks
         # for its parts, before any further step: the same simulator instant as now.
