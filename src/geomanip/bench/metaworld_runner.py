@@ -499,15 +499,18 @@ def markdown_table(summary: dict[str, Any]) -> str:
         v = summary.get(key)
         return "–" if v is None else f"{v:.3f}"
 
+    ours_s, expert_s = summary.get("median_episode_wall_s"), summary.get("expert_median_episode_wall_s")
+    ratio = f"{ours_s / expert_s:.1f}×" if ours_s and expert_s else "–"
     lines += [
         "",
         f"Mean over task × camera: **{100 * ms:.1f}%**" if ms is not None else "",
         "",
         f"Median episode wall time: {sec('median_episode_wall_s')} s; scripted expert "
         f"(same tasks and seeds, same machine, reset and steps only, as ours): "
-        f"{sec('expert_median_episode_wall_s')} s; the expert including building its "
-        f"seeded environment: {sec('expert_median_episode_wall_with_construction_s')} s. "
-        f"Median time in perception (rendering RGB-D + segmentation, parsing) per episode: "
+        f"{sec('expert_median_episode_wall_s')} s; ours / expert = {ratio}. The expert "
+        f"including building its seeded environment: "
+        f"{sec('expert_median_episode_wall_with_construction_s')} s. "
+        f"Median time in perception (rendering depth + segmentation in one pass, parsing) per episode: "
         f"{sec('median_perceive_s')} s.",
         "The experts read the simulator state (they are the wall-time yardstick, not a method): "
         "they run on MetaWorld's goal-observable layouts of the same seed numbers.",

@@ -292,6 +292,7 @@ def run_metaworld_episode(
     program_text: str | None = None,
     program_source: str | None = None,
     env: Any | None = None,
+    compile_fn: Any | None = None,
 ) -> EpisodeResult:
     """Run one episode and return its record.
 
@@ -301,6 +302,8 @@ def run_metaworld_episode(
         program_text: its text for the record (default: the library file's text).
         program_source: where it came from (default ``"library"``).
         env: an environment to use (default: this process's cached one for the task).
+        compile_fn: the stage compiler (default: the typed ``compile_stage``; code mode passes
+            :class:`~geomanip.execution.code_compile.CodeFallbackCompiler`).
 
     Raises:
         ConfigError: unknown task or camera, or no library program for the task.
@@ -328,7 +331,7 @@ def run_metaworld_episode(
         env, program, perceiver,
         ExecutorConfig(camera=config.camera, max_replans=config.max_replans,
                        observe_rgb=perceiver.needs_rgb),
-        parts=perceived_parts(program),
+        parts=perceived_parts(program), compile_fn=compile_fn,
     )
     executor.begin()
     trace = run_program(program, executor, PredicateRegistry(), max_transitions=50)

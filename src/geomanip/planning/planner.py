@@ -332,9 +332,9 @@ class PlannerSpec:
 
 
 def first_observation(config: EpisodeConfig, env: Any | None = None) -> Observation:
-    """What the episode's camera sees right after ``reset(config.seed)`` and the one idle
-    step :func:`~geomanip.execution.episode.run_metaworld_episode` takes; a seed always gives
-    the same layout, so this is the scene the episode then starts from.
+    """What the episode's camera sees right after ``reset(config.seed)``, as
+    :func:`~geomanip.execution.episode.run_metaworld_episode` starts; a seed always gives the
+    same layout, so this is the scene the episode then starts from.
 
     Args:
         config: the episode.
@@ -348,9 +348,6 @@ def first_observation(config: EpisodeConfig, env: Any | None = None) -> Observat
         raise ConfigError(f"unknown camera {config.camera!r}; valid cameras: "
                           + ", ".join(env.cameras))
     env.reset(config.seed)
-    hold = getattr(env, "hold", None)
-    if callable(hold):
-        hold(1, gripper_closed=False)
     obs: Observation = env.observe(config.camera)
     return obs
 
