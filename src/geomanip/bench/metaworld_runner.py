@@ -423,6 +423,13 @@ def summarize(
             (r.get("wall_s") or 0.0) + (r.get("construct_s") or 0.0) for r in experts
         ),
         "median_perceive_s": _median(r.get("perceive_s") for r in mine),
+        "median_steps": _median(r.get("steps") for r in mine),
+        "expert_median_steps": _median(r.get("steps") for r in experts),
+        "per_task_median_wall_s": {t: _median(r.get("wall_s") for r in mine if r["task"] == t)
+                                   for t in per_cell},
+        "expert_per_task_median_wall_s": {
+            t: _median(r.get("wall_s") for r in experts if r["task"] == t) for t in per_cell
+        },
         "gt_mask_fallback_episodes": _fallback_counts(mine),
         "expert_success": (sum(bool(r["success"]) for r in experts) / len(experts))
         if experts else None,
@@ -484,15 +491,22 @@ def markdown_table(summary: dict[str, Any]) -> str:
     best_overall = f"{100 * statistics.fmean(best_vals):.1f}" if best_vals else "–"
     lines.append("| geomanip (best camera, the paper's reporting) | "
                  + " | ".join(best_pct(t) for t in PAPER_TASKS) + f" | {best_overall} |")
-    lines += ["", "## Every task (success %)", "",
-              "| task | " + " | ".join(proto["cameras"]) + " | mean | best camera |",
-              "|---|" + "---|" * (len(proto["cameras"]) + 2)]
+    ours_wall = summary.get("per_task_median_wall_s") or {}
+    expert_wall = summary.get("expert_per_task_median_wall_s") or {}
+
+    def wall(table: dict[str, Any], t: str) -> str:
+        return f"{table[t]:.3f}" if table.get(t) is not None else "–"
+
+    lines += ["", "## Every task (success %; median episode wall time, s)", "",
+              "| task | " + " | ".join(proto["cameras"]) + " | mean | best camera | wall (ours) | wall (expert) |",
+              "|---|" + "---|" * (len(proto["cameras"]) + 4)]
     for t in proto["tasks"]:
         if t not in cells:
             continue
         vals = " | ".join(f"{100 * cells[t][c]:.1f}" if c in cells[t] else "–"
                           for c in proto["cameras"])
-        lines.append(f"| {t} | {vals} | {pct(t)} | {best[t]} |")
+        lines.append(f"| {t} | {vals} | {pct(t)} | {best[t]} | {wall(ours_wall, t)} | "
+                     f"{wall(expert_wall, t)} |")
     ms = summary["mean_success"]
 
     def sec(key: str) -> str:
@@ -507,7 +521,8 @@ def markdown_table(summary: dict[str, Any]) -> str:
         "",
         f"Median episode wall time: {sec('median_episode_wall_s')} s; scripted expert "
         f"(same tasks and seeds, same machine, reset and steps only, as ours): "
-        f"{sec('expert_median_episode_wall_s')} s; ours / expert = {ratio}. The expert "
+        f"{sec('expert_median_episode_wall_s')} s; ours / expert = {ratio}. Median steps: ours "
+        f"{summary.get('median_steps')}, expert {summary.get('expert_median_steps')}. The expert "
         f"including building its seeded environment: "
         f"{sec('expert_median_episode_wall_with_construction_s')} s. "
         f"Median time in perception (rendering depth + segmentation in one pass, parsing) per episode: "
