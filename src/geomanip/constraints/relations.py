@@ -52,7 +52,7 @@ from geomanip.constraints.relation_types import (
 )
 from geomanip.constraints.units import Band, Dimension, find_quantity
 from geomanip.errors import GeometryError, ProgramError, RelationError
-from geomanip.geometry.features import FeatureKind, Side, geometry_kind
+from geomanip.geometry.features import FeatureKind, Side, geometry_kind, is_geometry_word
 from geomanip.program.ir import DEFAULT_GEOMETRY, ROBOT_OBJECT, Constraint, GeometricRef
 from geomanip.program.refs import parse_ref
 
@@ -88,11 +88,7 @@ def _private_split_ref(text: str) -> GeometricRef:
     if len(pieces) >= 3:
         return GeometricRef(pieces[0], " of ".join(pieces[1:-1]), pieces[-1])
     if len(pieces) == 2:
-        try:
-            kind_known = geometry_kind(pieces[0]) is not None
-        except GeometryError:
-            kind_known = False
-        if kind_known and pieces[0] not in ("surface", "face", "edge", "tip", "handle", "body"):
+        if is_geometry_word(pieces[0]) and pieces[0] not in ("surface", "face", "edge", "tip", "handle", "body"):
             return GeometricRef(pieces[0], "body", pieces[1])
         return GeometricRef(DEFAULT_GEOMETRY, pieces[0], pieces[1])
     return GeometricRef(DEFAULT_GEOMETRY, "body", pieces[0])
@@ -120,14 +116,6 @@ def _is_direction_like(ref: GeometricRef) -> bool:
         return geometry_kind(ref.geometry) is not FeatureKind.POINT
     except GeometryError:
         return False
-
-
-def _known_geometry(word: str) -> bool:
-    try:
-        geometry_kind(word)
-    except GeometryError:
-        return False
-    return True
 
 
 def _match_score(ref: GeometricRef, cand: GeometricRef) -> int:
@@ -174,12 +162,12 @@ def resolve_ref(ref: GeometricRef, tuple_refs: Sequence[GeometricRef]) -> Geomet
     if best is None:
         return ref
     geometry = ref.geometry
-    keep_words = _known_geometry(ref.geometry) and not (
+    keep_words = is_geometry_word(ref.geometry) and not (
         ref.geometry == DEFAULT_GEOMETRY and best.geometry != DEFAULT_GEOMETRY
     )
     if not keep_words:
         geometry = best.geometry
-    if best_score < 60 and not _known_geometry(ref.geometry):
+    if best_score < 60 and not is_geometry_word(ref.geometry):
         geometry = best.geometry
     return GeometricRef(geometry, best.part, best.obj)
 
