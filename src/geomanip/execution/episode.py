@@ -29,7 +29,7 @@ import numpy as np
 from geomanip.envs.base import Observation
 from geomanip.errors import ConfigError
 from geomanip.execution.executor import ExecutorConfig, Perception, StageExecutor
-from geomanip.program.ir import PartRef, TaskProgram
+from geomanip.program.ir import PartRef, StageKind, TaskProgram
 
 log = logging.getLogger(__name__)
 
@@ -245,16 +245,15 @@ def cached_env(config: EpisodeConfig) -> Any:
 
 
 def perceived_parts(program: TaskProgram) -> tuple[PartRef, ...]:
-    """The parts an episode must perceive: grasp targets, parts of grasped objects, and every
-    part a move stage's constraints name (the grasp stages' approach-direction references, e.g.
-    the table, only shape the approach and are not perceived)."""
+    """The parts an episode must perceive: grasp targets and every part a move stage's
+    constraints name (the grasp stages' approach-direction references, e.g. the table, only
+    shape the approach and are not perceived). The parts of a grasped object that later stages
+    read are among the latter; the executor carries those with the hand."""
     found: set[PartRef] = set()
-    grasped_objects: set[str] = set()
     for st in program.stages:
         if st.grasp_target is not None:
             found.add(st.grasp_target)
-            grasped_objects.add(st.grasp_target.obj)
-        if st.kind.value == "move":
+        if st.kind is StageKind.MOVE:
             for c in st.constraints:
                 found.update(r.part_ref for r in c.refs)
     return tuple(sorted(p for p in found if not p.is_robot))
