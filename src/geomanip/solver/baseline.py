@@ -221,32 +221,31 @@ def solve_baseline(
 # --- published-style cost functions (the appendix's formulas, on full clouds) -------------
 
 
-def pca_axis(points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The appendix's axis: eigenvector of the largest eigenvalue of ``np.cov``, sign rule."""
+def _pca_eigenvector(
+    points: NDArray[np.float64], pick: Callable[[NDArray[np.float64]], np.intp]
+) -> NDArray[np.float64]:
+    """The appendix's PCA direction: the eigenvector of ``np.cov`` whose index ``pick`` chooses
+    from the (real parts of the) eigenvalues, sign rule (largest component > 0)."""
     vals, vecs = np.linalg.eig(np.cov(points.T))
-    v = np.real(vecs[:, np.argmax(np.real(vals))])
+    v = np.real(vecs[:, pick(np.real(vals))])
     if v[np.argmax(np.abs(v))] < 0:
         v = -v
     return v / np.linalg.norm(v)
+
+
+def pca_axis(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The appendix's axis: eigenvector of the largest eigenvalue, sign rule."""
+    return _pca_eigenvector(points, np.argmax)
 
 
 def pca_normal(points: NDArray[np.float64]) -> NDArray[np.float64]:
     """The appendix's normal: eigenvector of the smallest eigenvalue, sign rule."""
-    vals, vecs = np.linalg.eig(np.cov(points.T))
-    v = np.real(vecs[:, np.argmin(np.real(vals))])
-    if v[np.argmax(np.abs(v))] < 0:
-        v = -v
-    return v / np.linalg.norm(v)
+    return _pca_eigenvector(points, np.argmin)
 
 
 def pca_binormal(points: NDArray[np.float64]) -> NDArray[np.float64]:
     """Eigenvector of the middle eigenvalue, sign rule."""
-    vals, vecs = np.linalg.eig(np.cov(points.T))
-    order = np.argsort(np.real(vals))
-    v = np.real(vecs[:, order[1]])
-    if v[np.argmax(np.abs(v))] < 0:
-        v = -v
-    return v / np.linalg.norm(v)
+    return _pca_eigenvector(points, lambda vals: np.argsort(vals)[1])
 
 
 def _band_dev(v: float, band: Band) -> float:
