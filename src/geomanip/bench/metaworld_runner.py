@@ -349,6 +349,11 @@ def _median(values: Iterable[Any]) -> float | None:
     return statistics.median(vals) if vals else None
 
 
+def _mean(values: Iterable[Any]) -> float | None:
+    vals = [float(v) for v in values if v is not None]
+    return statistics.fmean(vals) if vals else None
+
+
 def machine_info(workers: int) -> dict[str, Any]:
     """Where the numbers were measured."""
     info: dict[str, Any] = {
@@ -408,7 +413,7 @@ def summarize(
         "per_task": per_task,
         "per_task_camera": per_cell,
         "best_camera_per_task": best,
-        "mean_replans": _median_or_mean([r.get("replans") for r in mine]),
+        "mean_replans": _mean([r.get("replans") for r in mine]),
         "median_episode_wall_s": _median(r.get("wall_s") for r in mine),
         "expert_median_episode_wall_s": _median(r.get("wall_s") for r in experts),
         "expert_median_episode_wall_with_construction_s": _median(
@@ -436,11 +441,6 @@ def _fallback_counts(rows: Sequence[dict[str, Any]]) -> dict[str, int]:
         for part in r.get("gt_mask_parts") or []:
             counts[part] = counts.get(part, 0) + 1
     return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
-
-
-def _median_or_mean(values: Sequence[Any]) -> float | None:
-    vals = [float(v) for v in values if v is not None]
-    return statistics.fmean(vals) if vals else None
 
 
 def markdown_table(summary: dict[str, Any]) -> str:
