@@ -97,9 +97,3 @@ class Objective:
     def term_costs(self, x: NDArray[np.float64]) -> dict[str, float]:
         """Each term's cost at 6-vector ``x``, by unique name."""
         return {n: float(t.value(x)) for n, t in zip(term_names(self.terms), self.terms, strict=True)}
-
-    def costs_only(self, x: NDArray[np.float64]) -> float:
-        """The mean cost (no regulariser) at 6-vector ``x``; 0 without terms."""
-        if not self.terms:
-            return 0.0
-        return float(np.mean([t.value(x) for t in self.terms]))

@@ -76,28 +76,6 @@ def euler_xyz(M: NDArray[np.float64]) -> NDArray[np.float64]:
     )
 
 
-def _euler_and_jac(M: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Euler angles and ``∂angles/∂M`` (shape (3, 3, 3): angle, row, column)."""
-    J = np.zeros((3, 3, 3))
-    m21, m22, m20, m10, m00 = M[2, 1], M[2, 2], M[2, 0], M[1, 0], M[0, 0]
-    r2 = m21 * m21 + m22 * m22 + 1e-30
-    a = np.arctan2(m21, m22)
-    J[0, 2, 1] = m22 / r2
-    J[0, 2, 2] = -m21 / r2
-    r = np.sqrt(r2)
-    s2 = r2 + m20 * m20
-    b = np.arctan2(-m20, r)
-    # b = atan2(y, x), y = −m20, x = r:  ∂b/∂y = x/s2, ∂b/∂x = −y/s2, ∂r/∂m2j = m2j/r.
-    J[1, 2, 0] = -r / s2
-    J[1, 2, 1] = (m20 / s2) * (m21 / r)
-    J[1, 2, 2] = (m20 / s2) * (m22 / r)
-    q2 = m10 * m10 + m00 * m00 + 1e-30
-    c = np.arctan2(m10, m00)
-    J[2, 1, 0] = m00 / q2
-    J[2, 0, 0] = -m10 / q2
-    return np.array([a, b, c]), J
-
-
 @dataclass(frozen=True)
 class Regularizer:
     """``α ‖t − t_ref‖₂ + β ‖euler(R R_ref⁻¹)‖₁`` (smoothed), a function of ``x = [t, w]``.
