@@ -214,15 +214,11 @@ class SceneRenderer:
             option = mujoco.MjvOption()
             option.sitegroup[:] = 0
             option.geomgroup[:] = 0
-            option.geomgroup[: 5] = 1
             # Kept geoms may be collision geoms (group 3/4): draw every group but 5.
+            option.geomgroup[: 5] = 1
         try:
-            colour: NDArray[np.uint8] | None = None
-            if rgb:
-                r.update_scene(data, camera=camera, scene_option=option)
-                colour = np.asarray(r.render(), dtype=np.uint8).copy()
-            else:
-                r.update_scene(data, camera=camera, scene_option=option)
+            r.update_scene(data, camera=camera, scene_option=option)
+            colour = np.asarray(r.render(), dtype=np.uint8).copy() if rgb else None
             depth, geom_ids = self._depth_and_ids()
         finally:
             if saved_groups is not None:
