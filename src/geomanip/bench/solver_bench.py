@@ -35,10 +35,10 @@ from tqdm import tqdm
 
 from geomanip.bench.solver_problems import SolverProblem
 from geomanip.constraints.term import CostTerm
-from geomanip.geometry.pose import Pose, so3_log, x_from_pose
+from geomanip.geometry.pose import Pose, so3_log
 from geomanip.solver.baseline import BaselineConfig, solve_stage_baseline
 from geomanip.solver.config import SolverConfig
-from geomanip.solver.objective import term_tolerance
+from geomanip.solver.objective import decision_vector, term_tolerance
 from geomanip.solver.path import solve_path
 from geomanip.solver.subgoal import solve_subgoal
 
@@ -60,9 +60,7 @@ def machine_string() -> str:
 
 def _common_cost(terms: Sequence[CostTerm], pose: Pose, R0: np.ndarray, translation_only: bool) -> tuple[float, bool]:
     """Mean cost of ``terms`` at ``pose`` and whether every term is below its tolerance."""
-    x = x_from_pose(pose, R0)
-    if translation_only:
-        x[3:] = 0.0
+    x = decision_vector(pose, R0, translation_only)
     if not terms:
         return 0.0, True
     vals = [float(t.value(x)) for t in terms]

@@ -20,7 +20,17 @@ from numpy.typing import NDArray
 
 from geomanip.constraints.term import POSE_DIM, CostTerm
 from geomanip.errors import SolverError
+from geomanip.geometry.pose import Pose, x_from_pose
 from geomanip.solver.regularizer import Regularizer
+
+
+def decision_vector(pose: Pose, R0: NDArray[np.float64], translation_only: bool) -> NDArray[np.float64]:
+    """The 6-vector ``x = [t, w]`` of ``pose`` about ``R0``; ``w = 0`` in translation-only mode
+    (the rotation is not a variable there)."""
+    x = x_from_pose(pose, R0)
+    if translation_only:
+        x[3:] = 0.0
+    return x
 
 
 def term_tolerance(term: CostTerm, default: float) -> float:

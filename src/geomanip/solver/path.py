@@ -27,10 +27,10 @@ import numpy as np
 
 from geomanip.constraints.term import CostTerm
 from geomanip.errors import SolverError
-from geomanip.geometry.pose import Pose, pose_from_x, so3_exp, so3_log, x_from_pose
+from geomanip.geometry.pose import Pose, pose_from_x, so3_exp, so3_log
 from geomanip.solver.config import SolverConfig
 from geomanip.solver.engine import check_start, minimize_from_starts, workspace_bounds
-from geomanip.solver.objective import term_names, term_tolerance
+from geomanip.solver.objective import decision_vector, term_names, term_tolerance
 from geomanip.solver.result import PathResult
 from geomanip.solver.subgoal import make_objective
 
@@ -107,9 +107,7 @@ def solve_path(
     tols = [term_tolerance(t, cfg.default_tolerance) for t in terms]
 
     def costs_at(pose: Pose) -> dict[str, float]:
-        x = x_from_pose(pose, R0)
-        if cfg.translation_only:
-            x[3:] = 0.0
+        x = decision_vector(pose, R0, cfg.translation_only)
         return {n: float(t.value(x)) for n, t in zip(names, terms, strict=True)}
 
     iterations = evaluations = 0
@@ -120,9 +118,7 @@ def solve_path(
             controls.append(ref)
             continue
         obj = make_objective(terms, R0, ref, cfg, cfg.path_alpha, cfg.path_beta)
-        x_ref = x_from_pose(ref, R0)
-        if cfg.translation_only:
-            x_ref[3:] = 0.0
+        x_ref = decision_vector(ref, R0, cfg.translation_only)
         out = minimize_from_starts(obj, [x_ref], low, high, pcfg)
         iterations += out.iterations
         evaluations += obj.evaluations

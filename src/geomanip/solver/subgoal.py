@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from geomanip.constraints.term import CostTerm
-from geomanip.geometry.pose import Pose, pose_from_x, x_from_pose
+from geomanip.geometry.pose import Pose, pose_from_x
 from geomanip.solver.config import SolverConfig
 from geomanip.solver.engine import (
     check_start,
@@ -26,7 +26,7 @@ from geomanip.solver.engine import (
     restart_pattern,
     workspace_bounds,
 )
-from geomanip.solver.objective import Objective, term_names, term_tolerance
+from geomanip.solver.objective import Objective, decision_vector, term_names, term_tolerance
 from geomanip.solver.regularizer import Regularizer
 from geomanip.solver.result import SolveResult
 
@@ -89,12 +89,7 @@ def solve_subgoal(
             regularizer_rotation=rot, objective=tr + rot, iterations=0, evaluations=0,
             wall_time_s=time.perf_counter() - t_start, satisfied=True, restarts_used=0,
         )
-    extra = []
-    for c in candidates:
-        xc = x_from_pose(c, R0)
-        if cfg.translation_only:
-            xc[3:] = 0.0
-        extra.append(xc)
+    extra = [decision_vector(c, R0, cfg.translation_only) for c in candidates]
     outcome = minimize_from_starts(objective, restart_pattern(x0, cfg, extra), low, high, cfg)
     return _result(objective, outcome.x, R0, cfg, outcome.iterations, outcome.starts_used, t_start)
 
