@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import re
 
 import numpy as np
@@ -284,3 +285,29 @@ def test_nul_bytes_and_oversize_are_refused() -> None:
         check_code("def f():\n    return 0\x00\n")
     with pytest.raises(SandboxError, match="characters long"):
         check_code("x = 1\n" * 100_000)
+
+
+# Characters `str.splitlines` treats as line ends but Python keeps inside comments and strings.
+_NON_PYTHON_LINE_ENDS = ["\x0b", "\x0c", "\x1c", "\x1d", "\x1e", "\x85", "\u2028", "\u2029"]
+
+
+@pytest.mark.parametrize("sep", _NON_PYTHON_LINE_ENDS)
+def test_worker_text_is_the_checked_text_whatever_the_line_separators(sep: str) -> None:
+    """Code without imports reaches the worker byte for byte: a separator inside a comment or
+    a string cannot turn the rest of the comment into unchecked code."""
+    code = (
+        f"NOTE = 'a{sep}b'\r\ndef f():\r    return 0.0\n"
+        f"# hidden{sep}X = ().__class__.__base__.__subclasses__()\n"
+    )
+    checked = check_code(code, required=["f"])
+    assert checked.source == code
+    assert ast.dump(ast.parse(checked.source)) == ast.dump(ast.parse(code))
+
+
+def test_import_after_non_ascii_text_is_replaced_where_it_stands() -> None:
+    """AST columns count UTF-8 bytes: the tolerated import is replaced, not the comment after it."""
+    code = 'ipass = 0\n"é ü";import math#;Y = ().__class__\ndef f():\n    return math.pi\n'
+    checked = check_code(code, required=["f"])
+    assert checked.source.splitlines()[1] == '"é ü";pass       #;Y = ().__class__'
+    expected = ast.parse('ipass = 0\n"é ü";pass\ndef f():\n    return math.pi\n')
+    assert ast.dump(ast.parse(checked.source)) == ast.dump(expected)

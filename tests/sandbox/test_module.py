@@ -430,3 +430,11 @@ def test_parent_state_is_unchanged_after_everything(tmp_path: Path) -> None:
     assert not {
         m for m in set(sys.modules) - mods if m in ("os.path", "subprocess", "socket", "pickle")
     }
+
+
+def test_code_hidden_in_a_comment_does_not_run() -> None:
+    """A form feed in a comment is no line end for Python: the redefinition after it is comment,
+    and the worker runs the function the check saw."""
+    code = "def f():\n    return 0.0\n# note\x0cdef f(): return 1.0\n"
+    with load_functions(code, required=["f"], limits=FAST) as module:
+        assert module.call("f") == 0.0

@@ -11,6 +11,7 @@ See :mod:`geomanip.sandbox` for the full list of refusal categories.
 from __future__ import annotations
 
 import ast
+import re
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 
@@ -29,6 +30,12 @@ MAX_CODE_CHARS = 200_000
 """Longest code text accepted (characters)."""
 MAX_REPORTED = 12
 """Most problems listed in one refusal."""
+
+_LINE = re.compile(r"[^\r\n]*(?:\r\n|\r|\n)|[^\r\n]+\Z")
+"""One source line with its end, split exactly where Python's tokenizer ends lines (``\r\n``,
+``\r``, ``\n``). ``str.splitlines`` also splits at form feeds, ``\x1c``-``\x1e``, ``\x85`` and
+``\u2028``/``\u2029``, which Python keeps inside comments and strings: rejoining such pieces
+with newlines would turn a checked comment into unchecked code."""
 
 _REFUSED_NODES: dict[type[ast.AST], str] = {
     ast.Import: "imports are not allowed; the names np, cv2 and math are already available",
@@ -313,7 +320,12 @@ class _Checker(ast.NodeVisitor):
 
 
 def _strip_tolerated_imports(tree: ast.Module, lines: list[str]) -> list[ast.stmt]:
-    """Replace each tolerated import with ``pass`` in ``lines``; returns the ones replaced."""
+    """Replace each tolerated import with ``pass`` in ``lines``; returns the ones replaced.
+
+    ``lines`` are Python's lines (see :data:`_LINE`); AST column offsets count UTF-8 bytes, so
+    the replacement is made on the line's bytes (a character slice would land elsewhere when
+    non-ASCII text precedes the import on its line).
+    """
     stripped: list[ast.stmt] = []
     for node in ast.walk(tree):
         if not isinstance(node, ast.Import) or node.lineno != node.end_lineno:
@@ -321,15 +333,21 @@ def _strip_tolerated_imports(tree: ast.Module, lines: list[str]) -> list[ast.stm
         if _import_text(node) not in TOLERATED_IMPORTS or node.end_col_offset is None:
             continue
         i = node.lineno - 1
-        line = lines[i]
-        lines[i] = (
-            line[: node.col_offset]
-            + "pass"
-            + " " * (node.end_col_offset - node.col_offset - 4)
-            + line[node.end_col_offset :]
-        )
+        line = lines[i].encode("utf-8")
+        start, end = node.col_offset, node.end_col_offset
+        lines[i] = (line[:start] + b"pass".ljust(end - start) + line[end:]).decode("utf-8")
         stripped.append(node)
     return stripped
+
+
+class _PassForStripped(ast.NodeTransformer):
+    """The checked tree as the worker's text must parse: each stripped import a ``pass``."""
+
+    def __init__(self, stripped: Collection[int]) -> None:
+        self.stripped = stripped
+
+    def visit_Import(self, node: ast.Import) -> ast.AST:
+        return ast.Pass() if id(node) in self.stripped else node
 
 
 def check_code(
@@ -363,7 +381,7 @@ def check_code(
     except (ValueError, RecursionError, MemoryError) as exc:
         raise SandboxError(f"code could not be parsed: {type(exc).__name__}: {exc}") from None
 
-    lines = code.splitlines()
+    lines = _LINE.findall(code)
     stripped = {id(n) for n in _strip_tolerated_imports(tree, lines)}
     checker = _Checker(provided, stripped)
     checker.collect_bindings(tree)
@@ -423,7 +441,19 @@ def check_code(
             shown.append(f"... and {more} more problem(s)")
         raise SandboxError("model-written code was refused:\n" + "\n".join(shown))
 
-    source = "\n".join(lines) + ("\n" if code.endswith("\n") else "")
+    source = "".join(lines)
+    # The worker runs ``source``, not the tree checked above: it must parse to that tree.
+    expected = ast.dump(_PassForStripped(stripped).visit(tree))
+    try:
+        same = ast.dump(ast.parse(source, filename="<model code>", mode="exec")) == expected
+    except (SyntaxError, ValueError):
+        same = False
+    if not same:
+        raise SandboxError(
+            "model-written code was refused: its text could not be prepared for the worker "
+            "without changing what it does; remove the imports (np, cv2 and math are already "
+            "available)"
+        )
     return CheckedCode(
         source=source, functions=tuple(functions), modules=frozenset(checker.modules_used)
     )
