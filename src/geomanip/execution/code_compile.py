@@ -304,7 +304,8 @@ class CodeEpisodeResult(EpisodeResult):
 
 
 def episode_takes_compile_fn() -> bool:
-    """Whether :func:`~geomanip.execution.episode.run_metaworld_episode` accepts ``compile_fn``."""
+    """Whether :func:`~geomanip.execution.episode.run_metaworld_episode` accepts ``compile_fn``
+    (it does; kept for tests that were written before it did)."""
     from geomanip.execution.episode import run_metaworld_episode
 
     return "compile_fn" in inspect.signature(run_metaworld_episode).parameters
@@ -325,21 +326,16 @@ def run_code_mode_episode(
     The compiler's workers are closed when the episode ends, however it ends.
 
     Raises:
-        ConfigError: a bad mode, or the episode runner takes no ``compile_fn``.
+        ConfigError: a bad mode.
         Whatever :func:`~geomanip.execution.episode.run_metaworld_episode` raises.
     """
     from geomanip.execution.episode import run_metaworld_episode
 
     compiler = code_fallback_compiler(program, code_source, mode)
-    if not episode_takes_compile_fn():
-        raise ConfigError(
-            "run_metaworld_episode takes no compile_fn, so cost mode "
-            f"{mode!r} cannot be used; run with --cost-mode typed"
-        )
     try:
         result = run_metaworld_episode(
             config, program=program, program_text=program_text, program_source=program_source,
-            env=env, compile_fn=compiler,  # type: ignore[call-arg, unused-ignore]
+            env=env, compile_fn=compiler,
         )
     finally:
         compiler.close()
