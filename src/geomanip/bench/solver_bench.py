@@ -27,6 +27,7 @@ import statistics
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -34,10 +35,11 @@ import scipy
 from tqdm import tqdm
 
 from geomanip.bench.solver_problems import SolverProblem
+from geomanip.constraints.compile import compile_stage
 from geomanip.constraints.term import CostTerm
 from geomanip.geometry.pose import Pose, so3_log
 from geomanip.solver.baseline import BaselineConfig, solve_stage_baseline
-from geomanip.solver.config import SolverConfig
+from geomanip.solver.config import DEFAULT_TOLERANCE, SolverConfig
 from geomanip.solver.objective import decision_vector, term_tolerance
 from geomanip.solver.path import solve_path
 from geomanip.solver.subgoal import solve_subgoal
@@ -60,11 +62,11 @@ def machine_string() -> str:
 
 def _common_cost(terms: Sequence[CostTerm], pose: Pose, R0: np.ndarray, translation_only: bool) -> tuple[float, bool]:
     """Mean cost of ``terms`` at ``pose`` and whether every term is below its tolerance."""
-    x = decision_vector(pose, R0, translation_only)
     if not terms:
         return 0.0, True
+    x = decision_vector(pose, R0, translation_only)
     vals = [float(t.value(x)) for t in terms]
-    ok = all(v < term_tolerance(t, SolverConfig().default_tolerance) for v, t in zip(vals, terms, strict=True))
+    ok = all(v < term_tolerance(t, DEFAULT_TOLERANCE) for v, t in zip(vals, terms, strict=True))
     return float(np.mean(vals)), ok
 
 
@@ -79,11 +81,8 @@ def run_problem(
     p: SolverProblem, repeats: int = 3, baseline_config: BaselineConfig | None = None
 ) -> dict[str, Any]:
     """One per-problem row of the benchmark."""
-    from geomanip.constraints.compile import compile_stage
-
     cfg = SolverConfig(translation_only=p.translation_only)
-    bcfg = baseline_config or BaselineConfig()
-    bcfg = BaselineConfig(**{**bcfg.__dict__, "translation_only": p.translation_only})
+    bcfg = replace(baseline_config or BaselineConfig(), translation_only=p.translation_only)
     R0 = np.array(p.start_pose.rotation)
     total_times, solve_times, cpu_times = [], [], []
     compiled = None
