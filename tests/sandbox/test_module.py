@@ -388,6 +388,7 @@ HOSTILE_WORKERS = {
     "not_dict": "b = b'[1, 2]'",
     "extra_payload": 'b = b\'{"ok": true, "values": [1.0], "payload": [5]}\'',
     "huge_header": "b = None",
+    "deep_json": "b = b'[' * 200000",
 }
 
 

@@ -282,8 +282,9 @@ class WorkerProcess:
         raw = self._read_exact(n, deadline, what)
         try:
             reply = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
-        except (ValueError, UnicodeDecodeError) as exc:
-            raise self._protocol_error(what, f"not JSON: {exc}") from None
+        except (ValueError, UnicodeDecodeError, RecursionError) as exc:
+            # RecursionError: nesting deeper than the parser's stack (b"[" * 10**5)
+            raise self._protocol_error(what, f"not JSON: {type(exc).__name__}: {exc}") from None
         if not isinstance(reply, dict) or not isinstance(reply.get("ok"), bool):
             raise self._protocol_error(what, "no 'ok' field")
         sizes = reply.get("payload", [])
