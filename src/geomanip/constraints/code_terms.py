@@ -373,8 +373,7 @@ def _typed_error(
     """The typed compiler's RelationError message for ``c``, or None when it compiles."""
     try:
         rel = parse_relation(c)
-        kind = "path" if c.kind is ConstraintKind.PATH else "sub-goal"
-        compile_relation(rel, clouds, start_pose, grasped, name=c.description, kind=kind)
+        compile_relation(rel, clouds, start_pose, grasped, name=c.description, kind=c.kind.value)
     except RelationError as exc:
         return str(exc)
     return None
@@ -459,7 +458,7 @@ def compile_stage_with_fallback(
         code_terms = {
             key: CodeTerm(
                 name=f.constraint.description, function=f.name, session=session, tolerance=code_tolerance,
-                kind="path" if f.constraint.kind is ConstraintKind.PATH else "sub-goal", constraint=f.constraint,
+                kind=f.constraint.kind.value, constraint=f.constraint,
             )
             for key, f in to_code.items()
         }

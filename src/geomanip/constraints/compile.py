@@ -100,7 +100,6 @@ from geomanip.program.ir import (
     DEFAULT_GEOMETRY,
     ROBOT_OBJECT,
     Constraint,
-    ConstraintKind,
     GeometricRef,
     PartRef,
     Stage,
@@ -524,9 +523,8 @@ def _compile_constraint(
     c: Constraint, rs_args: tuple[PartClouds, Pose, Attachment], kin: Kinematics
 ) -> tuple[GeometricTerm, Relation]:
     rel = parse_relation(c)
-    kind = "path" if c.kind is ConstraintKind.PATH else "sub-goal"
     try:
-        term = compile_relation(rel, *rs_args, name=c.description, kind=kind, kinematics=kin)
+        term = compile_relation(rel, *rs_args, name=c.description, kind=c.kind.value, kinematics=kin)
         term.constraint = c
     except GeometryError as exc:
         raise GeometryError(f"constraint {c.description!r}: {exc}") from exc
