@@ -31,9 +31,16 @@ from types import MappingProxyType
 import numpy as np
 from numpy.typing import NDArray
 
-from geomanip.envs.base import BACKGROUND, CandidatePart, ExecutionReport, Observation
+from geomanip.envs.base import (
+    BACKGROUND,
+    CameraIntrinsics,
+    CandidatePart,
+    ExecutionReport,
+    Observation,
+)
 from geomanip.envs.metaworld_scene import SCENES, SceneSpec
 from geomanip.envs.render import (
+    RenderedView,
     SceneRenderer,
     camera_intrinsics,
     camera_names,
@@ -258,6 +265,7 @@ class MetaWorldEnv:
         for part in self._parts:
             if part.carve_from is None:
                 self._geom_to_segment[list(part.geom_ids)] = part.segment_id
+        self._carved = tuple(p for p in self._parts if p.carve_from is not None)
         robot_root = _body_id(model, "base")
         self._robot_or_fixed_bodies = frozenset(
             {0, _body_id(model, "tablelink"), *_subtree(model, robot_root)}
@@ -337,8 +345,9 @@ class MetaWorldEnv:
             raise EnvError(f"camera {camera!r} is not for perception; valid cameras: {', '.join(self.cameras)}")
         model, data = self._mw.model, self._mw.data
         view = self._renderer.render(data, camera, rgb=rgb)
-        seg = self._geom_to_segment[np.where(view.geom_ids >= 0, view.geom_ids, model.ngeom)]
-        seg = self._carve(seg, view.depth_m, camera)
+        K = camera_intrinsics(model, camera, self._width, self._height)
+        T = camera_pose_cv(model, data, camera)
+        seg = self._segments(view, camera, K, T)
         present = set(np.flatnonzero(np.bincount(seg.ravel() + 1)) - 1)
         candidates = tuple(
             CandidatePart(p.segment_id, p.label) for p in self._parts if p.segment_id in present
@@ -349,8 +358,8 @@ class MetaWorldEnv:
             depth_m=view.depth_m,
             segmentation=seg.astype(np.int32),
             candidates=candidates,
-            intrinsics=camera_intrinsics(model, camera, self._width, self._height),
-            T_world_camera=camera_pose_cv(model, data, camera),
+            intrinsics=K,
+            T_world_camera=T,
             ee_pose=self.ee_pose(),
             gripper_opening=self.gripper_opening(),
             step=self.steps,
@@ -392,9 +401,7 @@ class MetaWorldEnv:
         for sid in segment_ids:
             geoms += list(self._part_by_segment(int(sid)).geom_ids)
         view = self._renderer.render(self._mw.data, camera, rgb=False, only_geoms=geoms)
-        model = self._mw.model
-        seg = self._geom_to_segment[np.where(view.geom_ids >= 0, view.geom_ids, model.ngeom)]
-        seg = self._carve(seg, view.depth_m, camera)
+        seg = self._segments(view, camera)
         mask = np.isin(seg, np.asarray(list(segment_ids))) & (view.depth_m > 0)
         depth = np.where(mask, view.depth_m, 0.0).astype(np.float32)
         if all(self._static_geom[g] for g in geoms) and camera in self._static_cameras:
@@ -621,19 +628,42 @@ class MetaWorldEnv:
         frame = upright(view.rgb, camera_pose_cv(model, data, self._video_camera))
         self._frames.append(np.asarray(frame, dtype=np.uint8))
 
-    def _carve(self, seg: NDArray[np.int32], depth_m: NDArray[np.float32], camera: str) -> NDArray[np.int32]:
+    def _segments(
+        self,
+        view: RenderedView,
+        camera: str,
+        K: CameraIntrinsics | None = None,
+        T: NDArray[np.float64] | None = None,
+    ) -> NDArray[np.int32]:
+        """Candidate id per pixel of ``view`` (``BACKGROUND`` where no part's geom was hit),
+        the carved parts included (``K``, ``T``: the camera's, when the caller has them)."""
+        seg = self._geom_to_segment[np.where(view.geom_ids >= 0, view.geom_ids, self._mw.model.ngeom)]
+        return self._carve(seg, view.depth_m, camera, K, T)
+
+    def _carve(
+        self,
+        seg: NDArray[np.int32],
+        depth_m: NDArray[np.float32],
+        camera: str,
+        K: CameraIntrinsics | None = None,
+        T: NDArray[np.float64] | None = None,
+    ) -> NDArray[np.int32]:
         """Give carved parts the pixels of their source part whose surface point lies in their
-        region (a box in the part body's frame)."""
-        carved = [p for p in self._parts if p.carve_from is not None]
-        if not carved:
+        region (a box in the part body's frame).
+
+        This labels pixels only (as the segmentation render does, from the model): the body's
+        pose places the region box; the points themselves come from the depth image."""
+        if not self._carved:
             return seg
         from geomanip.perception.backproject import backproject
 
         model, data = self._mw.model, self._mw.data
-        K = camera_intrinsics(model, camera, self._width, self._height)
-        T = camera_pose_cv(model, data, camera)
+        if K is None:
+            K = camera_intrinsics(model, camera, self._width, self._height)
+        if T is None:
+            T = camera_pose_cv(model, data, camera)
         out = seg.copy()
-        for part in carved:
+        for part in self._carved:
             assert part.region is not None and part.carve_from is not None
             source = seg == part.carve_from
             if not source.any():
