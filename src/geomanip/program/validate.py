@@ -25,7 +25,7 @@ from geomanip.program.normalize import (
     normalize_ref,
     normalize_text,
 )
-from geomanip.program.refs import PART_FORM, REF_FORM, parse_part, parse_ref
+from geomanip.program.refs import PART_FORM, REF_FORM, is_canonical_part, is_canonical_ref
 
 
 def _fail(path: str, message: str, expected: str = "") -> ProgramError:
@@ -49,7 +49,7 @@ def validate_program(program: TaskProgram) -> None:
                     "null outside grasp stages",
                 )
             norm = normalize_part(st.grasp_target)
-            if not all((norm.part, norm.obj)) or _reparse_part(norm.key) != norm:
+            if not all((norm.part, norm.obj)) or not is_canonical_part(norm):
                 raise _fail(
                     f"{sp}.grasp_target",
                     f"{label}'s grasp target {st.grasp_target!r} does not read back as itself "
@@ -76,7 +76,7 @@ def validate_program(program: TaskProgram) -> None:
                     )
                 for ri, r in enumerate(c.refs):
                     n = normalize_ref(r)
-                    if not all((n.geometry, n.part, n.obj)) or _reparse_ref(n.text) != n:
+                    if not all((n.geometry, n.part, n.obj)) or not is_canonical_ref(n):
                         raise _fail(
                             f"{cp}.refs[{ri}]",
                             f"{label}: the reference {r!r} does not read back as itself from "
@@ -86,17 +86,3 @@ def validate_program(program: TaskProgram) -> None:
                         )
         if st.flow is not None and not normalize_text(st.flow.condition):
             raise _fail(f"{sp}.flow.condition", f"{label} has an empty flow condition")
-
-
-def _reparse_ref(text: str) -> object:
-    try:
-        return parse_ref(text)
-    except ProgramError:
-        return None
-
-
-def _reparse_part(text: str) -> object:
-    try:
-        return parse_part(text)
-    except ProgramError:
-        return None
