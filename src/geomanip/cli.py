@@ -1,8 +1,10 @@
 """The ``geomanip`` command line.
 
-Each sub-command lives in its own module under ``geomanip.commands`` and exposes
-``register(subparsers)``; a module registers one top-level command (``demo``, ``run``, ``plan``)
-or one ``bench`` target (``bench solver``, ``bench metaworld``) through ``register_bench``.
+Each sub-command lives in its own module under ``geomanip.commands`` (listed in
+:data:`COMMAND_MODULES`) and exposes ``register(subparsers, bench_subparsers)``, which adds a
+top-level command (``demo``, ``run``, ``plan``) to ``subparsers`` or a ``bench`` target
+(``bench solver``, ``bench metaworld``, ``bench readme``) to ``bench_subparsers`` and sets its
+handler with ``set_defaults(func=...)``.
 """
 
 from __future__ import annotations
