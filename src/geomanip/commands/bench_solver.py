@@ -36,7 +36,7 @@ def register(subparsers: Any, bench_subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark, write the JSON and the Markdown table, print the summary."""
-    from geomanip.bench.solver_bench import markdown, run_benchmark
+    from geomanip.bench.solver_bench import SUMMARY_KEYS, markdown, run_benchmark
     from geomanip.bench.solver_problems import all_problems, quick_problems
     from geomanip.solver.baseline import BaselineConfig
 
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     md.write_text(markdown(results))
     log.info("wrote %s and %s", out, md)
     s = results["summary"]
-    for k in ("ours", "baseline_first", "baseline_warm", "ours_path"):
+    for k in SUMMARY_KEYS:
         e = s[k]
         if e["count"]:
             print(f"{k:15s} median {1000 * e['median_s']:9.2f} ms  p95 {1000 * e['p95_s']:9.2f} ms  "
