@@ -61,6 +61,8 @@ def test_run_video_is_written(tmp_path: Path) -> None:
         (["bench", "metaworld", "--tasks", "nonsense"], "valid tasks: basketball"),
         (["bench", "metaworld", "--cameras", "side"], "valid cameras: corner"),
         (["bench", "metaworld", "--seeds", "x-y"], "0-24"),
+        (["run", "metaworld:basketball", "--max-replans", "-1", "--out", "x"], "≥ 0, got -1"),
+        (["bench", "metaworld", "--max-steps", "900"], "in 1..500 (MetaWorld's horizon), got 900"),
     ],
 )
 def test_bad_arguments_list_the_valid_ones(argv: list[str], needle: str,

@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         run_benchmark,
     )
     from geomanip.commands.planner_args import planner_spec_from_args
-    from geomanip.commands.run import PERCEPTION_CAMERAS, parse_image_size
+    from geomanip.commands.run import PERCEPTION_CAMERAS, check_limits, parse_image_size
 
     tasks = tuple(t.removesuffix("-v3") for t in args.tasks)
     bad = [t for t in tasks if t not in ALL_TASKS]
@@ -75,8 +75,7 @@ def run(args: argparse.Namespace) -> int:
     if bad:
         raise ConfigError(f"unknown camera(s) {', '.join(bad)}; valid cameras: "
                           f"{', '.join(PERCEPTION_CAMERAS)}")
-    if args.max_replans < 0 or not 1 <= args.max_steps <= 500:
-        raise ConfigError("--max-replans must be ≥ 0 and --max-steps in 1..500")
+    check_limits(args.max_replans, args.max_steps)
     protocol = BenchProtocol(
         tasks=tasks, cameras=tuple(args.cameras), seeds=parse_seeds(args.seeds),
         max_replans=args.max_replans, max_steps=args.max_steps,

@@ -42,6 +42,18 @@ def parse_image_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def check_limits(max_replans: int, max_steps: int) -> None:
+    """Validate ``--max-replans`` (≥ 0) and ``--max-steps`` (1..500, MetaWorld's horizon).
+
+    Raises:
+        ConfigError: either is out of range (the message gives the value and the range).
+    """
+    if max_replans < 0:
+        raise ConfigError(f"--max-replans must be ≥ 0, got {max_replans}")
+    if not 1 <= max_steps <= 500:
+        raise ConfigError(f"--max-steps must be in 1..500 (MetaWorld's horizon), got {max_steps}")
+
+
 def parse_target(text: str) -> tuple[str, str]:
     """``"metaworld:basketball"`` → ("metaworld", "basketball"), validated.
 
@@ -94,10 +106,7 @@ def run(args: argparse.Namespace) -> int:
     if args.camera not in PERCEPTION_CAMERAS:
         raise ConfigError(f"unknown camera {args.camera!r}; valid cameras: "
                           f"{', '.join(PERCEPTION_CAMERAS)}")
-    if args.max_replans < 0:
-        raise ConfigError(f"--max-replans must be ≥ 0, got {args.max_replans}")
-    if not 1 <= args.max_steps <= 500:
-        raise ConfigError(f"--max-steps must be in 1..500 (MetaWorld's horizon), got {args.max_steps}")
+    check_limits(args.max_replans, args.max_steps)
     size = parse_image_size(args.image_size)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
