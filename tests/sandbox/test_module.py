@@ -439,3 +439,40 @@ def test_code_hidden_in_a_comment_does_not_run() -> None:
     code = "def f():\n    return 0.0\n# note\x0cdef f(): return 1.0\n"
     with load_functions(code, required=["f"], limits=FAST) as module:
         assert module.call("f") == 0.0
+
+
+ARRAY_CLASS_CODE = """
+def over_raw_bytes():
+    a = np.ndarray((1,), dtype='O', buffer=np.full(1, 0x4141414141, np.int64))
+    return float(a[0] is None)
+
+def over_raw_bytes_via_type():
+    cls = type(np.zeros(1))
+    a = cls((1,), 'O', np.full(1, 0x4141414141, np.int64))
+    return float(a[0] is None)
+
+def honest_uses():
+    x = np.zeros((2, 3))
+    fresh = np.ndarray((2, 3))
+    ok = (
+        isinstance(x, np.ndarray)
+        and isinstance(x.T, type(x))
+        and type(x) == np.ndarray
+        and issubclass(type(x), np.ndarray)
+        and not isinstance([1.0], np.ndarray)
+        and fresh.shape == (2, 3)
+        and isinstance(fresh, np.ndarray)
+    )
+    return 1.0 if ok else 0.0
+"""
+
+
+@pytest.mark.parametrize("name", ["over_raw_bytes", "over_raw_bytes_via_type"])
+def test_arrays_cannot_be_laid_over_raw_bytes(name: str) -> None:
+    """An object array over chosen bytes would dereference them as a pointer (SIGSEGV at
+    0x4141414141, or a forged object): np.ndarray and type(array) refuse ``buffer``."""
+    with load_functions(ARRAY_CLASS_CODE, limits=FAST) as module:
+        with pytest.raises(SandboxError, match="cannot take buffer, offset or strides"):
+            module.call(name)
+        assert module.alive
+        assert module.call("honest_uses") == 1.0

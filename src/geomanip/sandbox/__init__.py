@@ -58,7 +58,8 @@ killed where noted, the parent untouched):
 Isolation (see :mod:`geomanip.sandbox.process`): a fresh ``python -I -B`` worker in its own
 session with a minimal environment and an empty read-only temporary cwd; restricted builtins
 (``print`` is a no-op) and ``np``/``cv2``/``math`` bound to namespaces holding only the
-allowed attributes; RLIMIT_AS, RLIMIT_CPU, RLIMIT_NOFILE = 4, RLIMIT_FSIZE = 0,
+allowed attributes; ``np.ndarray`` and ``type(array)`` are a stand-in class that refuses
+``buffer``/``offset``/``strides`` (an object array over raw bytes dereferences any pointer); RLIMIT_AS, RLIMIT_CPU, RLIMIT_NOFILE = 4, RLIMIT_FSIZE = 0,
 RLIMIT_NPROC = 0 (not enforced for root), RLIMIT_CORE = 0; a fresh network namespace when
 ``unshare -rn`` works. There is no seccomp filter and no file-system namespace: a worker that
 escaped the Python-level checks could still read world-readable files, but could not open

@@ -90,6 +90,45 @@ def _describe(exc: BaseException, what: str, limits: dict[str, Any]) -> str:
     return f"{what} raised {type(exc).__name__}: {text}{_where(exc)}"
 
 
+def _guarded_array_class(real: Any) -> type:
+    """What model code sees as ``np.ndarray`` and as ``type(array)``.
+
+    The real class takes ``buffer=``: an object-dtype array over raw bytes turns any 8 bytes
+    into a pointer that is dereferenced on access (a crash, or a fake object that leads out of
+    the restricted namespace). This stand-in answers ``isinstance``/``issubclass`` like the real
+    class and builds fresh arrays, ``np.ndarray(shape, dtype, order=...)``, but refuses
+    ``buffer``, ``offset`` and ``strides``.
+    """
+
+    class _ArrayType(type):
+        def __instancecheck__(cls, obj: object) -> bool:
+            return isinstance(obj, real)
+
+        def __subclasscheck__(cls, sub: type) -> bool:
+            return sub is cls or (isinstance(sub, type) and issubclass(sub, real))
+
+        def __call__(
+            cls,
+            shape: Any,
+            dtype: Any = float,
+            buffer: Any = None,
+            offset: Any = 0,
+            strides: Any = None,
+            order: Any = "C",
+        ) -> Any:
+            if buffer is not None or offset or strides is not None:
+                raise TypeError(
+                    "np.ndarray(...) cannot take buffer, offset or strides in the sandbox; "
+                    "build arrays with np.array, np.asarray, np.zeros or np.empty"
+                )
+            return real(shape, dtype, order=order)
+
+    class ndarray(metaclass=_ArrayType):  # noqa: N801 - the name model code writes
+        """numpy's array class as the sandbox offers it (see _guarded_array_class)."""
+
+    return ndarray
+
+
 class _Worker:
     def __init__(self, init: dict[str, Any], payload: list[bytes]) -> None:
         import numpy as np
@@ -124,10 +163,16 @@ class _Worker:
         def _print(*args: object, **kwargs: object) -> None:
             return None
 
+        np = self.np
+        array_class = _guarded_array_class(np.ndarray)
+
         def _type(obj: object) -> type:
-            # type(type(x)) would hand out the metaclass, i.e. a 3-argument class factory.
+            # type(type(x)) would hand out the metaclass, i.e. a 3-argument class factory;
+            # type(array) would hand out the real ndarray, whose buffer= is a raw-pointer read.
             if isinstance(obj, type):
                 raise TypeError("type() of a class is not available in the sandbox")
+            if isinstance(obj, np.ndarray):
+                return array_class
             return type(obj)
 
         real_import = builtins.__import__
@@ -149,7 +194,6 @@ class _Worker:
         safe["type"] = _type
         safe["__import__"] = _guarded_import
         ns: dict[str, Any] = {"__builtins__": safe}
-        np = self.np
         real = {"np": np, "math": math}
         if "cv2" in init["modules"]:
             import cv2
@@ -162,6 +206,8 @@ class _Worker:
             mod = self._module(real[short], names)
             for sub, subnames in policy["submodules"].get(short, {}).items():
                 setattr(mod, sub, self._module(getattr(real[short], sub), subnames))
+            if short == "np" and hasattr(mod, "ndarray"):
+                mod.ndarray = array_class
             ns[short] = mod
         if init.get("cloud_api"):
             ns["get_point_cloud"] = self._get_point_cloud
