@@ -54,6 +54,8 @@ class SolverProblem:
         grasped: the part held by the gripper (its object's parts move with it), or ``None``.
         translation_only: MetaWorld-style (the rotation stays ``R0``).
         n_points: points per object part (before the robot's own parts).
+        moving: the parts made to move with the gripper (the held object's parts), for
+            drawing; the solvers derive what moves from ``grasped``.
     """
 
     name: str
@@ -69,6 +71,7 @@ class SolverProblem:
 
     @property
     def has_path(self) -> bool:
+        """Whether the stage has path constraints."""
         return bool(self.stage.paths)
 
     def shifted(self, delta: NDArray[np.float64]) -> SolverProblem:
