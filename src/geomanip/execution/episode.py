@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import atexit
 import logging
-import os
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -207,8 +206,8 @@ _ATEXIT = False
 
 
 def make_env(config: EpisodeConfig) -> Any:
-    """A new MetaWorld environment for ``config`` (validates task and camera)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    """A new MetaWorld environment for ``config`` (validates task and camera). The GL back end
+    is chosen by :mod:`geomanip.envs.render` on import (egl, else osmesa, unless set)."""
     from geomanip.envs.metaworld import TASKS, MetaWorldEnv
 
     if config.task.removesuffix("-v3") not in TASKS:
