@@ -45,6 +45,18 @@ def test_unknown_task_lists_valid_names() -> None:
         assert name in str(info.value)
 
 
+def test_a_closed_environment_says_so_and_what_to_do() -> None:
+    """After close() every use raises, naming the task and the remedy; close() is idempotent."""
+    env = MetaWorldEnv("handle-press", camera_size=(64, 48))
+    env.reset(0)
+    env.close()
+    env.close()
+    with pytest.raises(EnvError, match="handle-press environment is closed; build a new MetaWorldEnv"):
+        env.observe("corner")
+    with pytest.raises(EnvError, match="is closed"):
+        env.reset(1)
+
+
 def test_is_an_env_adapter(basketball: MetaWorldEnv) -> None:
     assert isinstance(basketball, EnvAdapter)
     assert basketball.translation_only

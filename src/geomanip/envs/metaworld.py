@@ -695,7 +695,7 @@ class MetaWorldEnv:
 
     def _check_open(self) -> None:
         if self._closed:
-            raise EnvError("the environment is closed")
+            raise EnvError(f"the {self.name} environment is closed; build a new MetaWorldEnv to run more episodes")
 
     def _check_episode(self) -> None:
         self._check_open()

@@ -181,7 +181,7 @@ class SceneRenderer:
     @property
     def renderer(self) -> mujoco.Renderer:
         if self._renderer is None:
-            raise EnvError("the renderer is closed")
+            raise EnvError("the renderer is closed; create a new SceneRenderer for this model")
         return self._renderer
 
     def render(
