@@ -570,7 +570,7 @@ class StageExecutor:
         d = h1 - h0
         if target in self._clouds and len(self._clouds.get(target)) >= 10:
             d_icp, _rms = estimate_translation(pre, np.asarray(self._clouds.get(target)),
-                                               initial=h1 - h0)
+                                               initial=d)
             moved = float(d_icp[2])
         check = {"fingers_closed_on_object": fingers, "hand_lift_m": round(lifted, 4),
                  "part_lift_m": None if moved is None else round(moved, 4)}
@@ -578,7 +578,6 @@ class StageExecutor:
         follows = moved is None or moved >= self.config.verify_min_fraction * max(lifted, 1e-3)
         if fingers and follows:
             # Attach every part of the grasped object at its pre-grasp cloud moved by d.
-            assert self._clouds is not None
             attached = {p: np.asarray(pts) + d for p, pts in pre_all.items()
                         if p.obj == target.obj}
             self._attached = _Attachment(target=target, clouds=attached, hand_m=h1)
