@@ -130,6 +130,11 @@ HOSTILE_STATIC: list[tuple[str, str, str]] = [
         "`.tofile` is not allowed",
     ),
     ("ctypes_method", "def f():\n    return np.zeros(3).ctypes.data\n", "`.ctypes`"),
+    (
+        "resize_method",
+        "def f():\n    a = np.zeros(9)\n    v = a[:]\n    a.resize(1, refcheck=False)\n    return v[0]\n",
+        "line 4: the attribute `.resize` is not allowed",
+    ),
     ("cv2_utils", "def f():\n    return cv2.utils\n", "`cv2.utils` is not available"),
     ("cv2_imwrite", "def f(m):\n    cv2.imwrite('/tmp/x.png', m)\n    return m\n", "`cv2.imwrite`"),
     ("cv2_imread", "def f():\n    return cv2.imread('/etc/passwd')\n", "`cv2.imread`"),
@@ -311,3 +316,9 @@ def test_import_after_non_ascii_text_is_replaced_where_it_stands() -> None:
     assert checked.source.splitlines()[1] == '"é ü";pass       #;Y = ().__class__'
     expected = ast.parse('ipass = 0\n"é ü";pass\ndef f():\n    return math.pi\n')
     assert ast.dump(ast.parse(checked.source)) == ast.dump(expected)
+
+
+def test_cv2_resize_stays_available() -> None:
+    """Refusing the in-place `arr.resize` leaves the module function `cv2.resize` usable."""
+    checked = check_code("def f(m):\n    return cv2.resize(m, (4, 4))\n")
+    assert checked.modules == frozenset({"cv2"})

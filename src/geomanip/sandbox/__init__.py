@@ -26,7 +26,7 @@ Refusal categories of the static check (:func:`check_code`), each reported with 
    ``im_``), ``mro``, and ``format``/``format_map`` (``"{0.__class__}".format(x)`` reads
    attributes; f-strings are allowed because their expressions are checked like any code).
 6. **File, memory and process attributes** on any value — ``tofile``, ``dump(s)``,
-   ``load(s)``, ``save*``, ``savetxt``, ``loadtxt``, ``genfromtxt``, ``fromfile``, ``memmap``,
+   ``load(s)``, ``save*``, ``resize`` (in place, under views), ``savetxt``, ``loadtxt``, ``genfromtxt``, ``fromfile``, ``memmap``,
    ``ctypes``, ``ctypeslib``, ``lib``, ``distutils``, ``f2py``, ``testing``, ``DataSource``,
    ``imwrite``/``imread``/``imdecode``/``imencode``, ``VideoCapture``/``VideoWriter``,
    ``utils``, ``system``, ``popen``, ``fork``, ``spawn``, ``modules``, ``os``, ``sys``, …

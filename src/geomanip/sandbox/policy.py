@@ -101,9 +101,11 @@ FORBIDDEN_NAMES: dict[str, str] = {
 """Names refused with a specific reason (all other unknown names are simply undefined)."""
 
 DENIED_ATTRIBUTES: frozenset[str] = frozenset(
-    ["mro", "format", "format_map", "tofile", "dump", "dumps", "load", "loads", "save", "savez", "savez_compressed", "savetxt", "loadtxt", "genfromtxt", "fromfile", "memmap", "ctypes", "ctypeslib", "lib", "distutils", "f2py", "testing", "DataSource", "imwrite", "imread", "imreadmulti", "imdecode", "imencode", "VideoCapture", "VideoWriter", "utils", "system", "popen", "spawn", "fork", "modules", "builtins", "os", "sys", "subprocess", "importlib", "open", "exec", "eval", "compile"]
+    ["mro", "format", "format_map", "resize", "tofile", "dump", "dumps", "load", "loads", "save", "savez", "savez_compressed", "savetxt", "loadtxt", "genfromtxt", "fromfile", "memmap", "ctypes", "ctypeslib", "lib", "distutils", "f2py", "testing", "DataSource", "imwrite", "imread", "imreadmulti", "imdecode", "imencode", "VideoCapture", "VideoWriter", "utils", "system", "popen", "spawn", "fork", "modules", "builtins", "os", "sys", "subprocess", "importlib", "open", "exec", "eval", "compile"]
 )
-"""Attribute names refused on any value (file I/O, raw memory, introspection, formatting)."""
+"""Attribute names refused on any value (file I/O, raw memory, introspection, formatting).
+``resize`` is ``ndarray.resize``: with ``refcheck=False`` it frees memory that views still
+read (a use-after-free); ``cv2.resize`` is a module attribute and stays allowed."""
 
 DENIED_ATTRIBUTE_PREFIXES: tuple[str, ...] = ("_", "gi_", "ag_", "cr_", "f_", "tb_", "co_", "func_", "im_")
 """Attribute prefixes refused on any value: private/dunder names and the frame, generator,
@@ -121,6 +123,11 @@ def denied_attribute_reason(name: str) -> str | None:
             return "frame, generator, traceback and code-object attributes are not allowed"
     if name in ("format", "format_map"):
         return "str.format can read attributes; use an f-string or % formatting"
+    if name == "resize":
+        return (
+            "ndarray.resize changes an array in place under its views; use arr.reshape, "
+            "np.pad or np.concatenate for a new array (cv2.resize scales images)"
+        )
     if name in DENIED_ATTRIBUTES:
         return "file, memory and introspection attributes are not allowed"
     return None
