@@ -275,7 +275,11 @@ class MaskProcessor(Protocol):
 
 
 def is_upside_down(obs: Observation) -> bool:
-    """Whether the observation's camera shows the world rotated by π (image down = world up)."""
+    """Whether the observation's camera shows the world rotated by π (image down = world up).
+
+    The test of :func:`geomanip.envs.render.is_upside_down` on ``obs.T_world_camera``, kept
+    here so that perception does not import the renderer (which picks a GL back end and
+    imports MuJoCo on import)."""
     return bool(np.asarray(obs.T_world_camera)[2, 1] > 0.0)
 
 
