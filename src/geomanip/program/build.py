@@ -37,14 +37,15 @@ Markdown mode (:func:`build_markdown`), for model answers:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 from geomanip.errors import ProgramError
 from geomanip.program.ir import (
     Constraint,
     ConstraintKind,
     FlowConstraint,
-    GeometricRef,
     PartRef,
     Stage,
     StageKind,
@@ -61,6 +62,8 @@ CONSTRAINT_FORM = '<"sub-goal constraints", "ref 1", "ref 2", …, "the constrai
 FLOW_FORM = '<"flow constraints", "the condition"> (go to stage N if satisfied; …)'
 STAGE_FORM = '- "grasp the teapot" stage: (stage 1)'
 
+_T = TypeVar("_T")
+
 
 def _err(message: str, pos: Pos, expected: str) -> ProgramError:
     return ProgramError(message, pos.line, pos.column, expected)
@@ -72,16 +75,10 @@ def _message(exc: ProgramError) -> str:
     return text[: -len(tail)] if exc.expected and text.endswith(tail) else text
 
 
-def _ref_at(tok: StrTok) -> GeometricRef:
+def _read_at(read: Callable[[str], _T], tok: StrTok) -> _T:
+    """``read(tok.value)``, its ProgramError re-raised at the token's position."""
     try:
-        return parse_ref(tok.value)
-    except ProgramError as exc:
-        raise _err(_message(exc), tok.pos, exc.expected) from None
-
-
-def _part_at(tok: StrTok) -> PartRef:
-    try:
-        return parse_part(tok.value)
+        return read(tok.value)
     except ProgramError as exc:
         raise _err(_message(exc), tok.pos, exc.expected) from None
 
@@ -113,7 +110,7 @@ class _StageAcc:
                 raise _err(f"{self.label} both releases and grasps", t.pos, "separate stages")
             self.grasp = t
             text = t.args[0].value
-            self.target = _part_at(t.args[0]) if normalize_text(text) else None
+            self.target = _read_at(parse_part, t.args[0]) if normalize_text(text) else None
         elif t.type is TupleType.RELEASE:
             if n != 0:
                 raise _err(f"a release tuple takes no strings, found {n}", t.pos, RELEASE_FORM)
@@ -150,7 +147,7 @@ class _StageAcc:
                     t.args[-1].pos,
                     CONSTRAINT_FORM,
                 )
-            refs = tuple(_ref_at(a) for a in t.args[:-1])
+            refs = tuple(_read_at(parse_ref, a) for a in t.args[:-1])
             c = Constraint(kind, refs, desc, t.note)
             (self.subgoals if kind is ConstraintKind.SUBGOAL else self.paths).append(c)
 
