@@ -13,4 +13,7 @@
   :mod:`~geomanip.constraints.smooth` (the smoothing), :mod:`~geomanip.constraints.kinematics`
   (pose → world features and the chain rule back), :mod:`~geomanip.constraints.vec3`
   (plain-float 3-vectors for the hot path).
+* :mod:`~geomanip.constraints.code_terms` — cost-code mode: model-written cost functions run in
+  the sandbox as cost terms (finite-difference gradients), and
+  ``compile_stage_with_fallback`` (typed, auto or code).
 """
