@@ -135,3 +135,23 @@ def test_input_is_not_modified() -> None:
     for name in MASK_OPS:
         apply_mask_op(name, mask)
     np.testing.assert_array_equal(mask, before)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3))
+def test_upside_down_agrees_with_the_renderers_test(w: list[float]) -> None:
+    """mask_ops.is_upside_down (perception's copy) and render.is_upside_down agree on any
+    camera rotation, and both are true for a camera turned by π about its optical axis."""
+    import dataclasses
+
+    from geomanip.envs.render import is_upside_down as render_upside_down
+    from geomanip.geometry.pose import so3_exp
+    from geomanip.perception.mask_ops import is_upside_down
+    from tests.perception.vlm_scene import make_observation
+
+    T = np.eye(4)
+    T[:3, :3] = so3_exp(np.asarray(w))
+    obs = dataclasses.replace(make_observation(), T_world_camera=T)
+    assert is_upside_down(obs) == render_upside_down(T)
+    assert is_upside_down(make_observation(upside_down=True))
+    assert not is_upside_down(make_observation(upside_down=False))
