@@ -322,3 +322,10 @@ def test_cv2_resize_stays_available() -> None:
     """Refusing the in-place `arr.resize` leaves the module function `cv2.resize` usable."""
     checked = check_code("def f(m):\n    return cv2.resize(m, (4, 4))\n")
     assert checked.modules == frozenset({"cv2"})
+
+
+def test_too_deep_expression_is_a_refusal_not_a_crash() -> None:
+    """A sum of 1000 terms parses but is a BinOp chain deeper than a recursive check can walk:
+    refused with a SandboxError that says what to do, never a RecursionError."""
+    code = "def f():\n    return " + " + ".join(["1.0"] * 1000) + "\n"
+    assert "nested too deeply" in _refusal(code)

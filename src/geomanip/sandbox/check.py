@@ -366,6 +366,21 @@ def check_code(
     Raises:
         SandboxError: listing every refused construct with its line number.
     """
+    try:
+        return _check(code, provided, required)
+    except RecursionError:
+        # ast.parse accepts a few hundred levels more than a recursive walk of the tree can
+        # visit (a sum of ~1000 terms is a BinOp chain that deep).
+        raise SandboxError(
+            "model-written code was refused: an expression is nested too deeply to check; "
+            "split long sums and chains into several statements"
+        ) from None
+
+
+def _check(
+    code: str, provided: Collection[str], required: Sequence[str] | None
+) -> CheckedCode:
+    """:func:`check_code` without the guard against too-deep trees."""
     if not isinstance(code, str):
         raise SandboxError(f"code must be a string, got {type(code).__name__}")
     if len(code) > MAX_CODE_CHARS:
