@@ -655,7 +655,7 @@ class MetaWorldEnv:
         pose places the region box; the points themselves come from the depth image."""
         if not self._carved:
             return seg
-        from geomanip.perception.backproject import backproject
+        from geomanip.perception.backproject import DEFAULT_MAX_DEPTH_M, backproject
 
         model, data = self._mw.model, self._mw.data
         if K is None:
@@ -668,10 +668,10 @@ class MetaWorldEnv:
             source = seg == part.carve_from
             if not source.any():
                 continue
-            rows, cols = np.nonzero(source & (depth_m > 0))
-            only = np.zeros_like(source)
-            only[rows, cols] = True
-            points = backproject(only, depth_m, K, T)
+            # The pixels backproject keeps, so that points[i] is pixel (rows[i], cols[i]).
+            valid = source & np.isfinite(depth_m) & (depth_m > 0) & (depth_m < DEFAULT_MAX_DEPTH_M)
+            rows, cols = np.nonzero(valid)
+            points = backproject(valid, depth_m, K, T)
             R = np.asarray(data.xmat[part.body], dtype=np.float64).reshape(3, 3)
             local = (points - np.asarray(data.xpos[part.body])) @ R
             centre, half = (np.asarray(v, dtype=np.float64) for v in part.region)
