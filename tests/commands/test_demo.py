@@ -14,3 +14,12 @@ def test_solver_demo_writes_picture_and_costs(tmp_path) -> None:
     summary = json.loads((tmp_path / "solver" / "solver_demo.json").read_text())
     assert summary["satisfied"] is True and len(summary["costs"]) == 3
     assert all(summary["costs"][k] < summary["tolerances"][k] for k in summary["costs"])
+
+
+def test_demo_program_is_the_benchmark_knife_stage() -> None:
+    """The demo parses the paper's text form; it must be the stage the solver benchmark times."""
+    from geomanip.bench.solver_problems import knife_above_carrot_stage
+    from geomanip.commands.demo import KNIFE_PROGRAM
+    from geomanip.program.text import parse_program
+
+    assert parse_program(KNIFE_PROGRAM).stages == (knife_above_carrot_stage(),)
