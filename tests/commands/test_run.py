@@ -84,3 +84,11 @@ def test_bench_metaworld_tiny_run(tmp_path: Path) -> None:
     assert s["episodes"] == 1 and s["mean_success"] == 1.0
     assert s["expert_median_episode_wall_s"] > 0 and s["median_episode_wall_s"] > 0
     assert "| handle-press |" in out.with_suffix(".md").read_text()
+
+
+def test_the_cli_cameras_are_the_adapters() -> None:
+    """``run``'s camera list (written out to keep MuJoCo out of start-up) is the adapter's."""
+    from geomanip.commands.run import PERCEPTION_CAMERAS
+    from geomanip.envs import metaworld
+
+    assert PERCEPTION_CAMERAS == metaworld.PERCEPTION_CAMERAS

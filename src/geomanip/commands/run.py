@@ -24,7 +24,9 @@ SUITES = ("metaworld",)
 """Environments ``run`` knows, as the part before the colon of its target."""
 
 PERCEPTION_CAMERAS = ("corner", "corner2", "corner3", "corner4", "topview")
-"""Cameras an episode may perceive through (MetaWorld's fixed cameras)."""
+"""Cameras an episode may perceive through (MetaWorld's fixed cameras): the adapter's
+:data:`geomanip.envs.metaworld.PERCEPTION_CAMERAS`, written out so that building the command
+line does not import MuJoCo (a test keeps the two equal)."""
 
 
 def parse_image_size(text: str) -> tuple[int, int]:
