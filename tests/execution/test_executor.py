@@ -215,3 +215,13 @@ def test_each_stage_is_solved_from_an_observation_of_its_own_start() -> None:
         step += record["steps"]
     assert needs_parts == 2
     assert res.perceptions == 2 < len(res.stages)
+
+
+def test_the_result_lists_every_part_that_used_the_ground_truth_mask() -> None:
+    """The door's hinge is too small from corner2 and falls back to the ground-truth mask; the
+    episode's ``gt_mask_parts`` is exactly the parts its perception reports flagged."""
+    res = run_metaworld_episode(EpisodeConfig(task="door-open", seed=0, camera="corner2"))
+    flagged = sorted({p["part"] for rep in res.perception for p in rep["parts"]
+                      if p["gt_mask_fallback"]})
+    assert flagged == res.gt_mask_parts == ["the hinge of the door"]
+    assert res.bench_row()["gt_mask_parts"] == res.gt_mask_parts

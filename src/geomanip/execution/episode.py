@@ -179,14 +179,8 @@ class LabelPerceiver:
 
 
 def _gt_parts(reports: Sequence[Mapping[str, Any]]) -> list[str]:
-    found: set[str] = set()
-    for rep in reports:
-        for entry in rep.get("parts", []):
-            if entry.get("gt_mask_fallback"):
-                found.add(str(entry.get("part")))
-        for name in rep.get("gt_mask_parts", []) or []:
-            found.add(str(name))
-    return sorted(found)
+    """The parts any report lists under ``gt_mask_parts`` (:meth:`ParseReport.to_json`), sorted."""
+    return sorted({str(name) for rep in reports for name in rep.get("gt_mask_parts") or ()})
 
 
 # --------------------------------------------------------------------------- environments
