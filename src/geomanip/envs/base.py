@@ -99,6 +99,8 @@ class ExecutionReport:
         reached: whether the last waypoint was reached within tolerance.
         success_seen: whether the task's success flag was raised during these steps.
         truncated: whether the episode's step budget ran out.
+        notes: remarks in words (a waypoint clipped to the reachable box, stalled, not
+            reached, the task's success seen), in order.
     """
 
     steps: int
