@@ -223,6 +223,7 @@ def test_every_prompt_loads_and_slots_are_known() -> None:
         "plan_query": {"task"}, "plan_json": {"schema"}, "code_rules": {"task", "program"},
         "mask_select": {"count", "object", "part"},
         "mask_process": {"index", "object", "part", "geometry"},
+        "code_request": {"task", "stage", "functions", "parts", "moving"},
     }
     for name in prompts.PROMPT_NAMES:
         text = prompts.load_prompt(name)

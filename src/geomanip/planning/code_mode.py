@@ -23,7 +23,6 @@ cost terms reuse it.
 from __future__ import annotations
 
 import logging
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -41,15 +40,6 @@ from geomanip.program.text import print_program
 from geomanip.sandbox import CostCodeSession, Limits
 
 log = logging.getLogger(__name__)
-
-REQUEST_PROMPT = "code_request.md"
-"""The prompt file (in ``planning/prompts/``) of a code request."""
-
-
-def load_request_prompt() -> str:
-    """The text of ``code_request.md``."""
-    return (resources.files("geomanip.planning") / "prompts" / REQUEST_PROMPT).read_text("utf-8")
-
 
 def _quote(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
@@ -91,7 +81,7 @@ def code_request_messages(
     if stage.kind is StageKind.GRASP and stage.grasp_target is not None:
         moving += f" (the gripper is grasping {stage.grasp_target.key!r} in this stage)"
     body = render(
-        load_request_prompt(),
+        load_prompt("code_request"),
         task=task.strip() or stage.name or "(not given)",
         stage=stage_text(stage, request.stage_number),
         functions="\n".join(functions),

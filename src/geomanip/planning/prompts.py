@@ -43,6 +43,7 @@ PROMPT_NAMES: tuple[str, ...] = (
     "plan_query",
     "code_rules",
     "code_knowledge",
+    "code_request",
     "mask_select",
     "mask_process",
     "mask_knowledge",
