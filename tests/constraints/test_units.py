@@ -98,3 +98,14 @@ def test_no_quantity() -> None:
     assert find_quantity("the center of the body of the cup") is None
     with pytest.raises(RelationError, match="no quantity"):
         parse_band("somewhat above")
+
+
+def test_a_number_in_scientific_notation_is_read_whole() -> None:
+    """ "9.13e-05 rad" is 9.13e-05 rad, not 5 (the exponent is part of the number)."""
+    from geomanip.constraints.relations import parse_description
+
+    rel = parse_description(
+        "the center of the handle of the teapot rotates around the axis of the handle of the "
+        "teapot by 9.129969051440359e-05 rad"
+    )
+    assert abs(rel.angle_rad - 9.129969051440359e-05) < 1e-15  # type: ignore[attr-defined]

@@ -36,6 +36,8 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from geomanip.constraints.relation_types import (
     AngleKind,
     Angular,
@@ -187,6 +189,9 @@ _FILLER_HEAD = re.compile(r"^(?:(?:is|are|be|being|should be|must be|will be|to|
 _FILLER_TAIL = re.compile(r"(?:\s+(?:is|are|be|should be|must be|will be|should|must|which|that|,))+$")
 
 
+_SCIENTIFIC = re.compile(r"(?<![\w.])\d+(?:\.\d*)?[eE][-+]?\d+\b")
+
+
 def normalize_description(description: str) -> _Text:
     """Lower case, single spaces, no end punctuation; "remains" → "is" (path form)."""
     text = description.replace("`", "").replace("’", "'").replace("−", "-").replace("–", "-")
@@ -194,6 +199,9 @@ def normalize_description(description: str) -> _Text:
     text = text.strip(" .;:!\"'")
     text = re.sub(r"\bco-?llinear\b|\bco-linear\b", "colinear", text)
     text = re.sub(r"\s*°", "°", text)
+    # Scientific notation ("9.13e-05 rad") → positional digits, so the exponent's sign is not
+    # read as a range ("9.13 e - 05") and every number below is plain decimal.
+    text = _SCIENTIFIC.sub(lambda m: np.format_float_positional(float(m.group(0)), trim="-"), text)
     remains = False
     m = _REMAINS.search(text)
     if m:
