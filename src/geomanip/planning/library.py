@@ -70,7 +70,11 @@ def library_tasks(suite: str, root: str | Path | None = None) -> tuple[str, ...]
     folder = library_root(root) / suite
     if not folder.is_dir():
         valid = ", ".join(suites(root)) or "(none)"
-        raise ConfigError(f"no program suite {suite!r} under {library_root(root)}; suites: {valid}")
+        raise ConfigError(
+            f"no program suite {suite!r} under {library_root(root)}; suites: {valid}. "
+            "Point GEOMANIP_PROGRAMS at the folder holding <suite>/<task>.txt (the "
+            "repository's programs/ folder)"
+        )
     return tuple(sorted(p.stem for p in folder.glob("*.txt")))
 
 
