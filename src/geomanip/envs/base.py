@@ -18,6 +18,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from geomanip.errors import PerceptionError
 from geomanip.geometry.pose import Pose
 
 BACKGROUND = -1
@@ -86,6 +87,21 @@ class Observation:
     ee_pose: Pose
     gripper_opening: float
     step: int = 0
+
+    def require_rgb(self, who: str) -> NDArray[np.uint8]:
+        """The colour image, for a consumer that cannot work without it.
+
+        Raises:
+            PerceptionError: the observation was rendered without RGB; names ``who`` (e.g.
+                "the planner") and says how to get the image.
+        """
+        if self.rgb is None:
+            raise PerceptionError(
+                f"{who} needs the colour image, but the observation of camera {self.camera!r} "
+                "has none; observe with RGB (e.g. MetaWorldEnv.observe(camera, rgb=True), the "
+                "default)"
+            )
+        return self.rgb
 
 
 @dataclass(frozen=True)

@@ -214,7 +214,7 @@ class CodeFallbackCompiler:
                     c = term.constraint
                     rec = CodeConstraintRecord(
                         stage=number, function=term.function,
-                        kind="path" if c is not None and c.kind is ConstraintKind.PATH else "sub-goal",
+                        kind=c.kind.value if c is not None else ConstraintKind.SUBGOAL.value,
                         description=term.name, reason=reasons.get(term.function, "code mode"),
                     )
                     self._records[term.function] = rec

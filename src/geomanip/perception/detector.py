@@ -360,13 +360,8 @@ class CroppedSelector:
         Raises:
             PerceptionError: the observation has no colour image (rendered without RGB).
         """
-        if obs.rgb is None:
-            raise PerceptionError(
-                f"the detector crop step needs the colour image, but the observation of camera "
-                f"{obs.camera!r} has none; observe with RGB (e.g. MetaWorldEnv.observe(camera, "
-                f"rgb=True), the default)"
-            )
-        boxes = self.detector.detect(np.asarray(obs.rgb), self.phrase(part))
+        rgb = obs.require_rgb("the detector crop step")
+        boxes = self.detector.detect(np.asarray(rgb), self.phrase(part))
         self.last_box = None
         if not boxes:
             log.info("crop step: no box for %r; keeping all %d candidates", self.phrase(part), len(candidates))

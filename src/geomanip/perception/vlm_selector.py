@@ -132,13 +132,7 @@ class VLMSelector:
         Raises:
             PerceptionError: the observation has no colour image (rendered without RGB).
         """
-        if obs.rgb is None:
-            raise PerceptionError(
-                f"the vision-language selector needs the colour image, but the observation of "
-                f"camera {obs.camera!r} has none; observe with RGB (e.g. MetaWorldEnv.observe"
-                f"(camera, rgb=True), the default)"
-            )
-        image = np.asarray(obs.rgb, dtype=np.uint8)
+        image = np.asarray(obs.require_rgb("the vision-language selector"), dtype=np.uint8)
         masks = [np.asarray(c.mask, dtype=bool) for c in shown]
         if is_upside_down(obs):
             image = np.ascontiguousarray(np.rot90(image, 2))

@@ -186,15 +186,8 @@ def display_image(observation: Observation) -> NDArray[np.uint8]:
     """
     from geomanip.envs.render import upright
 
-    if observation.rgb is None:
-        from geomanip.errors import PerceptionError
-
-        raise PerceptionError(
-            f"the planner needs the colour image, but the observation of camera "
-            f"{observation.camera!r} has none; observe with RGB (e.g. MetaWorldEnv.observe"
-            f"(camera, rgb=True), the default)"
-        )
-    return np.asarray(upright(observation.rgb, observation.T_world_camera), dtype=np.uint8)
+    rgb = observation.require_rgb("the planner")
+    return np.asarray(upright(rgb, observation.T_world_camera), dtype=np.uint8)
 
 
 class LLMTaskPlanner:
