@@ -9,11 +9,14 @@ from hypothesis import strategies as st
 from geomanip.errors import FlowError
 from geomanip.execution.flow import (
     ACCEPTED_FORMS,
+    STAGE_SUCCEEDED,
     Branch,
+    End,
     Goto,
     Next,
     RepeatN,
     RepeatUntil,
+    flow_conditions,
     flow_targets,
     is_end,
     parse_flow,
@@ -164,7 +167,6 @@ def test_unreadable_flow_lists_the_accepted_forms():
         ("repeat this stage many times", None),
         ("go to stage two please", None),
         ("", None),
-        ("the cup is filled", "go to stage 3"),  # a clause without "if satisfied/not"
         ("the cup is filled", "if satisfied"),  # a polarity without an action
     ],
 )
@@ -284,3 +286,138 @@ def test_branch_notes_parse_to_their_targets(
 def test_repeat_counts_are_read_exactly(n, stage, form):
     flow = parse_flow(FlowConstraint(form.format(n=n)), stage=stage, stage_count=9)
     assert flow == RepeatN(n, stage)
+
+
+# The wider grammar (issue 7): what models write. Stage 3 of 6 unless said otherwise.
+WIDER = [
+    # Retry: a retry on its own waits for the stage to succeed.
+    ("retry stage 1", None, RepeatUntil(STAGE_SUCCEEDED, 1, 4)),
+    ("retry this stage", None, RepeatUntil(STAGE_SUCCEEDED, 3, 4)),
+    ("Retry.", None, RepeatUntil(STAGE_SUCCEEDED, 3, 4)),
+    ("try again from stage 2", None, RepeatUntil(STAGE_SUCCEEDED, 2, 4)),
+    ("retry stage 2 up to 3 times", None, RepeatUntil(STAGE_SUCCEEDED, 2, 4, limit=3)),
+    # End.
+    ("end task", None, End()),
+    ("End the task.", None, End()),
+    ("finish", None, End()),
+    ("stop", None, End()),
+    ("done", None, End()),
+    ("task complete", None, End()),
+    ("the task is complete", None, End()),
+    # Go to, in every verb.
+    ("go to stage 2 after closing the gripper", None, Goto(2)),
+    ("after closing the gripper, go to stage 5", None, Goto(5)),
+    ("proceed to stage 5", None, Goto(5)),
+    ("move on to the next stage", None, Goto(4)),
+    ("continue to stage 4", None, Goto(4)),
+    ("return to stage 1", None, Goto(1)),
+    ("back to stage 2", None, Goto(2)),
+    ("advance to stage 6", None, Goto(6)),
+    ("next stage", None, Goto(4)),
+    ("continue", None, Goto(4)),
+    # If-clauses in the condition text.
+    (
+        "if the ball is grasped, go to stage 4; otherwise go to stage 1",
+        None,
+        Branch("the ball is grasped", 4, 1),
+    ),
+    (
+        "go to stage 5 if the ball is grasped, else repeat stage 1",
+        None,
+        Branch("the ball is grasped", 5, 1),
+    ),
+    (
+        "If the ball is grasped then go to stage 5 else retry stage 2",
+        None,
+        Branch("the ball is grasped", 5, 2),
+    ),
+    ("if the ball is not grasped, retry stage 1", None, Branch("the ball is not grasped", 1, 4)),
+    (
+        "if the handle is fully pressed, end the task; otherwise repeat this stage",
+        None,
+        Branch("the handle is fully pressed", 7, 3),
+    ),
+    (
+        "if the drawer, which is red, is open, proceed to stage 5. Otherwise, go back to stage 2",
+        None,
+        Branch("the drawer, which is red, is open", 5, 2),
+    ),
+    ("go to stage 5 when the ball is grasped", None, Branch("the ball is grasped", 5, 4)),
+    # Waiting for a condition: forward targets repeat this stage until it holds.
+    ("go to stage 5 once the ball is grasped", None, RepeatUntil("the ball is grasped", 3, 5)),
+    ("go to stage 1 once the ball is dropped", None, Branch("the ball is dropped", 1, 4)),
+    # Bounded repeats.
+    (
+        "repeat until the ball is grasped (max 3 times)",
+        None,
+        RepeatUntil("the ball is grasped", 3, 4, limit=3),
+    ),
+    (
+        "repeat this stage until the handle is pressed, at most five times",
+        None,
+        RepeatUntil("the handle is pressed", 3, 4, limit=5),
+    ),
+    ("until the ball is grasped", None, RepeatUntil("the ball is grasped", 3, 4)),
+    ("wait until the door is open", None, RepeatUntil("the door is open", 3, 4)),
+    # A bare condition keeps the paper's "repeat until" reading; a leading "if" is dropped.
+    ("if the ball is grasped", None, RepeatUntil("the ball is grasped", 3, 4)),
+    ("the ball is grasped (maximum 2 attempts)", None, RepeatUntil("the ball is grasped", 3, 4, 2)),
+    # Transition notes: flows gathered in a trailing section.
+    ("the ball is grasped", "Stage 3 to Stage 4", RepeatUntil("the ball is grasped", 3, 4)),
+    ("the ball is grasped", "go to stage 5", RepeatUntil("the ball is grasped", 3, 5)),
+    ("the ball is dropped", "go to stage 1", Branch("the ball is dropped", 1, 4)),
+    ("the ball is in the hoop", "end the task", RepeatUntil("the ball is in the hoop", 3, 7)),
+    ("Stage 3 to Stage 4: the ball is grasped", None, RepeatUntil("the ball is grasped", 3, 4)),
+    ("go to stage 4 after closing the gripper", "Stage 3 to Stage 4", Goto(4)),
+    # A note beside a complete flow is a remark.
+    ("repeat this stage 3 times", "go on afterwards", RepeatN(3, 3)),
+]
+
+
+@pytest.mark.parametrize(("condition", "note", "expected"), WIDER)
+def test_wider_grammar_reads_what_models_write(condition, note, expected):
+    """Every phrasing of the wider grammar parses to its documented meaning."""
+    assert parse(condition, note) == expected
+
+
+def test_every_accepted_form_is_documented_and_tested():
+    """Each accepted-form group (ACCEPTED_FORMS) has at least one example in the tests above
+    whose text contains the form's leading words."""
+    examples = " | ".join(
+        f"{c} {n or ''}".lower() for c, n, _ in WIDER + [(a[0], a[1], None) for a in APPENDIX]
+    )
+    for form in ACCEPTED_FORMS:
+        lead = form.split('"')[1].split()[0].lower()
+        assert lead in examples or lead in ("condition",), form
+
+
+def test_end_flow_targets_no_stage_and_branch_end_is_past_the_last_stage():
+    assert flow_targets(End(), 3) == ()
+    flow = parse("if the ball is grasped, end the task; otherwise retry this stage", count=3)
+    assert flow == Branch("the ball is grasped", 4, 3) and is_end(flow.if_true, 3)
+
+
+def test_bounds_must_be_positive_and_retry_targets_must_exist():
+    with pytest.raises(FlowError, match="≥ 1"):
+        parse("repeat until the ball is grasped (max 0 times)")
+    with pytest.raises(FlowError, match="stage 9, which does not exist"):
+        parse("retry stage 9")
+    with pytest.raises(FlowError, match="comes after it"):
+        parse("retry stage 5", stage=3)
+    with pytest.raises(FlowError, match="stage 8, which does not exist"):
+        parse("if the ball is grasped, go to stage 8; otherwise go to stage 1")
+
+
+def test_flow_conditions_lists_every_condition_a_program_asks():
+    program = TaskProgram(
+        "t",
+        (
+            Stage("grasp", StageKind.GRASP, flow=FlowConstraint("retry this stage")),
+            Stage("lift", StageKind.MOVE, flow=FlowConstraint("repeat this stage 2 times")),
+            Stage("move", StageKind.MOVE,
+                  flow=FlowConstraint("if the ball is above the hoop, go to stage 4; "
+                                      "otherwise go to stage 2")),
+            Stage("release", StageKind.RELEASE, flow=FlowConstraint("end the task")),
+        ),
+    )
+    assert flow_conditions(program) == ((1, STAGE_SUCCEEDED), (3, "the ball is above the hoop"))
