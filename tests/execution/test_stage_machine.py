@@ -340,3 +340,53 @@ def test_repeat_only_programs_execute_the_product_of_their_counts(case):
     assert len(trace.visits) == sum(expected)
     # Within every run of its innermost loop a stage counts 1, 2, ...: never above the product.
     assert all(1 <= v.iteration <= expected[v.stage - 1] for v in trace.visits)
+
+
+class Raising:
+    """A condition that must never be asked."""
+
+    def evaluate(self, condition_text: str, context: ConditionContext) -> bool:
+        raise FlowError(f"asked {condition_text!r}")
+
+
+def test_a_finished_outcome_stops_the_machine_without_asking_its_flow():
+    """Once the episode is over (task success), the flow's condition is never asked, so an
+    undecidable condition cannot turn a success into an error."""
+
+    def execute(number: int, stage: Stage, ctx: StageContext) -> StageOutcome:
+        return StageOutcome(message="task success observed", finished=number == 2)
+
+    trace = run_program(
+        program(None, ("the ball is in the hoop", "go to stage 1 if not satisfied"), None),
+        execute, Raising(),
+    )
+    assert trace.completed and trace.stages == (1, 2)
+    assert "ended after stage 2: task success observed" in trace.message
+
+
+def test_end_flow_ends_the_program_after_its_stage():
+    trace = run_program(program(None, ("end the task", None), None), Recorder(), NO_CONDITIONS)
+    assert trace.completed and trace.stages == (1, 2)
+    assert trace.visits[-1].reason == "end the task"
+
+
+def test_bounded_repeat_until_runs_at_most_its_limit_then_goes_on():
+    """ "repeat until c (max 3 times)" runs the body 3 times when c never holds, and fewer when
+    c holds earlier; the bound resets when the loop is entered again."""
+    never = PredicateRegistry({"c": lambda ctx: False})
+    trace = run_program(
+        program(None, ("repeat this stage until c (max 3 times)", None), None), Recorder(), never
+    )
+    assert trace.completed and trace.stages == (1, 2, 2, 2, 3)
+    assert "limit 3 reached" in trace.visits[3].reason
+    second = ScriptedCondition({"c": [False, True]})
+    trace = run_program(
+        program(None, ("repeat this stage until c (max 3 times)", None), None), Recorder(), second
+    )
+    assert trace.stages == (1, 2, 2, 3)
+    outer = PredicateRegistry({"c": lambda ctx: False})
+    trace = run_program(
+        program(None, ("repeat this stage until c (max 2 times)", None), ("repeat stages 1 to 3 for 2 times", None)),
+        Recorder(), outer,
+    )
+    assert trace.stages == (1, 2, 2, 3, 1, 2, 2, 3)

@@ -16,7 +16,13 @@ Semantics (all stage numbers 1-based):
   over when entered again).
 * ``Branch`` / ``RepeatUntil``: the condition is asked once, after the stage executes, with
   the stage's outcome (observation, state) in the context.
-* ``Goto(k)``: go to stage k.
+* ``Goto(k)``: go to stage k. ``End``: the program ends after this stage (completed).
+* ``RepeatUntil`` with a ``limit``: the body runs at most ``limit`` times (counted like a
+  ``RepeatN``'s passes), then control goes to its exit whatever the condition says.
+* An outcome with ``finished`` (the episode is over: the task succeeded, or the step budget is
+  spent) stops the machine after that stage without asking its flow: the trace is
+  ``completed`` when the outcome did not fail, and its message says why it stopped. So no flow
+  condition is ever asked once the task has succeeded.
 * The *iteration* of a visit counts the executions of that stage within the current run of its
   innermost loop (:func:`loop_intervals`): it starts at 1 and resets whenever control enters that
   loop from a stage outside it. In the paper's loop-in-a-loop (stage 3: "go to stage 3 if
@@ -43,6 +49,7 @@ from geomanip.errors import FlowError
 from geomanip.execution.conditions import Condition, ConditionContext
 from geomanip.execution.flow import (
     Branch,
+    End,
     Flow,
     Goto,
     Next,
@@ -85,6 +92,8 @@ class StageOutcome:
         solve: a plain summary of the stage's solve (costs, iterations), for the run record.
         observation: the observation at the stage's end, for conditions that look at images.
         state: any other values a condition may need (e.g. part clouds), for the condition.
+        finished: the episode is over (task success, or no steps left): the machine stops
+            after this stage without reading its flow.
     """
 
     failed: bool = False
@@ -93,6 +102,7 @@ class StageOutcome:
     solve: Mapping[str, object] = field(default_factory=dict)
     observation: Observation | None = None
     state: Mapping[str, object] = field(default_factory=dict)
+    finished: bool = False
 
     @classmethod
     def done(
@@ -269,7 +279,11 @@ def run_program(
         raise FlowError(f"max_transitions must be ≥ 1, got {max_transitions}")
     flows = program_flows(program)
     n = len(program.stages)
-    loops = {b: f.start for b, f in enumerate(flows, 1) if isinstance(f, RepeatN)}
+    loops = {
+        b: f.start
+        for b, f in enumerate(flows, 1)
+        if isinstance(f, RepeatN) or (isinstance(f, RepeatUntil) and f.limit is not None)
+    }
     intervals, innermost = loop_intervals(flows)
     members: dict[tuple[int, int], list[int]] = {iv: [] for iv in intervals}
     for s, iv in enumerate(innermost):
@@ -317,8 +331,20 @@ def run_program(
                 message=outcome.message or f"stage {current} failed",
             )
 
+        if outcome.finished:
+            visits.append(Visit(current, ctx.iteration, outcome, wall_s, None, "episode over"))
+            logger.info("stage %d: the episode is over (%s)", current, outcome.message)
+            return MachineTrace(
+                visits=tuple(visits),
+                completed=True,
+                message=f"the episode ended after stage {current}: "
+                + (outcome.message or "episode over"),
+            )
+
         flow = flows[current - 1]
-        target, reason = _transition(flow, current, ctx.iteration, outcome, condition, repeat_done)
+        target, reason = _transition(
+            flow, current, ctx.iteration, outcome, condition, repeat_done, n
+        )
         visits.append(
             Visit(current, ctx.iteration, outcome, wall_s, target if target <= n else None, reason)
         )
@@ -335,12 +361,15 @@ def _transition(
     outcome: StageOutcome,
     condition: Condition,
     repeat_done: dict[int, int],
+    stage_count: int,
 ) -> tuple[int, str]:
     """The stage to go to after ``stage`` executed, and why."""
     if isinstance(flow, Next):
         return stage + 1, "next"
     if isinstance(flow, Goto):
         return flow.target, f"go to stage {flow.target}"
+    if isinstance(flow, End):
+        return stage_count + 1, "end the task"
     if isinstance(flow, RepeatN):
         repeat_done[stage] += 1
         done = repeat_done[stage]
@@ -355,4 +384,12 @@ def _transition(
     answer = "yes" if holds else "no"
     if isinstance(flow, Branch):
         return (flow.if_true if holds else flow.if_false), f"'{flow.condition}' -> {answer}"
+    if flow.limit is not None:
+        repeat_done[stage] += 1
+        done = repeat_done[stage]
+        if holds or done >= flow.limit:
+            repeat_done[stage] = 0
+            bound = "" if holds else f" (limit {flow.limit} reached)"
+            return flow.exit, f"until '{flow.condition}' -> {answer}{bound}"
+        return flow.start, f"until '{flow.condition}' -> {answer} ({done}/{flow.limit})"
     return (flow.exit if holds else flow.start), f"until '{flow.condition}' -> {answer}"
