@@ -1,0 +1,1 @@
+"""The model-answer corpus: its base plans, layout printers and tests."""
