@@ -92,11 +92,11 @@ def test_default_with_several_parts_is_their_union() -> None:
     assert sel.candidate.pixel_count == 2 * obs.segmentation.shape[0]
 
 
-def test_unknown_part_lists_words_and_unknown_object_lists_objects() -> None:
+def test_unknown_part_is_the_whole_object_recorded_and_unknown_object_lists_objects() -> None:
     selector = LabelSelector.for_metaworld("door-open")
-    with pytest.raises(PerceptionError) as info:
-        selector.resolve(PartRef("window", "door"))
-    assert "handle" in str(info.value) and "hinge" in str(info.value)
+    window = selector.resolve_part(PartRef("window", "door"))
+    assert window.labels == ("door_link.door",) and window.fallback
+    assert "unknown part word 'window'" in window.text
     with pytest.raises(PerceptionError) as info:
         selector.resolve(PartRef("body", "teapot"))
     assert "door" in str(info.value) and "safe" in str(info.value)

@@ -20,6 +20,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
+from geomanip.errors import EnvError
+
 
 @dataclass(frozen=True)
 class ScenePart:
@@ -53,17 +55,32 @@ class SceneObject:
     """An object of a scene and the words that name it and its parts.
 
     Attributes:
-        names: words for the object (normalised: lower case, no article), most specific first.
+        names: words for the object (normalised: lower case, no article), most specific first:
+            nouns and colour + noun phrases a person would use looking at the picture.
         parts: part word → labels of the parts it means.
         default: labels meant by a generic part word ("body", "surface", the object's name).
+        colours: colour and material words that describe the object as rendered ("green"
+            for the ring's handle): they pick the object out of a vague "green object".
+        part_names: names that mean one part of the object when used as an object name
+            ("the backboard" = the backboard of the hoop): name → a key of ``parts``.
+        movable: the object is meant to be moved (grasped, pressed, turned); a vague name
+            with no colour ("the object") means the scene's one movable object.
     """
 
     names: tuple[str, ...]
     parts: Mapping[str, tuple[str, ...]]
     default: tuple[str, ...]
+    colours: tuple[str, ...] = ()
+    part_names: Mapping[str, str] = field(default_factory=dict)
+    movable: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "parts", MappingProxyType(dict(self.parts)))
+        object.__setattr__(self, "part_names", MappingProxyType(dict(self.part_names)))
+        unknown = sorted(set(self.part_names.values()) - set(self.parts))
+        if unknown:
+            raise EnvError(f"part_names of {self.names[0]!r} name unknown part words {unknown}; "
+                             f"part words: {sorted(self.parts)}")
 
 
 @dataclass(frozen=True)
@@ -81,9 +98,15 @@ class SceneSpec:
 
 TABLE_PART = ScenePart("tablelink", "tablelink")
 TABLE_OBJECT = SceneObject(
-    names=("table", "tabletop", "table top"),
-    parts={"surface": ("tablelink",), "top": ("tablelink",), "tabletop": ("tablelink",)},
+    names=(
+        "table", "tabletop", "table top", "table surface", "wooden table", "brown table",
+        "workspace", "work space", "work surface", "worktable", "work table", "desk", "ground",
+        "floor", "surface", "countertop", "counter", "workbench", "bench",
+    ),
+    parts={"surface": ("tablelink",), "top": ("tablelink",), "tabletop": ("tablelink",),
+           "table top": ("tablelink",), "top surface": ("tablelink",), "plane": ("tablelink",)},
     default=("tablelink",),
+    colours=("brown", "wooden", "wood"),
 )
 
 
@@ -91,31 +114,52 @@ def _spec(parts: tuple[ScenePart, ...], objects: tuple[SceneObject, ...]) -> Sce
     return SceneSpec(parts=(*parts, TABLE_PART), objects=(*objects, TABLE_OBJECT))
 
 
+_BUTTON_PARTS = {
+    "button": ("button",),
+    "face": ("button",),
+    "front face": ("button",),
+    "top": ("button",),
+    "cap": ("button",),
+    "head": ("button",),
+    "surface": ("button",),
+    "red button": ("button",),
+    "rod": ("button.rod",),
+    "stem": ("button.rod",),
+    "shaft": ("button.rod",),
+    "plunger": ("button.rod",),
+}
+
+
+def _button_box(colours: tuple[str, ...]) -> SceneObject:
+    return SceneObject(
+        names=(
+            "button box", "buttonbox", "box", "frame", "housing", "casing", "case", "panel",
+            "button housing", "button base", "base", "device", "machine", "button panel",
+            *(f"{c} box" for c in colours),
+        ),
+        parts={"box": ("buttonbox",), "frame": ("buttonbox",), "housing": ("buttonbox",),
+               "base": ("buttonbox",), "casing": ("buttonbox",)},
+        default=("buttonbox",),
+        colours=colours,
+    )
+
+
+_RED_BUTTON = SceneObject(
+    names=("red button", "button", "push button", "pushbutton", "red push button", "switch",
+           "red switch", "knob", "red knob", "press button", "red cap", "stop button"),
+    parts=_BUTTON_PARTS,
+    default=("button",),
+    colours=("red",),
+    movable=True,
+)
+
 _BUTTON = _spec(
     (
         ScenePart("button", "button", ("stopbutton",)),
         ScenePart("button.rod", "button", rest=True),
         ScenePart("buttonbox", "buttonbox"),
     ),
-    (
-        SceneObject(
-            names=("red button", "button"),
-            parts={
-                "button": ("button",),
-                "face": ("button",),
-                "top": ("button",),
-                "cap": ("button",),
-                "rod": ("button.rod",),
-                "stem": ("button.rod",),
-            },
-            default=("button",),
-        ),
-        SceneObject(
-            names=("button box", "buttonbox", "box", "frame", "housing"),
-            parts={"box": ("buttonbox",), "frame": ("buttonbox",)},
-            default=("buttonbox",),
-        ),
-    ),
+    (_RED_BUTTON, _button_box(("yellow", "black"))),
 )
 
 _DOOR = _spec(
@@ -127,21 +171,38 @@ _DOOR = _spec(
     ),
     (
         SceneObject(
-            names=("door",),
+            names=("door", "safe door", "door panel", "panel", "cabinet door", "black door",
+                   "dark door", "grey door", "gray door", "front door", "vault door"),
             parts={
                 "door": ("door_link.door",),
                 "panel": ("door_link.door",),
+                "door panel": ("door_link.door",),
                 "handle": ("door_link.handle",),
+                "door handle": ("door_link.handle",),
                 "knob": ("door_link.handle",),
+                "door knob": ("door_link.handle",),
+                "doorknob": ("door_link.handle",),
+                "grip": ("door_link.handle",),
+                "bar": ("door_link.handle",),
                 "hinge": ("door_link.hinge",),
                 "axis": ("door_link.hinge",),
+                "pivot": ("door_link.hinge",),
             },
             default=("door_link.door",),
+            colours=("black", "dark", "grey", "gray", "navy"),
+            part_names={"handle": "handle", "door handle": "handle", "knob": "knob",
+                        "door knob": "knob", "doorknob": "knob", "silver handle": "handle",
+                        "grey handle": "handle", "gray handle": "handle", "metal handle": "handle",
+                        "hinge": "hinge", "door hinge": "hinge"},
+            movable=True,
         ),
         SceneObject(
-            names=("safe", "cabinet", "frame", "box"),
-            parts={"frame": ("doorlockB",), "body": ("doorlockB",)},
+            names=("safe", "cabinet", "frame", "box", "door frame", "safe body", "lock",
+                   "locker", "vault", "black box", "black safe", "dark safe", "grey safe",
+                   "strongbox", "housing"),
+            parts={"frame": ("doorlockB",), "body": ("doorlockB",), "box": ("doorlockB",)},
             default=("doorlockB",),
+            colours=("black", "dark", "grey", "gray", "navy"),
         ),
     ),
 )
@@ -154,18 +215,36 @@ _FAUCET = _spec(
     ),
     (
         SceneObject(
-            names=("faucet", "tap"),
+            names=("faucet", "tap", "water tap", "faucet tap", "grey faucet", "gray faucet",
+                   "silver faucet", "metal faucet", "spigot", "valve"),
             parts={
                 "handle": ("faucet_link2.handle",),
+                "faucet handle": ("faucet_link2.handle",),
+                "red handle": ("faucet_link2.handle",),
                 "lever": ("faucet_link2.handle",),
                 "knob": ("faucet_link2.handle",),
+                "valve": ("faucet_link2.handle",),
+                "grip": ("faucet_link2.handle",),
+                "arm": ("faucet_link2.handle",),
                 "head": ("faucet_link2.head",),
+                "faucet head": ("faucet_link2.head",),
                 "spout": ("faucet_link2.head",),
+                "nozzle": ("faucet_link2.head",),
                 "top": ("faucet_link2.head",),
                 "axis": ("faucet_link2.head",),
+                "hub": ("faucet_link2.head",),
                 "base": ("faucet_link",),
+                "stand": ("faucet_link",),
+                "body": ("faucet_link",),
+                "pipe": ("faucet_link",),
             },
             default=("faucet_link2.head", "faucet_link2.handle", "faucet_link"),
+            colours=("grey", "gray", "silver", "metal", "metallic", "red"),
+            part_names={"handle": "handle", "faucet handle": "faucet handle",
+                        "red handle": "red handle", "lever": "lever", "red lever": "lever",
+                        "knob": "knob", "red knob": "knob", "tap handle": "handle",
+                        "spout": "spout", "faucet head": "faucet head", "faucet base": "base"},
+            movable=True,
         ),
     ),
 )
@@ -181,25 +260,42 @@ SCENES: Mapping[str, SceneSpec] = MappingProxyType(
             ),
             (
                 SceneObject(
-                    names=("basketball", "ball"),
-                    parts={"ball": ("basketball",)},
+                    names=("basketball", "ball", "orange ball", "orange basketball", "sphere",
+                           "orange sphere", "round ball", "small ball", "brown ball"),
+                    parts={"ball": ("basketball",), "sphere": ("basketball",)},
                     default=("basketball",),
+                    colours=("orange", "brown"),
+                    movable=True,
                 ),
                 SceneObject(
-                    names=("basketball hoop", "hoop", "basket", "net", "goal"),
+                    names=("basketball hoop", "hoop", "basket", "net", "goal", "red hoop",
+                           "basketball net", "basketball basket", "basketball goal", "red ring",
+                           "ring", "rim", "red rim", "target"),
                     parts={
                         "rim": ("hooplink",),
                         "hoop": ("hooplink",),
                         "ring": ("hooplink",),
                         "opening": ("hooplink",),
                         "hole": ("hooplink",),
+                        "net": ("hooplink",),
+                        "basket": ("hooplink",),
+                        "edge": ("hooplink",),
+                        "mouth": ("hooplink",),
+                        "circle": ("hooplink",),
                         "backboard": ("backboardlink.backboard",),
                         "board": ("backboardlink.backboard",),
                         "pole": ("backboardlink.pole",),
                         "stand": ("backboardlink.pole",),
                         "post": ("backboardlink.pole",),
+                        "support": ("backboardlink.pole",),
                     },
                     default=("hooplink",),
+                    colours=("red",),
+                    part_names={"backboard": "backboard", "board": "board",
+                                "white backboard": "backboard", "white board": "board",
+                                "pole": "pole", "grey pole": "pole", "gray pole": "pole",
+                                "stand": "stand", "post": "post", "hoop pole": "pole",
+                                "hoop stand": "stand"},
                 ),
             ),
         ),
@@ -218,22 +314,51 @@ SCENES: Mapping[str, SceneSpec] = MappingProxyType(
             ),
             (
                 SceneObject(
-                    names=("blue cube", "cube", "block", "box", "object"),
-                    parts={"cube": ("obj",), "block": ("obj",)},
+                    names=("blue cube", "cube", "block", "box", "object", "blue block",
+                           "blue box", "blue object", "puck", "blue puck", "small cube",
+                           "small block", "blue thing", "item"),
+                    parts={"cube": ("obj",), "block": ("obj",), "box": ("obj",), "puck": ("obj",)},
                     default=("obj",),
+                    colours=("blue",),
+                    movable=True,
                 ),
                 SceneObject(
-                    names=("shelf", "rack"),
+                    names=("shelf", "rack", "bookshelf", "book shelf", "bookcase", "shelves",
+                           "shelving unit", "shelf unit", "wooden shelf", "brown shelf",
+                           "cabinet", "cupboard", "wooden rack", "shelving"),
                     parts={
                         "middle stack": ("shelf.middle",),
                         "middle shelf": ("shelf.middle",),
                         "middle level": ("shelf.middle",),
                         "middle layer": ("shelf.middle",),
+                        "middle compartment": ("shelf.middle",),
+                        "middle tier": ("shelf.middle",),
                         "middle": ("shelf.middle",),
                         "stack": ("shelf.middle",),
+                        "opening": ("shelf.middle",),
+                        "shelf opening": ("shelf.middle",),
+                        "compartment": ("shelf.middle",),
+                        "slot": ("shelf.middle",),
+                        "cavity": ("shelf.middle",),
+                        "space": ("shelf.middle",),
+                        "gap": ("shelf.middle",),
+                        "hole": ("shelf.middle",),
+                        "inside": ("shelf.middle",),
+                        "interior": ("shelf.middle",),
+                        "cubby": ("shelf.middle",),
+                        "shelf board": ("shelf.middle",),
+                        "board": ("shelf.middle",),
+                        "level": ("shelf.middle",),
+                        "goal": ("shelf.middle",),
+                        "target": ("shelf.middle",),
                         "frame": ("shelf",),
+                        "side": ("shelf",),
                     },
                     default=("shelf", "shelf.middle"),
+                    colours=("brown", "wooden", "wood", "beige", "tan"),
+                    part_names={"middle shelf": "middle shelf", "shelf opening": "opening",
+                                "compartment": "compartment", "middle compartment": "compartment",
+                                "shelf compartment": "compartment", "opening": "opening"},
                 ),
             ),
         ),
@@ -247,21 +372,32 @@ SCENES: Mapping[str, SceneSpec] = MappingProxyType(
             ),
             (
                 SceneObject(
-                    names=("red handle", "handle", "lever"),
+                    names=("red handle", "handle", "lever", "red lever", "press handle",
+                           "handle bar", "red grip", "red bar", "bar", "arm"),
                     parts={
                         "grip": ("handle_link.grip",),
                         "end": ("handle_link.grip",),
                         "top": ("handle_link.grip",),
                         "handle": ("handle_link.grip",),
+                        "red handle": ("handle_link.grip",),
+                        "red grip": ("handle_link.grip",),
+                        "knob": ("handle_link.grip",),
                         "lever": ("handle_link.lever",),
                         "arm": ("handle_link.lever",),
+                        "shaft": ("handle_link.lever",),
+                        "stem": ("handle_link.lever",),
                     },
                     default=("handle_link.grip",),
+                    colours=("red",),
+                    movable=True,
                 ),
                 SceneObject(
-                    names=("handle press", "box", "base", "housing"),
-                    parts={"base": ("hdlprs",), "box": ("hdlprs",)},
+                    names=("handle press", "box", "base", "housing", "grey box", "gray box",
+                           "black box", "handle base", "machine", "device", "press", "casing",
+                           "case", "handle box", "grey base", "gray base"),
+                    parts={"base": ("hdlprs",), "box": ("hdlprs",), "housing": ("hdlprs",)},
                     default=("hdlprs",),
+                    colours=("grey", "gray", "black", "dark"),
                 ),
             ),
         ),
@@ -274,23 +410,42 @@ SCENES: Mapping[str, SceneSpec] = MappingProxyType(
             ),
             (
                 SceneObject(
-                    names=("round ring", "ring", "nut", "round nut", "wrench"),
+                    names=("round ring", "ring", "nut", "round nut", "wrench", "green object",
+                           "green wrench", "grey ring", "gray ring", "silver ring", "metal ring",
+                           "washer", "hex nut", "annulus", "loop"),
                     parts={
                         "ring": ("asmbly_peg.ring",),
                         "round ring": ("asmbly_peg.ring",),
                         "hole": ("asmbly_peg.ring",),
                         "opening": ("asmbly_peg.ring",),
                         "rim": ("asmbly_peg.ring",),
+                        "annulus": ("asmbly_peg.ring",),
+                        "loop": ("asmbly_peg.ring",),
+                        "head": ("asmbly_peg.ring",),
+                        "nut": ("asmbly_peg.ring",),
+                        "center hole": ("asmbly_peg.ring",),
                         "handle": ("asmbly_peg.handle",),
                         "green handle": ("asmbly_peg.handle",),
+                        "grip": ("asmbly_peg.handle",),
+                        "green part": ("asmbly_peg.handle",),
+                        "stem": ("asmbly_peg.handle",),
                         "neck": ("asmbly_peg.neck",),
                     },
                     default=("asmbly_peg.ring",),
+                    colours=("green", "grey", "gray", "silver", "metal", "metallic"),
+                    part_names={"green handle": "green handle", "handle": "handle",
+                                "wrench handle": "handle", "ring handle": "handle",
+                                "green grip": "grip", "grip": "grip"},
+                    movable=True,
                 ),
                 SceneObject(
-                    names=("red stick", "stick", "peg", "red peg", "pole", "rod"),
-                    parts={"stick": ("peg",), "top": ("peg",), "axis": ("peg",)},
+                    names=("red stick", "stick", "peg", "red peg", "pole", "rod", "red pole",
+                           "red rod", "red cylinder", "cylinder", "post", "red post", "pin",
+                           "red pin", "column", "shaft", "spindle", "target peg"),
+                    parts={"stick": ("peg",), "top": ("peg",), "axis": ("peg",), "peg": ("peg",),
+                           "pole": ("peg",), "rod": ("peg",), "tip": ("peg",)},
                     default=("peg",),
+                    colours=("red", "maroon", "dark red"),
                 ),
             ),
         ),
@@ -307,25 +462,46 @@ SCENES: Mapping[str, SceneSpec] = MappingProxyType(
             ),
             (
                 SceneObject(
-                    names=("hammer",),
+                    names=("hammer", "red hammer", "mallet", "tool"),
                     parts={
                         "handle": ("hammer.handle",),
+                        "hammer handle": ("hammer.handle",),
+                        "red handle": ("hammer.handle",),
                         "grip": ("hammer.handle",),
+                        "shaft": ("hammer.handle",),
+                        "shank": ("hammer.handle",),
                         "head": ("hammer.head",),
+                        "hammer head": ("hammer.head",),
                         "face": ("hammer.head",),
                         "striking face": ("hammer.head",),
+                        "striking surface": ("hammer.head",),
+                        "striking end": ("hammer.head",),
+                        "metal head": ("hammer.head",),
                     },
                     default=("hammer.handle", "hammer.head"),
+                    colours=("red", "grey", "gray", "silver", "metal"),
+                    part_names={"hammer handle": "handle", "red handle": "handle",
+                                "hammer head": "head", "hammerhead": "head"},
+                    movable=True,
                 ),
                 SceneObject(
-                    names=("nail", "peg", "pin"),
-                    parts={"head": ("nail_link",), "nail": ("nail_link",)},
+                    names=("nail", "peg", "pin", "grey nail", "gray nail", "metal nail",
+                           "silver nail", "screw", "bolt", "spike", "stud", "nail peg"),
+                    parts={"head": ("nail_link",), "nail": ("nail_link",), "top": ("nail_link",),
+                           "nail head": ("nail_link",), "end": ("nail_link",), "tip": ("nail_link",)},
                     default=("nail_link",),
+                    colours=("grey", "gray", "silver", "metal", "metallic"),
+                    part_names={"nail head": "nail head"},
                 ),
                 SceneObject(
-                    names=("block", "box", "wall", "wooden block"),
-                    parts={"block": ("hammerblock",), "surface": ("hammerblock",)},
+                    names=("block", "box", "wall", "wooden block", "wooden box", "peg board",
+                           "pegboard", "board", "wood block", "wooden board", "brown box",
+                           "brown block", "crate", "nail board", "wooden wall", "target box",
+                           "cube", "wooden cube"),
+                    parts={"block": ("hammerblock",), "surface": ("hammerblock",),
+                           "box": ("hammerblock",), "face": ("hammerblock",)},
                     default=("hammerblock",),
+                    colours=("brown", "wooden", "wood", "beige", "tan"),
                 ),
             ),
         ),

@@ -9,6 +9,17 @@ before the operation and back after, so "left" is left for a person looking at t
 Bands and regions scale with the mask: an edge band is ``EDGE_FRACTION`` of the mask's extent
 across that edge (at least one pixel), so an edge exists for every non-empty mask.
 
+**Depth operations** (:data:`DEPTH_OPS`) also read the observation's depth: each pixel of the
+mask is back-projected to the world, and a *layer* of the part is kept,
+
+* ``top surface`` / ``bottom surface``: the pixels whose world height ``z`` lies within ``w``
+  of the highest / lowest point (the 99th / 1st percentile, robust to stray pixels),
+* ``front face`` / ``back face``: the pixels whose distance from the camera lies within ``w``
+  of the nearest / farthest — front and back as seen in the picture, like left and right,
+
+with ``w = clip(LAYER_FRACTION · extent, LAYER_MIN_M, LAYER_MAX_M)`` metres, ``extent`` the
+part's range of ``z`` (or of distance). A mask with no valid depth is returned unchanged.
+
 The processing slot is pluggable (:class:`MaskProcessor`): a model-written ``segment_object``
 function run in the sandbox can replace :class:`MaskOpProcessor`.
 """
@@ -37,6 +48,12 @@ RIM_WIDTH_PX = 2
 """Width of the boundary band of ``rim``, pixels."""
 TIP_FRACTION = 0.15
 """Length of the slice at an end of the principal axis that ``tip`` keeps."""
+LAYER_FRACTION = 0.15
+"""Thickness of a depth layer (``top surface`` …) as a fraction of the part's extent."""
+LAYER_MIN_M = 0.005
+"""Thinnest depth layer, metres."""
+LAYER_MAX_M = 0.02
+"""Thickest depth layer, metres."""
 
 
 def _check(mask: NDArray[np.generic]) -> Mask:
@@ -237,32 +254,128 @@ ALIASES: Mapping[str, str] = MappingProxyType(
 """Other spellings of the operations."""
 
 
+def _pixel_world(mask: Mask, obs: Observation) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
+    """Rows, columns and world points (N, 3) of the mask's pixels with valid depth (the
+    back-projection of :func:`geomanip.perception.backproject.backproject`)."""
+    from geomanip.perception.backproject import DEFAULT_MAX_DEPTH_M
+
+    depth = np.asarray(obs.depth_m, dtype=np.float64)
+    if depth.shape != mask.shape:
+        raise PerceptionError(f"mask {mask.shape} and depth {depth.shape} must be the same (H, W) shape")
+    valid = mask & np.isfinite(depth) & (depth > 0.0) & (depth < DEFAULT_MAX_DEPTH_M)
+    v, u = np.nonzero(valid)
+    d = depth[v, u]
+    k = obs.intrinsics
+    p_cam = np.stack([(u - k.cx) * d / k.fx, (v - k.cy) * d / k.fy, d], axis=1)
+    T = np.asarray(obs.T_world_camera, dtype=np.float64)
+    return v, u, np.asarray(p_cam @ T[:3, :3].T + T[:3, 3], dtype=np.float64)
+
+
+def _layer(mask: Mask, values: NDArray[np.float64], rows: NDArray[np.intp], cols: NDArray[np.intp],
+           high: bool) -> Mask:
+    """The pixels whose ``values`` (metres) lie within the layer thickness of the top
+    (``high``) or bottom of their range."""
+    if values.size == 0:
+        return mask.copy()
+    lo, hi = np.percentile(values, [1.0, 99.0])
+    w = float(np.clip(LAYER_FRACTION * (hi - lo), LAYER_MIN_M, LAYER_MAX_M))
+    keep = values >= hi - w if high else values <= lo + w
+    out = np.zeros_like(mask)
+    out[rows[keep], cols[keep]] = True
+    return out if out.any() else mask.copy()
+
+
+def _height_layer(high: bool) -> Callable[[Mask, Observation], Mask]:
+    def op(mask: Mask, obs: Observation) -> Mask:
+        rows, cols, pts = _pixel_world(mask, obs)
+        return _layer(mask, pts[:, 2], rows, cols, high)
+
+    return op
+
+
+def _view_layer(near: bool) -> Callable[[Mask, Observation], Mask]:
+    def op(mask: Mask, obs: Observation) -> Mask:
+        rows, cols, pts = _pixel_world(mask, obs)
+        eye = np.asarray(obs.T_world_camera, dtype=np.float64)[:3, 3]
+        dist = np.linalg.norm(pts - eye, axis=1)
+        return _layer(mask, dist, rows, cols, high=not near)
+
+    return op
+
+
+DEPTH_OPS: Mapping[str, Callable[[Mask, Observation], Mask]] = MappingProxyType(
+    {
+        "top surface": _height_layer(high=True),
+        "bottom surface": _height_layer(high=False),
+        "front face": _view_layer(near=True),
+        "back face": _view_layer(near=False),
+    }
+)
+"""Operations that read the observation's depth (see the module docstring)."""
+
+DEPTH_ALIASES: Mapping[str, str] = MappingProxyType(
+    {
+        "top face": "top surface",
+        "upper surface": "top surface",
+        "upper face": "top surface",
+        "top layer": "top surface",
+        "bottom face": "bottom surface",
+        "lower surface": "bottom surface",
+        "lower face": "bottom surface",
+        "underside": "bottom surface",
+        "bottom layer": "bottom surface",
+        "front surface": "front face",
+        "near face": "front face",
+        "near side": "front face",
+        "back surface": "back face",
+        "rear face": "back face",
+        "rear surface": "back face",
+        "far face": "back face",
+        "far side": "back face",
+    }
+)
+"""Other spellings of the depth operations."""
+
+
 def canonical_op_name(name: str) -> str | None:
     """The canonical operation for ``name`` (case, spaces, ``_``/``-`` and centre/center
     insensitive), or None."""
     key = " ".join(name.lower().replace("_", " ").replace("-", " ").split())
     key = key.replace("centre", "center")
-    if key in MASK_OPS:
+    if key in MASK_OPS or key in DEPTH_OPS:
         return key
-    alias = ALIASES.get(key)
-    return alias
+    return ALIASES.get(key) or DEPTH_ALIASES.get(key)
 
 
 def mask_op_names() -> tuple[str, ...]:
-    """Every accepted name (canonical first, then aliases)."""
-    return (*MASK_OPS, *ALIASES)
+    """Every accepted name (canonical first, then aliases; depth operations last)."""
+    return (*MASK_OPS, *ALIASES, *DEPTH_OPS, *DEPTH_ALIASES)
 
 
-def apply_mask_op(name: str, mask: NDArray[np.generic], *, upside_down: bool = False) -> Mask:
+def needs_depth(name: str) -> bool:
+    """Whether the operation ``name`` reads the observation's depth (:data:`DEPTH_OPS`)."""
+    return canonical_op_name(name) in DEPTH_OPS
+
+
+def apply_mask_op(
+    name: str, mask: NDArray[np.generic], *, upside_down: bool = False, obs: Observation | None = None
+) -> Mask:
     """Apply the operation ``name`` to ``mask`` in display orientation; ``result ⊆ mask``.
+    A depth operation (:data:`DEPTH_OPS`) needs ``obs`` (its depth, intrinsics and camera pose
+    must be those the mask was seen with).
 
     Raises:
-        PerceptionError: for an unknown name (listing the valid names) or a non-2-D mask.
+        PerceptionError: for an unknown name (listing the valid names), a non-2-D mask, or a
+            depth operation without an observation.
     """
     op = canonical_op_name(name)
     if op is None:
         raise PerceptionError(f"unknown mask operation {name!r}; valid operations: {', '.join(mask_op_names())}")
     m = _check(mask)
+    if op in DEPTH_OPS:
+        if obs is None:
+            raise PerceptionError(f"the mask operation {op!r} reads depth: pass the observation (obs=...)")
+        return DEPTH_OPS[op](m, obs) & m
     if upside_down:
         return np.ascontiguousarray(np.rot90(MASK_OPS[op](np.ascontiguousarray(np.rot90(m, 2))), 2)) & m
     return MASK_OPS[op](m) & m
@@ -284,10 +397,10 @@ def is_upside_down(obs: Observation) -> bool:
 
 
 class MaskOpProcessor:
-    """Applies the selection's ``geometry_hint`` (a mask-op name) in display orientation;
-    no hint → the mask unchanged."""
+    """Applies the selection's ``geometry_hint`` (a mask-op name) in display orientation,
+    depth operations with ``obs``'s depth; no hint → the mask unchanged."""
 
     def process(self, mask: Mask, selection: Selection, obs: Observation) -> Mask:
         if not selection.geometry_hint:
             return _check(mask)
-        return apply_mask_op(selection.geometry_hint, mask, upside_down=is_upside_down(obs))
+        return apply_mask_op(selection.geometry_hint, mask, upside_down=is_upside_down(obs), obs=obs)

@@ -13,12 +13,20 @@ identified"): when the selected mask has fewer than ``min_pixels`` pixels and a
 (nothing in front of it) and that mask and depth are used instead. The report records every
 part that used it. Robot parts (object ``"robot"``) get no cloud: their features come from the
 gripper pose.
+
+Every part's report says which mapping the selector made from the program's words to the
+scene (``mapping``: e.g. "'the round ring of the green object' → object 'round ring' (colour
+'green' of a vague noun 'object'), part 'round ring' (part word 'round ring') → labels
+asmbly_peg.ring"). Parts asked for as *optional* (:meth:`GeometryParser.parse`) that cannot be
+selected are left out and listed under ``unresolved`` with the reason, instead of failing the
+whole parse.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -61,6 +69,7 @@ class PartParse:
         points: points in the cloud (after downsampling).
         used_fallback: whether the ground-truth mask replaced the selected one.
         note: selection reason and remarks.
+        mapping: the selector's account of how the program's words were mapped to the scene.
     """
 
     part: PartRef
@@ -71,14 +80,22 @@ class PartParse:
     points: int
     used_fallback: bool = False
     note: str = ""
+    mapping: str = ""
 
 
 @dataclass(frozen=True)
 class ParseReport:
-    """What the parser did on one observation."""
+    """What the parser did on one observation.
+
+    Attributes:
+        camera: the camera parsed.
+        parts: one entry per part parsed.
+        unresolved: optional parts left out, with the reason (part, error message).
+    """
 
     camera: str
     parts: tuple[PartParse, ...] = field(default_factory=tuple)
+    unresolved: tuple[tuple[PartRef, str], ...] = field(default_factory=tuple)
 
     @property
     def fallback_parts(self) -> tuple[PartRef, ...]:
@@ -91,7 +108,8 @@ class ParseReport:
 
     def to_json(self) -> dict[str, Any]:
         """Plain-data form for run records: per part its key, label, hint, pixel and point
-        counts and ``gt_mask_fallback``; ``gt_mask_parts`` lists the parts that used it."""
+        counts, ``gt_mask_fallback`` and ``mapping``; ``gt_mask_parts`` lists the parts that
+        used the fallback, ``unresolved`` the optional parts left out and why."""
         return {
             "camera": self.camera,
             "parts": [
@@ -104,10 +122,12 @@ class ParseReport:
                     "points": p.points,
                     "gt_mask_fallback": p.used_fallback,
                     "note": p.note,
+                    "mapping": p.mapping,
                 }
                 for p in self.parts
             ],
             "gt_mask_parts": [p.key for p in self.fallback_parts],
+            "unresolved": [{"part": part.key, "error": why} for part, why in self.unresolved],
         }
 
 
@@ -140,26 +160,44 @@ class GeometryParser:
         self.min_pixels = int(min_pixels)
         self.voxel_m = float(voxel_m)
 
-    def parse(self, parts: Sequence[PartRef], obs: Observation) -> tuple[PartClouds, ParseReport]:
+    def parse(
+        self, parts: Sequence[PartRef], obs: Observation, *, optional: Collection[PartRef] = ()
+    ) -> tuple[PartClouds, ParseReport]:
         """Clouds for every non-robot part of ``parts`` (duplicates parsed once).
 
+        Args:
+            parts: the parts to parse.
+            obs: the observation.
+            optional: parts that may fail: one that cannot be selected or has an empty cloud
+                is left out of the clouds and listed in the report's ``unresolved``.
+
         Raises:
-            PerceptionError: a part cannot be selected, or its cloud is empty even after the
-                fallback.
+            PerceptionError: a part not in ``optional`` cannot be selected, or its cloud is
+                empty even after the fallback.
         """
         cands = self.candidate_source(obs)
         clouds: dict[PartRef, NDArray[np.float64]] = {}
         report: list[PartParse] = []
+        unresolved: list[tuple[PartRef, str]] = []
         for part in dict.fromkeys(parts):
             if part.is_robot:
                 report.append(PartParse(part, "", None, 0, 0, 0, note="robot part: from the gripper pose"))
                 continue
-            selection = self.selector.select(part, obs, cands)
-            points, parsed = self._cloud(part, selection, obs)
+            try:
+                selection = self.selector.select(part, obs, cands)
+                points, parsed = self._cloud(part, selection, obs)
+            except PerceptionError as exc:
+                if part not in optional:
+                    raise
+                logger.info("optional part %s left out: %s", part.key, exc)
+                unresolved.append((part, str(exc)))
+                continue
             clouds[part] = points
             report.append(parsed)
             logger.debug("parsed %s: %s", part.key, parsed)
-        return PartClouds(current=clouds), ParseReport(camera=obs.camera, parts=tuple(report))
+        return PartClouds(current=clouds), ParseReport(
+            camera=obs.camera, parts=tuple(report), unresolved=tuple(unresolved)
+        )
 
     def _cloud(self, part: PartRef, selection: Selection, obs: Observation) -> tuple[NDArray[np.float64], PartParse]:
         selected = np.asarray(selection.candidate.mask, dtype=bool)
@@ -167,15 +205,18 @@ class GeometryParser:
         used_fallback = False
         note = selection.reason
         mask, depth = selected, np.asarray(obs.depth_m)
+        seen = obs
         if n_selected < self.min_pixels:
             if self.fallback is not None and selection.members:
                 mask, gt_depth = self.fallback.isolated_view(obs.camera, selection.members)
                 depth = np.asarray(gt_depth)
+                # the processor's depth operations must read the depth the mask came with
+                seen = dataclasses.replace(obs, depth_m=depth)
                 used_fallback = True
                 note += f"; {n_selected} px < {self.min_pixels}: ground-truth mask ({int(mask.sum())} px)"
             else:
                 note += f"; only {n_selected} px and no ground-truth fallback"
-        processed = np.asarray(self.processor.process(mask, selection, obs), dtype=bool)
+        processed = np.asarray(self.processor.process(mask, selection, seen), dtype=bool)
         if processed.shape != mask.shape:
             raise PerceptionError(
                 f"the mask processor returned shape {processed.shape} for {part.key!r}; it must keep {mask.shape}"
@@ -198,4 +239,5 @@ class GeometryParser:
             points=len(points),
             used_fallback=used_fallback,
             note=note,
+            mapping=selection.reason,
         )

@@ -5,30 +5,59 @@ masks, and answers with a :class:`Selection`: the mask (possibly a union of cand
 optional *geometry hint*, the name of a mask operation (:mod:`geomanip.perception.mask_ops`)
 that turns the mask into the geometric component ("left edge").
 
-:class:`LabelSelector` is the offline selector: it matches the program's object and part
-words against a vocabulary of the scene's part labels. The vision-language selector of the
-paper (image + highlighted masks → "image i") plugs into the same protocol.
+:class:`LabelSelector` is the offline selector: it maps the program's free-text object and
+part words onto a vocabulary of the scene's part labels
+(:mod:`geomanip.envs.metaworld_scene`), and says which mapping it made
+(:class:`Resolution`, recorded as the selection's ``reason``). Names are compared in normal
+form (:mod:`geomanip.perception.names`: lower case, no articles, singular words, hyphens as
+spaces).
 
-Matching rules of :class:`LabelSelector`, on normalised text (lower case, single spaces, no
-leading article), first hit wins:
+**The object** (:meth:`LabelSelector.match_object`), first rule that applies:
 
-1. the object: an exact object name, else the longest object name contained in the text as
-   whole words ("the red button" → "button");
-2. the part: an exact part word of that object → its labels;
-3. a generic part word ("body", "surface", "object", the object's own name, …) → the
-   object's default labels;
-4. a mask-operation phrase in the part ("left edge", "left edge of door") → the rest of the
-   text resolved by rules 2, 3 and 5 (empty rest = default), with the operation as hint;
-5. a part word contained in the text as whole words (longest first) → its labels.
+1. an exact name of an object ("orange ball"), or a *part name* ("the backboard" = the
+   backboard of the hoop);
+2. the noun without colour and size words: the objects whose name has that noun ("the small
+   orange ball" → "ball"), else whose name occurs in the text as whole words, longest first
+   ("the red button box" → "button box");
+3. a vague noun ("object", "thing", "item", or none) with colour words: the one object of
+   those colours ("the green object" → the ring, whose handle is green); with no colour: the
+   scene's one movable object;
+4. several objects left: those whose colours include the text's colours, then the longest
+   matching name, then movable objects, then scene order — the choice is recorded;
+5. fuzzy: word overlap with per-word edit distance (:func:`~geomanip.perception.names.fuzzy_score`
+   ≥ 0.5, the best score; "basketbal hop" → "basketball hoop").
 
-Nothing matched → :class:`~geomanip.errors.PerceptionError` listing the candidate labels and
-the known part words.
+A colour that does not match the object found ("the red cube" for a blue cube) is recorded,
+not an error. No rule applies → :class:`~geomanip.errors.PerceptionError` listing every
+object's names (and, for words like "gripper", saying that the robot is ``… of the robot``).
+
+**The part** (:meth:`LabelSelector.resolve_part`), on the object found:
+
+1. an exact part word of the object → its labels;
+2. a generic word ("body", "surface", …), the object's own name or a name of the same
+   object ("the red button of the button") → the object's default labels (or the part a
+   part name means);
+3. a geometry phrase at the start ("left edge of the handle", "bottom surface") → its mask
+   operation, on the rest resolved by rules 1, 2, 4 (nothing left: the default labels);
+4. a part word contained in the text as whole words, longest first ("shelf opening" →
+   "opening");
+5. a geometry phrase anywhere in the text ("handle top" → ``top surface`` of the handle);
+6. a part word within edit distance ("hnadle" → "handle");
+7. anything else → the object's default labels, the whole object, recorded as a fallback.
+
+Geometry words and their operations: :data:`~geomanip.perception.names.PART_GEOMETRY` and
+every mask-operation name (``bottom surface``/``top surface``/``front face``/``back face``
+are depth layers, ``rim`` the mask's boundary band — "edge", "opening", "ring" —, ``tip``,
+``left edge`` …).
+
+:func:`unmappable_parts` runs these rules over a whole program before it is executed, so a
+planner can ask the model again about the names no object in the scene could mean.
 """
 
 from __future__ import annotations
 
-import re
-from collections.abc import Sequence
+import logging
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -38,13 +67,35 @@ from geomanip.envs.base import CandidatePart, Observation
 from geomanip.envs.metaworld_scene import SCENES, SceneObject
 from geomanip.errors import PerceptionError
 from geomanip.perception.candidates import CandidateMask, union
-from geomanip.perception.mask_ops import canonical_op_name, mask_op_names
-from geomanip.program.ir import PartRef
-
-GENERIC_PART_WORDS = frozenset(
-    {"body", "object", "whole", "whole body", "entire body", "surface", "area", "itself", "shape", "part"}
+from geomanip.perception.names import (
+    GENERIC_PART_WORDS,
+    VAGUE_NOUNS,
+    contains_words,
+    fuzzy_score,
+    geometry_op,
+    is_robot_name,
+    normal_form,
+    split_attributes,
+    words_match,
+    words_of,
 )
-"""Part words that mean the object as a whole (its default parts)."""
+from geomanip.program.ir import PartRef, TaskProgram
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "GENERIC_PART_WORDS",
+    "LabelSelector",
+    "ObjectMatch",
+    "PartSelector",
+    "Resolution",
+    "Selection",
+    "normalise",
+    "unmappable_parts",
+]
+
+FUZZY_MIN_SCORE = 0.5
+"""Least :func:`~geomanip.perception.names.fuzzy_score` of a fuzzy object match."""
 
 
 @dataclass(frozen=True)
@@ -72,17 +123,97 @@ class PartSelector(Protocol):
 
 
 def normalise(text: str) -> str:
-    """Lower case, single spaces, no leading article, ``_``/``-`` as spaces."""
+    """Lower case, single spaces, no leading article, ``_``/``-`` as spaces (the program's own
+    normalisation; the selector compares in :func:`~geomanip.perception.names.normal_form`)."""
+    import re
+
     t = " ".join(text.lower().replace("_", " ").replace("-", " ").split())
     return re.sub(r"^(the|a|an) ", "", t)
 
 
-def _contains_words(text: str, phrase: str) -> bool:
-    return re.search(rf"(^| ){re.escape(phrase)}( |$)", text) is not None
+@dataclass(frozen=True)
+class ObjectMatch:
+    """Which scene object an object name means, and why.
+
+    Attributes:
+        obj: the object.
+        how: the rule that matched, in words ("name 'orange ball'", "colour 'green' of a
+            vague noun 'object'", "fuzzy: 'basketbal' ≈ 'basketball' (score 1.00)").
+        part_word: the part a *part name* means ("backboard"), else None.
+        fuzzy: the match was fuzzy (or chose between several objects).
+    """
+
+    obj: SceneObject
+    how: str
+    part_word: str | None = None
+    fuzzy: bool = False
+
+
+@dataclass(frozen=True)
+class Resolution:
+    """The mapping the selector made for one part: object, labels and mask operation.
+
+    Attributes:
+        part: the part as the program names it.
+        object_name: the scene object's first name.
+        labels: the candidate labels meant.
+        op: the mask operation applied to them, or None.
+        object_how: how the object was found (:attr:`ObjectMatch.how`).
+        part_how: how the part was found ("part word 'rim'", "geometry 'bottom surface' → op
+            'bottom surface' of the default parts", "unknown part word 'window': default
+            parts (whole object)").
+        fallback: the part word named nothing known, so the whole object is used.
+        fuzzy: the object or the part was matched fuzzily.
+    """
+
+    part: PartRef
+    object_name: str
+    labels: tuple[str, ...]
+    op: str | None
+    object_how: str
+    part_how: str
+    fallback: bool = False
+    fuzzy: bool = False
+
+    @property
+    def text(self) -> str:
+        """The mapping in one line, for reports:
+        ``'the round ring of the green object' → object 'round ring' (name 'green object'),
+        part 'round ring' (part word 'round ring') → labels asmbly_peg.ring``."""
+        op = f" + op {self.op!r}" if self.op else ""
+        return (f"{self.part.key!r} → object {self.object_name!r} ({self.object_how}), "
+                f"part {self.part.part!r} ({self.part_how}) → labels {'+'.join(self.labels)}{op}")
+
+    def to_json(self) -> dict[str, object]:
+        """Plain data for run records."""
+        return {"part": self.part.key, "object": self.object_name, "labels": list(self.labels),
+                "op": self.op, "object_how": self.object_how, "part_how": self.part_how,
+                "fallback": self.fallback, "fuzzy": self.fuzzy, "mapping": self.text}
+
+
+def _unique(objs: Iterable[SceneObject]) -> list[SceneObject]:
+    """Distinct objects by identity, in order (a SceneObject holds mappings: not hashable)."""
+    out: list[SceneObject] = []
+    for o in objs:
+        if not any(o is x for x in out):
+            out.append(o)
+    return out
+
+
+@dataclass(frozen=True)
+class _Name:
+    """One name of an object in normal form (a part name carries the part it means)."""
+
+    text: str
+    colours: tuple[str, ...]
+    noun: str
+    obj: SceneObject
+    part_word: str | None
 
 
 class LabelSelector:
-    """Offline selector: program words → scene part labels via a vocabulary.
+    """Offline selector: free-text program words → scene part labels via a vocabulary (see the
+    module docstring for the rules).
 
     Args:
         objects: the scene's objects with their names, part words and default parts.
@@ -96,6 +227,16 @@ class LabelSelector:
             raise PerceptionError("a LabelSelector needs at least one vocabulary object")
         self.objects = tuple(objects)
         self.all_parts = tuple(all_parts)
+        names: list[_Name] = []
+        for o in self.objects:
+            for n in o.names:
+                w = words_of(n)
+                names.append(_Name(" ".join(w), *split_attributes(w), o, None))
+            for n, pw in o.part_names.items():
+                w = words_of(n)
+                names.append(_Name(" ".join(w), *split_attributes(w), o, pw))
+        self._names = tuple(names)
+        self._cache: dict[PartRef, Resolution] = {}
 
     @classmethod
     def for_metaworld(cls, task: str, all_parts: Sequence[CandidatePart] = ()) -> LabelSelector:
@@ -105,65 +246,203 @@ class LabelSelector:
             raise PerceptionError(f"no vocabulary for task {task!r}; valid tasks: {', '.join(SCENES)}")
         return cls(SCENES[short].objects, all_parts)
 
-    # -------------------------------------------------------------- resolving words
-    def find_object(self, obj: str) -> SceneObject:
-        text = normalise(obj)
-        for o in self.objects:
-            if text in o.names:
-                return o
-        best: tuple[int, SceneObject] | None = None
-        for o in self.objects:
-            for name in o.names:
-                if _contains_words(text, name) and (best is None or len(name) > best[0]):
-                    best = (len(name), o)
-        if best is None:
-            known = "; ".join(", ".join(o.names) for o in self.objects)
-            raise PerceptionError(f"no object in this scene is called {obj!r}; known objects: {known}")
-        return best[1]
+    # -------------------------------------------------------------- objects
+    def valid_names(self) -> str:
+        """Every object's names, for error messages."""
+        return "; ".join(", ".join(o.names) for o in self.objects)
 
-    def _resolve_part(self, o: SceneObject, text: str) -> tuple[str, ...] | None:
-        if text in o.parts:
-            return o.parts[text]
-        if not text or text in GENERIC_PART_WORDS or text in o.names:
-            return o.default
-        for word in sorted(o.parts, key=len, reverse=True):
-            if _contains_words(text, word):
-                return o.parts[word]
+    def find_object(self, obj: str) -> SceneObject:
+        """The scene object ``obj`` names (see :meth:`match_object`)."""
+        return self.match_object(obj).obj
+
+    def match_object(self, obj: str) -> ObjectMatch:
+        """The scene object ``obj`` names and the rule that found it.
+
+        Raises:
+            PerceptionError: no object in the scene is plausibly meant; lists every name.
+        """
+        found = self._match_object(obj, fuzzy=True)
+        if found is not None:
+            return found
+        text = normal_form(obj)
+        robot = (" — it is the robot: name its parts as '… of the robot', e.g. 'the center of "
+                 "the gripper of the robot'") if is_robot_name(text) else ""
+        raise PerceptionError(
+            f"no object in this scene is called {obj!r}{robot}; known objects: {self.valid_names()}"
+        )
+
+    def _match_object(self, obj: str, *, fuzzy: bool) -> ObjectMatch | None:
+        w = words_of(obj)
+        text = " ".join(w)
+        for n in self._names:
+            if n.text == text:
+                return ObjectMatch(n.obj, f"name {n.text!r}" if n.part_word is None
+                                   else f"part name {n.text!r} → part {n.part_word!r}", n.part_word)
+        colours, noun = split_attributes(w)
+        hits = [n for n in self._names if noun and n.noun == noun]
+        rule = f"noun {noun!r}"
+        if not hits:
+            inside = [n for n in self._names if n.noun and contains_words(noun, n.noun)]
+            if inside:
+                longest = max(len(n.noun) for n in inside)
+                hits = [n for n in inside if len(n.noun) == longest]
+                rule = f"name {hits[0].noun!r} in {noun!r}"
+        if not hits and (not noun or noun in VAGUE_NOUNS or all(x in VAGUE_NOUNS for x in noun.split())):
+            if colours:
+                pool = [o for o in self.objects if set(colours) <= set(o.colours)]
+                rule = f"colour {' '.join(colours)!r} of a vague noun {noun or '(none)'!r}"
+            else:
+                pool = [o for o in self.objects if o.movable]
+                rule = f"the scene's movable object for the vague noun {noun or '(none)'!r}"
+            if len(pool) == 1:
+                return ObjectMatch(pool[0], rule)
+            return None
+        if hits:
+            return self._choose(hits, colours, rule)
+        if not fuzzy:
+            return None
+        scored = [(fuzzy_score(noun or text, n.noun or n.text), n) for n in self._names]
+        best = max((sc for sc, _ in scored), default=0.0)
+        if best < FUZZY_MIN_SCORE:
+            return None
+        top = [n for sc, n in scored if sc == best]
+        choice = self._choose(top, colours, f"fuzzy: {noun or text!r} ≈ {top[0].text!r} (score {best:.2f})")
+        return ObjectMatch(choice.obj, choice.how, choice.part_word, fuzzy=True)
+
+    def _choose(self, hits: list[_Name], colours: tuple[str, ...], rule: str) -> ObjectMatch:
+        """One object among name hits: by colour, then the longest name, movable, scene order."""
+        objs = _unique(n.obj for n in hits)
+        note = ""
+        if colours:
+            coloured = [o for o in objs if set(colours) <= set(o.colours)]
+            if coloured:
+                objs = coloured
+            else:
+                note = f"; colour {' '.join(colours)!r} does not match (its colours: " + \
+                    f"{', '.join(objs[0].colours) or 'none known'})"
+        if len(objs) > 1:
+            longest = max(len(n.text) for n in hits if n.obj in objs)
+            objs = [o for o in objs if any(n.obj is o and len(n.text) == longest for n in hits)]
+        if len(objs) > 1:
+            movable = [o for o in objs if o.movable]
+            objs = movable or objs
+        chosen = objs[0]
+        hit = next(n for n in hits if n.obj is chosen)
+        ambiguous = len(_unique(n.obj for n in hits)) > 1
+        if ambiguous:
+            others = ", ".join(repr(n.obj.names[0]) for n in hits if n.obj is not chosen)
+            note += f"; chosen over {others}"
+        return ObjectMatch(chosen, rule + note, hit.part_word, fuzzy=ambiguous)
+
+    # -------------------------------------------------------------- parts
+    def _same_object(self, o: SceneObject, text: str) -> _Name | None:
+        """A name of ``o`` that ``text`` is, exactly or up to colour and size words ("red
+        button" of the button, "orange ball" of the basketball)."""
+        if not text:
+            return None
+        _colours, noun = split_attributes(text.split())
+        for n in self._names:
+            if n.obj is o and (n.text == text or (noun and n.noun == noun)):
+                return n
         return None
+
+    def _part_labels(self, o: SceneObject, text: str, default: tuple[str, ...], *,
+                     contained: bool = True) -> tuple[tuple[str, ...], str] | None:
+        """Labels for part words (rules 1, 2 and, with ``contained``, 4), or None."""
+        if text in o.parts:
+            return o.parts[text], f"part word {text!r}"
+        words = {normal_form(k): k for k in o.parts}
+        if text in words:
+            return o.parts[words[text]], f"part word {words[text]!r}"
+        if not text or text in GENERIC_PART_WORDS:
+            return default, f"generic {text or '(none)'!r} → default parts"
+        same = self._same_object(o, text)
+        if same is not None:
+            if same.part_word is not None:
+                return o.parts[same.part_word], f"part name {text!r} → part {same.part_word!r}"
+            return default, f"names the object itself ({same.text!r}) → default parts"
+        inside = [k for k in words if contains_words(text, k)] if contained else []
+        if inside:
+            k = max(inside, key=len)
+            return o.parts[words[k]], f"part word {words[k]!r} in {text!r}"
+        return None
+
+    def resolve_part(self, part: PartRef) -> Resolution:
+        """The mapping of ``part`` onto the scene's labels (see the module docstring).
+
+        Raises:
+            PerceptionError: no object in the scene is plausibly meant by ``part.obj`` (the
+                message lists the valid names), or ``part`` is a robot part.
+        """
+        cached = self._cache.get(part)
+        if cached is not None:
+            return cached
+        if part.is_robot:
+            raise PerceptionError(f"{part.key!r} is a robot part: its geometry comes from the gripper pose")
+        m = self.match_object(part.obj)
+        o = m.obj
+        default = o.parts[m.part_word] if m.part_word is not None else o.default
+        text = normal_form(part.part)
+        res = self._resolve_words(part, m, text, default)
+        log.debug("%s", res.text)
+        self._cache[part] = res
+        return res
+
+    def _resolve_words(self, part: PartRef, m: ObjectMatch, text: str, default: tuple[str, ...]) -> Resolution:
+        o = m.obj
+
+        def done(labels: tuple[str, ...], op: str | None, how: str, *, fallback: bool = False,
+                 fuzzy: bool = False) -> Resolution:
+            op = None if op == "whole" else op
+            return Resolution(part, o.names[0], labels, op, m.how, how, fallback, m.fuzzy or fuzzy)
+
+        found = self._part_labels(o, text, default, contained=False)
+        if found is not None:
+            return done(found[0], None, found[1])
+        words = text.split()
+        # 3. a geometry phrase at the start, the rest ("of the handle") resolved as a part
+        for n in range(len(words), 0, -1):
+            op = geometry_op(" ".join(words[:n]))
+            if op is None:
+                continue
+            rest = words[n:]
+            if rest and rest[0] == "of":
+                rest = rest[1:]
+            sub = self._part_labels(o, " ".join(rest), default)
+            if sub is not None:
+                return done(sub[0], op, f"geometry {' '.join(words[:n])!r} → op {op!r} of {sub[1]}")
+            break
+        # 4. a part word contained in the text
+        found = self._part_labels(o, text, default)
+        if found is not None:
+            return done(found[0], None, found[1])
+        # 5. a geometry phrase anywhere, the other words resolved as a part
+        for n in range(len(words), 0, -1):
+            for i in range(0, len(words) - n + 1):
+                phrase = " ".join(words[i:i + n])
+                op = geometry_op(phrase)
+                if op is None:
+                    continue
+                other = " ".join(w for w in words[:i] + words[i + n:] if w != "of")
+                sub = self._part_labels(o, other, default)
+                if sub is not None:
+                    return done(sub[0], op, f"geometry {phrase!r} → op {op!r} of {sub[1]}")
+                return done(default, op, f"geometry {phrase!r} → op {op!r} of the default parts "
+                            f"({other!r} names no part)", fallback=True)
+        # 6. a part word within edit distance
+        keys = {normal_form(k): k for k in o.parts}
+        for k, orig in sorted(keys.items(), key=lambda kv: -len(kv[0])):
+            kw = k.split()
+            if len(kw) == len(words) and all(words_match(a, b) for a, b in zip(words, kw, strict=True)):
+                return done(o.parts[orig], None, f"fuzzy part word {orig!r} ≈ {text!r}", fuzzy=True)
+        # 7. the whole object
+        return done(default, None, f"unknown part word {part.part!r}: default parts (whole object)",
+                    fallback=True)
 
     def resolve(self, part: PartRef) -> tuple[tuple[str, ...], str | None, str]:
         """(labels, geometry hint, reason) for ``part``, without looking at an image."""
-        o = self.find_object(part.obj)
-        text = normalise(part.part)
-        if text in o.parts:
-            return o.parts[text], None, f"part word {text!r}"
-        if text in GENERIC_PART_WORDS or text in o.names:
-            return o.default, None, f"generic part {text!r} → default parts of {o.names[0]!r}"
-        hint, rest = self._split_op(text)
-        if hint is not None:
-            labels = self._resolve_part(o, rest)
-            if labels is not None:
-                return labels, hint, f"mask operation {hint!r} of {rest or 'the default parts'!r}"
-        labels = self._resolve_part(o, text)
-        if labels is not None:
-            return labels, None, f"part word contained in {text!r}"
-        known = ", ".join(sorted(o.parts))
-        raise PerceptionError(
-            f"no part {part.part!r} of {part.obj!r} in this scene; part words of {o.names[0]!r}: {known}; "
-            f"generic words: {', '.join(sorted(GENERIC_PART_WORDS))}; mask operations: {', '.join(mask_op_names())}"
-        )
-
-    @staticmethod
-    def _split_op(text: str) -> tuple[str | None, str]:
-        """The longest mask-op phrase at the start of ``text`` and the rest ("of X" stripped)."""
-        words = text.split()
-        for n in range(len(words), 0, -1):
-            op = canonical_op_name(" ".join(words[:n]))
-            if op is not None:
-                rest = " ".join(words[n:])
-                rest = re.sub(r"^of (the )?", "", rest)
-                return op, rest
-        return None, text
+        r = self.resolve_part(part)
+        return r.labels, r.op, r.text
 
     # -------------------------------------------------------------- selecting
     def select(self, part: PartRef, obs: Observation, candidates: Sequence[CandidateMask]) -> Selection:
@@ -184,3 +463,22 @@ class LabelSelector:
             f"{part.key!r} means the part(s) {', '.join(labels)}, but none is among the candidates of "
             f"camera {obs.camera!r}; candidate labels: {visible}"
         )
+
+
+def unmappable_parts(program: TaskProgram, selector: LabelSelector) -> list[str]:
+    """The parts of ``program`` that no object of the selector's scene can mean, each as
+    ``"<part key>: <why, with the valid names>"`` — empty when every part maps.
+
+    Run it when a program is accepted: a name that maps to nothing would otherwise fail only
+    in the stage that perceives it. Robot parts (``… of the robot``) are never perceived and
+    never listed; a part word the object does not know is not listed either (it maps to the
+    whole object, recorded in the selection)."""
+    out: list[str] = []
+    for part in program.parts:
+        if part.is_robot:
+            continue
+        try:
+            selector.resolve_part(part)
+        except PerceptionError as exc:
+            out.append(f"{part.key}: {exc}")
+    return out
