@@ -8,7 +8,14 @@ state it chose to pass, e.g. the current part clouds).
 Implementations here:
 
 * :class:`PredicateRegistry` — a geometric predicate per condition text (exact, normalised
-  match); unknown texts raise :class:`~geomanip.errors.FlowError` listing the known ones.
+  match), then any number of :class:`PredicateSource` s that read a text into a predicate (the
+  default set, :class:`geomanip.execution.predicates.DefaultPredicates`); unknown texts raise
+  :class:`~geomanip.errors.FlowError` listing the known ones and the supported forms.
+* :class:`AskWhenUndecided` — the registry first; a text it cannot read goes to a
+  vision-language model's :class:`YesNoQuestion` when one is configured.
+* :func:`check_flow_conditions` — the planning-time check: every condition a program's flows
+  ask must be decidable (by a predicate, or by a configured model), else FlowError naming the
+  condition and the supported predicates, so a repair loop can ask again.
 * :func:`cost_below` — builds a predicate "the condition holds when every cost term is below
   tolerance" from the cost terms of a relation evaluated at the current gripper pose.
 * :class:`ScriptedCondition` — answers from a fixed script per text (replaying a recorded
@@ -32,6 +39,7 @@ from numpy.typing import NDArray
 from geomanip.constraints.term import CostTerm
 from geomanip.envs.base import Observation
 from geomanip.errors import FlowError
+from geomanip.program.ir import TaskProgram
 
 logger = logging.getLogger(__name__)
 
@@ -79,17 +87,74 @@ Predicate = Callable[[ConditionContext], bool]
 """A geometric test of the current state."""
 
 
+@runtime_checkable
+class PredicateSource(Protocol):
+    """Reads a condition text into a predicate (e.g. the default predicate set)."""
+
+    @property
+    def forms(self) -> tuple[str, ...]:
+        """The phrasings it reads, for error messages."""
+        ...
+
+    def lookup(self, condition_text: str) -> Predicate | None:
+        """The predicate for ``condition_text``, or None when it does not read it.
+
+        Raises:
+            FlowError: it reads the text but the text is wrong (e.g. names no known part).
+        """
+        ...
+
+
 class PredicateRegistry:
-    """Answers each condition text with the predicate registered for it.
+    """Answers each condition text with the predicate registered for it, else the first of its
+    ``sources`` that reads it.
 
     Texts are matched after :func:`normalise_condition`, so "The cup is filled." and "the cup
     is filled" are one key.
     """
 
-    def __init__(self, predicates: Mapping[str, Predicate] | None = None) -> None:
+    def __init__(
+        self,
+        predicates: Mapping[str, Predicate] | None = None,
+        sources: Sequence[PredicateSource] = (),
+    ) -> None:
         self._predicates: dict[str, Predicate] = {}
+        self.sources = tuple(sources)
         for text, predicate in (predicates or {}).items():
             self.register(text, predicate)
+
+    def lookup(self, condition_text: str) -> Predicate | None:
+        """The predicate that decides ``condition_text``, or None (FlowError from a source that
+        reads the text but finds it wrong)."""
+        key = normalise_condition(condition_text)
+        predicate = self._predicates.get(key)
+        if predicate is not None:
+            return predicate
+        for source in self.sources:
+            found = source.lookup(key)
+            if found is not None:
+                return found
+        return None
+
+    def can_decide(self, condition_text: str) -> bool:
+        """Whether some predicate decides ``condition_text`` (FlowError as :meth:`lookup`)."""
+        return self.lookup(condition_text) is not None
+
+    @property
+    def forms(self) -> tuple[str, ...]:
+        """The supported phrasings of every source, in order."""
+        return tuple(f for source in self.sources for f in source.forms)
+
+    def unknown_message(self, stage: int, condition_text: str) -> str:
+        """Why ``condition_text`` cannot be decided, with what can."""
+        key = normalise_condition(condition_text)
+        known = ", ".join(f"'{k}'" for k in self.known)
+        forms = "; ".join(self.forms)
+        listed = " and ".join(
+            x for x in (f"known conditions are: {known}" if known else "",
+                        f"supported predicates: {forms}" if forms else "") if x
+        ) or "known conditions are: (none registered)"
+        return f"stage {stage}: no predicate for condition '{key}'; {listed}"
 
     def register(self, condition_text: str, predicate: Predicate) -> None:
         """Add ``predicate`` for ``condition_text``; a text may be registered once."""
@@ -106,15 +171,65 @@ class PredicateRegistry:
         return tuple(sorted(self._predicates))
 
     def evaluate(self, condition_text: str, context: ConditionContext) -> bool:
-        key = normalise_condition(condition_text)
-        predicate = self._predicates.get(key)
+        predicate = self.lookup(condition_text)
         if predicate is None:
-            known = ", ".join(f"'{k}'" for k in self.known) or "(none registered)"
-            raise FlowError(
-                f"stage {context.stage}: no predicate for condition '{key}'; known conditions "
-                f"are: {known}"
-            )
+            raise FlowError(self.unknown_message(context.stage, condition_text))
         return bool(predicate(context))
+
+
+@dataclass(frozen=True)
+class AskWhenUndecided:
+    """The registry decides what it can; any other condition is asked of a vision-language
+    model (``question``) when there is one, and is a FlowError otherwise."""
+
+    registry: PredicateRegistry
+    question: YesNoQuestion | None = None
+
+    def can_decide(self, condition_text: str) -> bool:
+        return self.question is not None or self.registry.can_decide(condition_text)
+
+    def evaluate(self, condition_text: str, context: ConditionContext) -> bool:
+        predicate = self.registry.lookup(condition_text)
+        if predicate is not None:
+            return bool(predicate(context))
+        if self.question is None:
+            raise FlowError(
+                self.registry.unknown_message(context.stage, condition_text)
+                + "; and no vision-language model is configured to ask"
+            )
+        return self.question.evaluate(condition_text, context)
+
+
+def check_flow_conditions(
+    program: TaskProgram,
+    registry: PredicateRegistry,
+    *,
+    ask_model: bool = False,
+) -> None:
+    """Planning-time check: every flow of ``program`` reads, and every condition its flows ask
+    is decidable — by a predicate of ``registry``, or (``ask_model``) by a vision-language
+    model's yes/no question.
+
+    Raises:
+        FlowError: an unreadable flow (the accepted forms listed), or a condition nothing can
+            decide (naming the stage, the condition and the supported predicates, and what
+            to write instead).
+    """
+    from geomanip.execution.flow import flow_conditions
+
+    for stage, condition in flow_conditions(program):
+        try:
+            ok = registry.can_decide(condition)
+        except FlowError as exc:
+            raise FlowError(f"stage {stage}: flow condition '{condition}': {exc}") from exc
+        if ok or ask_model:
+            continue
+        raise FlowError(
+            registry.unknown_message(stage, condition)
+            + ". No vision-language model is configured to ask about it, so rewrite the "
+            "condition as one of the supported predicates, or use a flow without a condition "
+            "(e.g. 'repeat this stage 3 times', 'go to stage K', or none)"
+        )
 
 
 def cost_below(

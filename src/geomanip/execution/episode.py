@@ -1,7 +1,13 @@
 """One MetaWorld episode end to end: environment, program, perception, executor, record.
 
-    reset(seed) → perceive (the episode's one camera) → run_program(stages, StageExecutor)
+    check the flows → reset(seed) → perceive (the episode's one camera)
+    → run_program(stages, StageExecutor, default predicates)
     → success = the environment's success flag at any step, within max_steps and max_replans.
+
+The episode stops at the first success, whatever stage it is in. Flow conditions are decided
+by the default predicates (:mod:`geomanip.execution.predicates`) from the clouds and the
+robot's own state; a program whose flow cannot be read or decided is refused before the
+episode starts, and any error during it ends it — either way the result records ``error``.
 
 The program comes from the built-in library (``programs/metaworld/<task>.txt``) unless one is
 given. Perception is the offline select-process scheme: the label selector maps the program's
@@ -18,7 +24,7 @@ from __future__ import annotations
 import atexit
 import logging
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from geomanip.envs.base import Observation
-from geomanip.errors import ConfigError
+from geomanip.errors import ConfigError, GeomanipError
 from geomanip.execution.executor import ExecutorConfig, Perception, StageExecutor
 from geomanip.program.ir import PartRef, StageKind, TaskProgram
 
@@ -76,6 +82,10 @@ class EpisodeResult:
         timings: seconds per phase (reset, perceive, compile, solve, path, track, total).
         wall_s: the episode's wall time (reset to end), seconds.
         trace_message: the stage machine's final message.
+        error: the error that ended the episode early, ``"<Type>: <message>"`` ("" when none):
+            a flow that cannot be read or decided, a runaway loop, a perception or solver
+            error. ``success`` is still the environment's flag.
+        flow: one entry per stage execution: stage, iteration, where control went and why.
         frames: display frames when ``config.video`` (not serialised).
     """
 
@@ -94,6 +104,8 @@ class EpisodeResult:
     perceptions: int
     completed: bool
     trace_message: str = ""
+    error: str = ""
+    flow: list[dict[str, Any]] = field(default_factory=list)
     frames: list[np.ndarray] = field(default_factory=list, repr=False)
 
     def to_json(self) -> dict[str, Any]:
@@ -122,6 +134,8 @@ class EpisodeResult:
             "wall_s": round(self.wall_s, 4),
             "completed": self.completed,
             "message": self.trace_message,
+            "flow": self.flow,
+            "error": self.error or None,
         }
 
     def bench_row(self) -> dict[str, Any]:
@@ -136,8 +150,8 @@ class EpisodeResult:
             "perceptions": self.perceptions,
             "gt_mask_parts": self.gt_mask_parts,
             "failed_stage": failed[-1]["stage"] if failed else None,
-            "message": (failed[-1]["message"] if failed else self.trace_message)[:300],
-            "error": None,
+            "message": (self.error or (failed[-1]["message"] if failed else self.trace_message))[:300],
+            "error": self.error or None,
         }
 
 
@@ -285,8 +299,17 @@ def run_metaworld_episode(
     program_source: str | None = None,
     env: Any | None = None,
     compile_fn: Any | None = None,
+    ask: Callable[[str, Observation], str] | None = None,
 ) -> EpisodeResult:
     """Run one episode and return its record.
+
+    The program's flows are checked before the episode starts
+    (:func:`~geomanip.execution.conditions.check_flow_conditions`: every flow reads and every
+    condition is decided by the default predicates, :mod:`geomanip.execution.predicates`, or
+    by ``ask``). The episode stops at the first success, whatever stage it is in, and no flow
+    condition is asked after it. An error during the episode — an unreadable or undecidable
+    flow, a runaway loop (``max_transitions``), a perception or solver error — ends it: the
+    result records ``error`` (type and message), ``success`` is the environment's flag.
 
     Args:
         config: task, seed, camera and limits.
@@ -296,12 +319,21 @@ def run_metaworld_episode(
         env: an environment to use (default: this process's cached one for the task).
         compile_fn: the stage compiler (default: the typed ``compile_stage``; code mode passes
             :class:`~geomanip.execution.code_compile.CodeFallbackCompiler`).
+        ask: a vision-language model's yes/no answer, ``ask(question, observation) -> text``,
+            for flow conditions no predicate decides (None: such a condition is refused
+            before the episode starts).
 
     Raises:
         ConfigError: unknown task or camera, or no library program for the task.
     """
-    from geomanip.execution.conditions import PredicateRegistry
-    from geomanip.execution.stage_machine import run_program
+    from geomanip.execution.conditions import (
+        AskWhenUndecided,
+        PredicateRegistry,
+        YesNoQuestion,
+        check_flow_conditions,
+    )
+    from geomanip.execution.predicates import DefaultPredicates
+    from geomanip.execution.stage_machine import MachineTrace, RunawayFlowError, run_program
     from geomanip.planning.library import load_program
 
     if program is None:
@@ -315,6 +347,19 @@ def run_metaworld_episode(
     if config.camera not in env.cameras:
         raise ConfigError(f"unknown camera {config.camera!r}; valid cameras: "
                           + ", ".join(env.cameras))
+    predicates = DefaultPredicates.for_program(program)
+    registry = PredicateRegistry(sources=(predicates,))
+    condition = AskWhenUndecided(registry, YesNoQuestion(ask) if ask is not None else None)
+    error = ""
+    condition_parts: tuple[PartRef, ...] = ()
+    try:
+        check_flow_conditions(program, registry, ask_model=ask is not None)
+        condition_parts = _condition_parts(program, predicates)
+    except GeomanipError as exc:
+        error = f"{type(exc).__name__}: {exc}"
+        log.warning("%s seed %d: program refused before the episode: %s", config.task,
+                    config.seed, error)
+    parts = tuple(dict.fromkeys((*perceived_parts(program), *condition_parts)))
     t0 = time.perf_counter()
     env.reset(config.seed)  # the adapter's reset makes the first render show this layout
     t_reset = time.perf_counter() - t0
@@ -322,11 +367,23 @@ def run_metaworld_episode(
     executor = StageExecutor(
         env, program, perceiver,
         ExecutorConfig(camera=config.camera, max_replans=config.max_replans,
-                       observe_rgb=perceiver.needs_rgb),
-        parts=perceived_parts(program), compile_fn=compile_fn,
+                       observe_rgb=perceiver.needs_rgb or ask is not None),
+        parts=parts, compile_fn=compile_fn,
     )
-    executor.begin()
-    trace = run_program(program, executor, PredicateRegistry(), max_transitions=50)
+    trace: MachineTrace | None = None
+    if not error:
+        executor.begin()
+        stage_fn = _FlowStages(executor, env, program, condition_parts)
+        try:
+            trace = run_program(program, stage_fn, _Guarded(condition), max_transitions=50)
+        except RunawayFlowError as exc:
+            trace = exc.trace
+            error = f"{type(exc).__name__}: {exc}"
+        except GeomanipError as exc:
+            error = f"{type(exc).__name__}: {exc}"
+        if error:
+            log.warning("%s seed %d camera %s: the episode ended in an error: %s", config.task,
+                        config.seed, config.camera, error)
     wall = time.perf_counter() - t0
     timings = dict(executor.timings)
     timings["reset_s"] = t_reset
@@ -345,13 +402,103 @@ def run_metaworld_episode(
         timings=timings,
         wall_s=wall,
         perceptions=executor.perceptions,
-        completed=bool(trace.completed),
-        trace_message=str(trace.message),
+        completed=bool(trace.completed) if trace is not None and not error else False,
+        trace_message=str(trace.message) if trace is not None else "",
+        error=error,
+        flow=[{"stage": v.stage, "iteration": v.iteration, "next": v.next_stage,
+               "reason": v.reason} for v in (trace.visits if trace is not None else ())],
         frames=list(env.frames) if config.video else [],
     )
     if config.video:
         env.close()
     return result
+
+
+def _condition_parts(program: TaskProgram, predicates: Any) -> tuple[PartRef, ...]:
+    """The perceived parts the program's flow conditions read (perceived at stage ends)."""
+    from geomanip.execution.flow import flow_conditions
+
+    found: list[PartRef] = []
+    for _stage, text in flow_conditions(program):
+        reading = predicates.reading(text)
+        if reading is not None:
+            found.extend(p for p in reading.parts if not p.is_robot)
+    return tuple(dict.fromkeys(found))
+
+
+class _Guarded:
+    """A condition whose every failure is a FlowError naming the condition (an exception
+    from deciding a flow must end the episode as a recorded failure, never escape it)."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+
+    def evaluate(self, condition_text: str, context: Any) -> bool:
+        from geomanip.errors import FlowError
+
+        try:
+            return bool(self.inner.evaluate(condition_text, context))
+        except FlowError:
+            raise
+        except Exception as exc:  # a predicate's own failure becomes the episode's error
+            raise FlowError(
+                f"stage {context.stage}: deciding the flow condition '{condition_text}' failed: "
+                f"{type(exc).__name__}: {exc}"
+            ) from exc
+
+
+class _FlowStages:
+    """The executor as the stage machine's ``execute_stage``, with what flow needs: an outcome
+    is ``finished`` once the episode is over (success or no steps left), and a stage with a
+    flow condition carries the :class:`~geomanip.execution.predicates.Scene` (clouds now, at
+    the stage start and at the episode's first observation, and the robot's state)."""
+
+    def __init__(self, executor: StageExecutor, env: Any, program: TaskProgram,
+                 condition_parts: Sequence[PartRef]) -> None:
+        self.executor = executor
+        self.env = env
+        self.program = program
+        self.condition_parts = tuple(condition_parts)
+        self.first: dict[PartRef, np.ndarray] | None = None
+        self.asks = any(st.flow is not None for st in program.stages)
+
+    def __call__(self, number: int, stage: Any, context: Any) -> Any:
+        import dataclasses
+
+        from geomanip.execution.stage_machine import StageOutcome
+
+        if self.first is None and self.asks and self.condition_parts:
+            # The episode's first observation of the parts conditions read (before any step).
+            _obs, clouds = self.executor.perceive_now(self.condition_parts)
+            self.first = {p: np.asarray(v) for p, v in clouds.current.items()}
+        outcome: StageOutcome = self.executor(number, stage, context)
+        if self.executor.done:
+            why = "task success observed" if self.env.success() else "the step budget ran out"
+            return dataclasses.replace(outcome, finished=True, message=outcome.message or why)
+        if outcome.failed or stage.flow is None:
+            return outcome
+        state = dict(outcome.state)
+        state["scene"] = self._scene(stage, outcome)
+        return dataclasses.replace(outcome, state=state)
+
+    def _scene(self, stage: Any, outcome: Any) -> Any:
+        from geomanip.execution.predicates import RobotState, Scene
+
+        ex = self.executor
+        obs = outcome.observation
+        pose = obs.ee_pose if obs is not None else ex.observe_pose()
+        opening = float(obs.gripper_opening) if obs is not None else float("nan")
+        touch = getattr(self.env, "holding", None)
+        robot = RobotState(
+            ee_pose=pose, gripper_opening=opening, gripper_closed=ex.gripper_closed,
+            holding=ex.holding, touch_holding=bool(touch()) if callable(touch) else None,
+            empty_closed_opening=ex.config.empty_closed_opening,
+        )
+        clouds = outcome.state.get("clouds")
+        current = dict(clouds.current) if clouds is not None else {}
+        start = dict(clouds.initial) if clouds is not None else {}
+        return Scene(robot=robot, clouds=current, stage_start=start, first=self.first or {},
+                     stage=stage)
 
 
 def write_video(frames: Sequence[np.ndarray], path: Path, fps: int = 40) -> None:

@@ -322,6 +322,16 @@ class StageExecutor:
         """The episode is over: success seen or step budget spent."""
         return bool(self.env.success()) or self.env.steps >= self.env.max_steps
 
+    @property
+    def gripper_closed(self) -> bool:
+        """Whether the fingers were last commanded closed (proprioception; flow predicates)."""
+        return self._closed
+
+    def perceive_now(self, parts: Sequence[PartRef]) -> tuple[Observation, PartClouds]:
+        """The current observation and the clouds of ``parts`` (rendered anew only if the world
+        moved since the last render); for flow predicates."""
+        return self._fresh(parts)
+
     # ----------------------------------------------------------------- perception
     def _hand(self) -> NDArray[np.float64]:
         if self._obs is not None and self._obs.step == self.env.steps:

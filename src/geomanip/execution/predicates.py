@@ -1,0 +1,725 @@
+"""The default predicates: flow conditions decided from observations and proprioception.
+
+A flow condition such as "the basketball is grasped" or "the handle is fully pressed" is
+decided here from what the robot can know: the part clouds perceived from the episode's camera
+(now, at the stage start and at the episode's first observation) and the robot's own state —
+the gripper pose, the finger opening, whether the fingers were commanded closed, touch, and the
+executor's grasp-verification record (which part it holds). The simulator's state is never
+read. The one thing read from the environment's score is implicit: an episode stops at its
+first success, so a flow condition is only ever asked while the task has *not* succeeded.
+
+What is decided (``X``, ``Y`` are parts or objects named in words — "the basketball", "the
+rim of the hoop", "the red handle" — resolved to the program's parts by :func:`resolve_part`;
+"the gripper" / "the robot" / "the hand" is the robot; ``not`` / ``no longer`` / ``isn't``
+negate any form):
+
+=================================  ===========================================================
+condition                          holds when
+=================================  ===========================================================
+X is grasped / held / picked up /  the fingers are closed on something (commanded closed and
+in the gripper; the gripper is     the opening above the empty-closed width plus
+holding X; the grasp succeeded     :data:`GRASP_MARGIN`, or the pads touch one object) **and**
+                                   the executor's verified grasp holds X's object ("the grasp
+                                   succeeded": any object)
+X is released / dropped; the       the hand does not hold X's object
+gripper released X
+the gripper is open / closed;      the fingers were last commanded open / closed (empty: open,
+the gripper is empty               or closed on nothing)
+X is inside / in / into / within   X's centre lies in Y's box: Y's 2–98th percentile extent in
+/ through Y ("in the hoop")        x and y widened by :data:`INSIDE_MARGIN_M`; in height within
+                                   half of Y's height or of Y's smaller horizontal extent (a
+                                   flat ring holds what passes through it), whichever is more,
+                                   plus the margin, around Y's centre
+X is on / on top of / onto Y       X's centre is over Y's horizontal extent (widened by the
+                                   margin) and X's lowest point is within
+                                   :data:`ON_BAND_M` of Y's top
+X is touching / in contact with /  the clouds come within :data:`TOUCH_M` of each other (the
+touches Y                          gripper: Y's cloud within :data:`TOUCH_HAND_M` of the
+                                   gripper centre, the pads' reach)
+X is opened / closed / pressed /   X's centre moved at least the amount said ("pressed by 3
+pushed / turned / activated /      cm", "moved by 5 cm") or :data:`STATE_CHANGE_M` (
+moved / lifted / lowered [by d]    "fully": :data:`FULL_STATE_CHANGE_M`) since the episode's
+                                   first observation ("moved", "lifted", "lowered": since the
+                                   stage start; "lifted" / "raised" upward, "lowered" /
+                                   "pressed down" downward, the others in any direction). A
+                                   door that is "opened" or "closed" has moved from where the
+                                   episode first saw it: a task asks to change a state.
+the stage succeeded / the          every sub-goal constraint of the stage that asks is within
+constraints are satisfied / the    its tolerance at the current pose and clouds (the typed
+sub-goal is reached                costs, :func:`~geomanip.execution.conditions.cost_below`);
+                                   a grasp stage: its target is held; a release: the hand is
+                                   open and holds nothing
+the task is complete / done        never while the episode runs (it ends at first success)
+any other geometric statement      the typed relation of the words
+("X is above Y by 5 cm", "the      (:func:`~geomanip.constraints.relations.parse_description`,
+distance between X and Y is less   refs resolved to the program's parts) has cost at most its
+than 10 cm", "X is left of Y")     tolerance at the current pose and clouds
+=================================  ===========================================================
+
+:class:`DefaultPredicates` reads a text at **planning time** (:meth:`DefaultPredicates.reading`:
+which form, which parts), so a program whose condition no form decides is refused before the
+episode starts (:func:`geomanip.execution.conditions.check_flow_conditions`); evaluating the
+predicate needs a :class:`Scene` in the condition context's state under ``"scene"``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from geomanip.errors import FlowError, GeomanipError, ProgramError
+from geomanip.execution.conditions import ConditionContext, Predicate
+from geomanip.execution.flow import STAGE_SUCCEEDED
+from geomanip.geometry.pose import Pose
+from geomanip.program.ir import (
+    ROBOT_OBJECT,
+    GeometricRef,
+    PartRef,
+    Stage,
+    StageKind,
+    TaskProgram,
+)
+
+log = logging.getLogger(__name__)
+
+GRASP_MARGIN = 0.05
+"""A closed gripper whose opening (0 closed … 1 open) exceeds the empty-closed opening by this
+much is closed on something (MetaWorld: 5 mm of extra pad distance)."""
+
+INSIDE_MARGIN_M = 0.01
+"""Slack of "inside": the container's box is widened by this much, metres."""
+
+ON_BAND_M = 0.03
+"""Slack of "on": the lower object's bottom is within this of the upper's top, metres."""
+
+TOUCH_M = 0.015
+"""Two clouds closer than this touch, metres (about the clouds' noise and sampling)."""
+
+TOUCH_HAND_M = 0.05
+"""A cloud within this of the gripper centre touches the gripper (the pads reach ±4.5 cm)."""
+
+STATE_CHANGE_M = 0.01
+"""A part "pressed" / "opened" / "moved" with no amount moved at least this, metres."""
+
+FULL_STATE_CHANGE_M = 0.02
+"""... and "fully pressed" / "fully opened" at least this, metres."""
+
+MOVE_SLACK_M = 0.001
+"""Perception noise allowed when a part "moved by d": it must move at least d − 1 mm."""
+
+ROBOT = PartRef("gripper", ROBOT_OBJECT)
+"""The robot's part a condition names with "the gripper", "the robot", "the hand"."""
+
+_ROBOT_WORDS = re.compile(
+    r"^(?:the )?(?:robot(?:'s)? )?(?:gripper|robot|hand|end[- ]effector|fingers?|claw|arm"
+    r"|robot arm|robot hand|gripper fingers|gripper's fingers)$"
+)
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """The robot's own state at the stage end (proprioception and the executor's record).
+
+    Attributes:
+        ee_pose: the gripper pose (world, metres).
+        gripper_opening: 0 (closed) … 1 (fully open).
+        gripper_closed: the fingers were last commanded closed.
+        holding: the part the executor's grasp verification says the hand holds.
+        touch_holding: the environment's touch report (both pads on one object), if it has one.
+        empty_closed_opening: the opening of a gripper closed on nothing.
+    """
+
+    ee_pose: Pose
+    gripper_opening: float
+    gripper_closed: bool
+    holding: PartRef | None = None
+    touch_holding: bool | None = None
+    empty_closed_opening: float = 0.3
+
+    @property
+    def closed_on_something(self) -> bool:
+        """Commanded closed, and the fingers stopped short of closing on nothing (or touch)."""
+        if not self.gripper_closed:
+            return False
+        if self.gripper_opening > self.empty_closed_opening + GRASP_MARGIN:
+            return True
+        return bool(self.touch_holding)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What a default predicate looks at (passed as ``ConditionContext.state["scene"]``).
+
+    Attributes:
+        robot: proprioception and the grasp record.
+        clouds: part → world points now (N, 3), metres.
+        stage_start: part → points at the start of the stage that asks.
+        first: part → points at the episode's first observation.
+        stage: the stage that asks (for "the stage succeeded").
+    """
+
+    robot: RobotState
+    clouds: Mapping[PartRef, NDArray[np.float64]] = field(default_factory=dict)
+    stage_start: Mapping[PartRef, NDArray[np.float64]] = field(default_factory=dict)
+    first: Mapping[PartRef, NDArray[np.float64]] = field(default_factory=dict)
+    stage: Stage | None = None
+
+    def cloud(self, part: PartRef, when: str = "now") -> NDArray[np.float64]:
+        """The cloud of ``part`` now, at the stage start or at the first observation."""
+        table = {"now": self.clouds, "stage": self.stage_start, "first": self.first}[when]
+        pts = table.get(part)
+        if pts is None and when != "now":
+            pts = (self.first if when == "stage" else self.stage_start).get(part)
+        if pts is None or len(pts) == 0:
+            known = ", ".join(sorted(p.key for p in table)) or "(none)"
+            raise FlowError(
+                f"no point cloud of {part.key} {'now' if when == 'now' else 'at the ' + when + ' observation'}"
+                f" to decide a flow condition; parts perceived: {known}"
+            )
+        return np.asarray(pts, dtype=np.float64)
+
+
+def scene_of(context: ConditionContext) -> Scene:
+    """The :class:`Scene` in ``context.state`` (FlowError when the executor gave none)."""
+    scene = context.state.get("scene")
+    if not isinstance(scene, Scene):
+        raise FlowError(
+            f"stage {context.stage}: a default predicate needs the scene (clouds and the "
+            "robot's state) in the condition context, but the stage outcome carried none"
+        )
+    return scene
+
+
+# --------------------------------------------------------------------------- names → parts
+
+_STOP = {"the", "a", "an", "of", "its", "their", "this", "that", "object", "part"}
+_GEOMETRY_STOP = {"center", "centre", "body", "area", "point", "surface", "axis", "position"}
+
+
+def _words(text: str) -> set[str]:
+    return {w for w in re.findall(r"[a-z0-9]+", text.lower()) if w not in _STOP}
+
+
+def resolve_part(text: str, parts: Sequence[PartRef]) -> PartRef | None:
+    """The program part the words ``text`` name, or None.
+
+    "the gripper" / "the robot" / "the hand" is :data:`ROBOT`. Otherwise the words are read as
+    a reference ("the rim of the hoop", "the basketball") and scored against ``parts``: the
+    same part and object first; then the most words shared with the part's object (a word
+    contained in an object word counts: "ball" names "basketball"), then with its part name;
+    ties go to the object's "body", then the first in order.
+    """
+    t = " ".join(text.lower().split()).strip(" ,.;:'\"")
+    if not t:
+        return None
+    if _ROBOT_WORDS.match(t) or t.endswith(" of the robot"):
+        return ROBOT
+    try:
+        from geomanip.program.refs import parse_ref
+
+        ref: GeometricRef | None = parse_ref(t)
+    except (ProgramError, GeomanipError):
+        ref = None
+    if ref is not None:
+        exact = [p for p in parts if p.part == ref.part and p.obj == ref.obj]
+        if exact:
+            return exact[0]
+    said = _words(t) - _GEOMETRY_STOP
+    if not said:
+        return None
+    best: tuple[float, int, PartRef] | None = None
+    for i, p in enumerate(parts):
+        if p.is_robot:
+            continue
+        obj_words, part_words = _words(p.obj), _words(p.part)
+        score = 0.0
+        for w in said:
+            if w in obj_words:
+                score += 2.0
+            elif any(len(w) >= 3 and (w in o or o in w) for o in obj_words):
+                score += 1.5
+            elif w in part_words:
+                score += 1.0
+            elif any(len(w) >= 3 and (w in o or o in w) for o in part_words):
+                score += 0.5
+        if score <= 0:
+            continue
+        bonus = 0.25 if p.part == "body" else 0.0
+        key = (score + bonus, -i, p)
+        if best is None or key[:2] > best[:2]:
+            best = key
+    return None if best is None else best[2]
+
+
+def _same_object(a: PartRef, b: PartRef) -> bool:
+    return a.obj == b.obj
+
+
+# --------------------------------------------------------------------------- readings
+
+
+@dataclass(frozen=True)
+class Reading:
+    """What a condition text was read as (decided at planning time).
+
+    Attributes:
+        form: the predicate's name, e.g. ``"grasped"``, ``"inside"``, ``"relation"``.
+        parts: the parts it reads (the robot as :data:`ROBOT`).
+        negated: the text said "not".
+        predicate: the test of a :class:`Scene` (``scene -> bool``, before negation).
+        detail: a short account for logs and records.
+    """
+
+    form: str
+    parts: tuple[PartRef, ...]
+    negated: bool
+    predicate: Callable[[Scene], bool]
+    detail: str = ""
+
+    def __call__(self, context: ConditionContext) -> bool:
+        holds = bool(self.predicate(scene_of(context)))
+        log.info("stage %d: %s%s -> %s", context.stage, "not " if self.negated else "",
+                 self.detail or self.form, holds != self.negated)
+        return holds != self.negated
+
+
+_NEGATIONS: tuple[tuple[re.Pattern[str], str], ...] = (
+    (re.compile(r"\b(is|are|was|has|have|does|did|do)(?: not|n't)\b"), r"\1"),
+    (re.compile(r"\b(?:is|are) no longer\b"), "is"),
+    (re.compile(r"\bno longer\b"), ""),
+    (re.compile(r"\bnot\b"), ""),
+)
+
+
+def _negation(text: str) -> tuple[str, bool]:
+    """The text without one negation, and whether there was one."""
+    for pattern, repl in _NEGATIONS:
+        if pattern.search(text):
+            out = " ".join(pattern.sub(repl, text, count=1).split())
+            out = re.sub(r"\b(?:does|did|do) (\w+)\b", r"\1", out)
+            return out, True
+    return text, False
+
+
+_BE = r"(?:is|are|was|were|has been|have been|gets|got|remains|stays|is now|is still|is being)"
+_ADV = r"(?:(?:securely|successfully|firmly|stably|properly|still|now|already|tightly|fully|completely|correctly|safely) )*"
+_GRASPED = (
+    r"(?:grasped|held|gripped|grabbed|picked(?: up)?|lifted up by the gripper|in (?:the )?gripper"
+    r"|in (?:the )?(?:robot's )?hand|secured|in hand|attached to the gripper|caught|clamped"
+    r"|between the fingers|inside the gripper|within the gripper|in the grasp)"
+)
+_RE_GRASPED = re.compile(
+    rf"^(?P<x>.+?) {_BE} {_ADV}{_GRASPED}(?: (?:by|in|with) the (?:gripper|robot|hand))?$"
+)
+_RE_HOLDING = re.compile(
+    r"^(?P<r>.+?) (?:is |has |has been |now |still )*(?:successfully |securely |firmly )?"
+    r"(?:holding|grasping|gripping|grasped|holds|grasps|grips|has picked up|picked up|is carrying"
+    r"|carries|has grabbed|grabbed|has secured|secured|closed (?:on|around)|is closed (?:on|around)"
+    r"|has closed (?:on|around))(?: onto)? (?P<x>.+)$"
+)
+_RE_GRASP_OK = re.compile(
+    r"^(?:the )?(?:grasp|grip)(?: of (?P<x>.+?))? (?:is |was |has )?(?:successful|secure|stable"
+    r"|succeeded|firm|established|achieved|complete|completed|done)$"
+)
+_RE_RELEASED = re.compile(
+    rf"^(?P<x>.+?) {_BE} {_ADV}(?:released|dropped|let go|let go of|freed|ungrasped|out of the"
+    r" gripper|put down|placed down|no longer (?:held|grasped))(?: by the (?:gripper|robot|hand))?$"
+)
+_RE_RELEASES = re.compile(
+    r"^(?P<r>.+?) (?:has |is )?(?:released|releases|dropped|drops|let go of|lets go of|opened"
+    r" and released)(?: the object)? (?P<x>.+)$"
+)
+_RE_GRIPPER = re.compile(
+    rf"^(?P<r>.+?) {_BE} {_ADV}(?:(?P<open>open|opened|released|empty)|(?P<closed>closed|shut"
+    r"|clenched))$"
+)
+_RE_INSIDE = re.compile(
+    r"^(?P<x>.+?) (?:is |are |has |has been |was |gets |got |goes |went |falls |fell |passes "
+    r"|passed |lands |landed |is located |is positioned |is placed |is put |is dropped |is "
+    r"lying |is sitting |is resting )*(?:inside|in|into|within|through|in the middle of"
+    r"|contained in|inside of|in the center of|in the centre of)(?: of)? (?P<y>.+)$"
+)
+_RE_ON = re.compile(
+    r"^(?P<x>.+?) (?:is |are |has |has been |was |gets |got |is placed |is put |is set |is "
+    r"resting |rests |is sitting |sits |is lying |lies |is standing |stands |lands |landed |"
+    r"is located |is positioned |is stacked |placed |put |set |securely |firmly |stably )*"
+    r"(?:on top of|on|onto|upon|atop|on to)(?: the top of| the top surface of)? (?P<y>.+)$"
+)
+_RE_TOUCH = re.compile(
+    r"^(?P<x>.+?) (?:is |are |has |has been |was |comes |makes |remains |stays )*(?:touching|"
+    r"touches|touched|in contact with|contacts|contacted|making contact with|makes contact "
+    r"with|made contact with|contact with|against|pressing on|pressing against|presses|"
+    r"pressing|pushing|pushes|pressed against|resting against)(?: the surface of)? (?P<y>.+)$"
+)
+_STATE = (
+    r"(?P<state>opened|open|closed|shut|pressed down|pressed in|pressed|pushed down|pushed in"
+    r"|pushed|depressed|turned on|turned off|turned|rotated|twisted|pulled open|pulled out|"
+    r"pulled|moved|displaced|lifted|raised|lowered|hammered in|hammered|driven in|inserted|"
+    r"activated|switched on|switched off|triggered|engaged|slid|slid open|slid closed)"
+)
+_RE_STATE = re.compile(
+    rf"^(?P<x>.+?) (?:{_BE} |has |have |)(?P<how>(?:(?:fully|completely|all the way|partially"
+    rf"|successfully|sufficiently|properly|now|already|enough|been) )*){_STATE}"
+    r"(?: (?:down|in|up|open|closed|all the way|fully|completely|successfully|enough))*"
+    r"(?: (?:by|for|at least|more than|over) (?P<d>[^()]+?))?"
+    r"(?: (?:from|since) (?:its|the) (?:initial|original|start(?:ing)?) (?:position|state|pose))?$"
+)
+_RE_STAGE_OK = re.compile(
+    r"^(?:the )?(?:(?:current |previous |last |this |above |prior )?(?:stage|step|sub-?goal|"
+    r"sub-?goals|goal|target(?: pose| position)?|motion|movement|move|action|constraints?|"
+    r"sub-?goal constraints?|stage's constraints?|stage constraints?|stage \d+)"
+    r"(?:'s)?(?: constraints?)?(?: of (?:this|the) stage)?)"
+    r" (?:is |are |has |have |has been |have been |was |were |is all |are all |all )?"
+    r"(?:satisfied|met|reached|achieved|completed|complete|done|successful|succeeded|finished|"
+    r"fulfilled|accomplished|ok|okay|executed|attained)(?: successfully)?$"
+)
+_RE_REACHED = re.compile(
+    r"^(?:the )?(?:gripper|robot|hand|end[- ]effector) (?:has |is )?(?:reached|arrived at|"
+    r"at) (?:the |its )?(?:target|goal|sub-?goal|desired|target pose|target position|goal pose|"
+    r"goal position|desired (?:pose|position))(?: (?:pose|position))?$"
+)
+_RE_TASK_DONE = re.compile(
+    r"^(?:the )?(?:whole |entire |overall )?(?:task|job|goal of the task|mission|episode)"
+    r" (?:is |has |has been |was )?(?:complete|completed|done|achieved|accomplished|finished|"
+    r"successful|succeeded|solved)(?: successfully)?$"
+)
+_MOVE_WORDS = {"moved", "displaced", "lifted", "raised", "lowered", "slid"}
+_UP_WORDS = {"lifted", "raised"}
+_DOWN_WORDS = {"lowered", "pressed down", "pushed down", "hammered in", "driven in"}
+
+
+def _centre(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.asarray(points, dtype=np.float64).mean(axis=0)
+
+
+def _box(points: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    lo = np.percentile(points, 2, axis=0)
+    hi = np.percentile(points, 98, axis=0)
+    return lo, hi
+
+
+def inside(point: NDArray[np.float64], container: NDArray[np.float64]) -> bool:
+    """Whether ``point`` lies in the region of the ``container`` cloud (see the module table)."""
+    lo, hi = _box(container)
+    m = INSIDE_MARGIN_M
+    if not (lo[0] - m <= point[0] <= hi[0] + m and lo[1] - m <= point[1] <= hi[1] + m):
+        return False
+    half = max((hi[2] - lo[2]) / 2.0, min(hi[0] - lo[0], hi[1] - lo[1]) / 2.0) + m
+    return abs(point[2] - (lo[2] + hi[2]) / 2.0) <= half
+
+
+def on_top(upper: NDArray[np.float64], lower: NDArray[np.float64]) -> bool:
+    """Whether the ``upper`` cloud rests on the ``lower`` one (see the module table)."""
+    c = _centre(upper)
+    lo, hi = _box(lower)
+    m = INSIDE_MARGIN_M
+    if not (lo[0] - m <= c[0] <= hi[0] + m and lo[1] - m <= c[1] <= hi[1] + m):
+        return False
+    bottom = float(np.percentile(upper[:, 2], 2))
+    return hi[2] - ON_BAND_M <= bottom <= hi[2] + ON_BAND_M
+
+
+def _subsample(points: NDArray[np.float64], n: int = 600) -> NDArray[np.float64]:
+    if len(points) <= n:
+        return points
+    idx = np.linspace(0, len(points) - 1, n).astype(int)
+    return points[idx]
+
+
+def cloud_distance(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    """The smallest distance between two clouds (each subsampled to 600 points), metres."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(_subsample(np.asarray(b, dtype=np.float64)))
+    d, _ = tree.query(_subsample(np.asarray(a, dtype=np.float64)), k=1)
+    return float(np.min(d))
+
+
+def _amount(text: str | None) -> float | None:
+    """A length in metres from "3 cm", "0.05 m", "5 centimeters" (None when absent)."""
+    if not text:
+        return None
+    from geomanip.constraints.units import BandKind, Dimension, find_quantity
+
+    try:
+        found = find_quantity(f"by {text.strip()}", Dimension.LENGTH)
+    except GeomanipError as exc:
+        raise FlowError(f"cannot read the amount {text!r}: {exc}") from exc
+    if found is None:
+        raise FlowError(f"cannot read the amount {text!r}; write a length such as '3 cm'")
+    band = found.band
+    return float(band.nominal if band.kind is BandKind.LESS_THAN else band.low)
+
+
+def _remap(rel: Any, parts: Sequence[PartRef]) -> tuple[Any, tuple[PartRef, ...]]:
+    """``rel`` with every reference resolved to a program part (geometry word kept)."""
+    used: list[PartRef] = []
+
+    def fix(value: Any) -> Any:
+        if isinstance(value, GeometricRef):
+            if value.obj == ROBOT_OBJECT:
+                used.append(value.part_ref)
+                return value
+            words = value.obj if value.part in ("body", "area") else f"{value.part} of {value.obj}"
+            part = resolve_part(words, parts) or resolve_part(value.obj, parts)
+            if part is None:
+                raise FlowError(f"'{value.text if hasattr(value, 'text') else words}' names no "
+                                "part of the program")
+            used.append(part)
+            if part.is_robot:
+                return GeometricRef("center", "gripper", ROBOT_OBJECT)
+            return GeometricRef(value.geometry, part.part, part.obj)
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            changes = {f.name: fix(getattr(value, f.name)) for f in dataclasses.fields(value)}
+            return dataclasses.replace(value, **changes)
+        return value
+
+    return fix(rel), tuple(used)
+
+
+class DefaultPredicates:
+    """The default predicate set for the parts of one program (see the module docstring).
+
+    Args:
+        parts: the program's parts (``TaskProgram.parts``), which condition words resolve to.
+        program: the program (for "the stage succeeded"), optional.
+    """
+
+    FORMS: tuple[str, ...] = (
+        "X is grasped / held / picked up / in the gripper; the gripper is holding X; "
+        "the grasp succeeded",
+        "X is released / dropped; the gripper released X",
+        "the gripper is open / closed / empty",
+        "X is inside / in / into / within / through Y (e.g. 'the ball is in the hoop')",
+        "X is on / on top of / onto Y",
+        "X is touching / in contact with / touches Y",
+        "X is opened / closed / pressed / pushed / turned / activated / moved / lifted / "
+        "lowered [fully] [by D]",
+        "the stage succeeded / the constraints are satisfied / the sub-goal is reached",
+        "the task is complete (false while the episode runs: it ends at first success)",
+        "any geometric relation between named parts ('X is above Y by 5 cm', 'the distance "
+        "between X and Y is less than 10 cm')",
+        "not / no longer before any of these",
+    )
+    """The forms, for error messages."""
+
+    def __init__(self, parts: Sequence[PartRef] = (), program: TaskProgram | None = None) -> None:
+        if program is not None and not parts:
+            parts = program.parts
+        self.parts = tuple(p for p in parts if not p.is_robot)
+        self.program = program
+
+    @classmethod
+    def for_program(cls, program: TaskProgram) -> DefaultPredicates:
+        return cls(program.parts, program)
+
+    # -------------------------------------------------------------- reading the words
+    def _part(self, words: str, condition: str) -> PartRef:
+        part = resolve_part(words, self.parts)
+        if part is None:
+            known = ", ".join(p.key for p in self.parts) or "(none)"
+            raise FlowError(
+                f"the condition '{condition}' names '{words}', which is none of the program's "
+                f"parts ({known}) nor the gripper"
+            )
+        return part
+
+    def reading(self, condition_text: str) -> Reading | None:
+        """How ``condition_text`` is decided, or None when no form reads it.
+
+        Raises:
+            FlowError: a form reads it but a named part is not one of the program's.
+        """
+        from geomanip.execution.conditions import normalise_condition
+
+        text = normalise_condition(condition_text)
+        text = re.sub(r"^(?:if|whether|check (?:if|whether|that)|that) ", "", text)
+        if text == STAGE_SUCCEEDED:
+            return Reading("stage succeeded", (), False, self._stage_ok, text)
+        base, negated = _negation(text)
+        for candidate, neg in ((text, False), (base, negated)) if negated else ((text, False),):
+            found = self._read(candidate, condition_text)
+            if found is not None:
+                return dataclasses.replace(found, negated=neg)
+        return None
+
+    def _read(self, text: str, original: str) -> Reading | None:
+        if _RE_TASK_DONE.match(text):
+            return Reading("task complete", (), False, lambda s: False, text)
+        if _RE_STAGE_OK.match(text) or _RE_REACHED.match(text):
+            return Reading("stage succeeded", (), False, self._stage_ok, text)
+        m = _RE_GRASP_OK.match(text)
+        if m:
+            target = self._part(m.group("x"), original) if m.group("x") else None
+            return Reading("grasped", (target,) if target else (), False,
+                           self._grasped(target), text)
+        m = _RE_HOLDING.match(text)
+        if m and resolve_part(m.group("r"), ()) == ROBOT:
+            x = self._part(m.group("x"), original)
+            return Reading("grasped", (x,), False, self._grasped(x), text)
+        m = _RE_GRASPED.match(text)
+        if m:
+            x = self._part(m.group("x"), original)
+            return Reading("grasped", (x,), False, self._grasped(x), text)
+        m = _RE_RELEASES.match(text)
+        if m and resolve_part(m.group("r"), ()) == ROBOT:
+            x = self._part(m.group("x"), original)
+            return Reading("released", (x,), False, self._released(x), text)
+        m = _RE_GRIPPER.match(text)
+        if m and resolve_part(m.group("r"), ()) == ROBOT:
+            if m.group("open") == "empty":
+                return Reading("gripper empty", (ROBOT,), False,
+                               lambda s: self._held_object(s) is None, text)
+            if m.group("open"):
+                return Reading("gripper open", (ROBOT,), False,
+                               lambda s: not s.robot.gripper_closed, text)
+            return Reading("gripper closed", (ROBOT,), False, lambda s: s.robot.gripper_closed,
+                           text)
+        m = _RE_RELEASED.match(text)
+        if m:
+            x = self._part(m.group("x"), original)
+            return Reading("released", (x,), False, self._released(x), text)
+        m = _RE_STATE.match(text)
+        if m and not (m.group("state") in ("open", "opened", "closed", "shut")
+                      and resolve_part(m.group("x"), ()) == ROBOT):
+            x = self._part(m.group("x"), original)
+            return self._state(x, m.group("state"), m.group("how") or "", m.group("d"), text)
+        m = _RE_INSIDE.match(text)
+        if m and not re.search(r"\b(?:contact|touch)", text):
+            x, y = self._part(m.group("x"), original), self._part(m.group("y"), original)
+            return Reading("inside", (x, y), False, lambda s: self._inside(s, x, y), text)
+        m = _RE_TOUCH.match(text)
+        if m:
+            x, y = self._part(m.group("x"), original), self._part(m.group("y"), original)
+            return Reading("touching", (x, y), False, lambda s: self._touching(s, x, y), text)
+        m = _RE_ON.match(text)
+        if m:
+            x, y = self._part(m.group("x"), original), self._part(m.group("y"), original)
+            return Reading("on", (x, y), False, lambda s: self._on(s, x, y), text)
+        return self._relation(text)
+
+    # -------------------------------------------------------------- the predicates
+    def _held_object(self, s: Scene) -> PartRef | None:
+        return s.robot.holding if s.robot.closed_on_something else None
+
+    def _grasped(self, x: PartRef | None) -> Callable[[Scene], bool]:
+        def test(s: Scene) -> bool:
+            held = self._held_object(s)
+            if held is None:
+                return False
+            return x is None or x.is_robot or _same_object(held, x)
+
+        return test
+
+    def _released(self, x: PartRef) -> Callable[[Scene], bool]:
+        def test(s: Scene) -> bool:
+            held = self._held_object(s)
+            return held is None or not _same_object(held, x)
+
+        return test
+
+    def _point(self, s: Scene, p: PartRef) -> NDArray[np.float64]:
+        if p.is_robot:
+            return np.asarray(s.robot.ee_pose.translation, dtype=np.float64)
+        return _centre(s.cloud(p))
+
+    def _inside(self, s: Scene, x: PartRef, y: PartRef) -> bool:
+        if y.is_robot:
+            return self._grasped(x)(s)
+        return inside(self._point(s, x), s.cloud(y))
+
+    def _on(self, s: Scene, x: PartRef, y: PartRef) -> bool:
+        if x.is_robot or y.is_robot:
+            return self._touching(s, x, y)
+        return on_top(s.cloud(x), s.cloud(y))
+
+    def _touching(self, s: Scene, x: PartRef, y: PartRef) -> bool:
+        if x.is_robot and y.is_robot:
+            return True
+        if x.is_robot or y.is_robot:
+            other = y if x.is_robot else x
+            hand = np.asarray(s.robot.ee_pose.translation, dtype=np.float64)
+            d = float(np.min(np.linalg.norm(s.cloud(other) - hand, axis=1)))
+            return d <= TOUCH_HAND_M
+        return cloud_distance(s.cloud(x), s.cloud(y)) <= TOUCH_M
+
+    def _state(self, x: PartRef, state: str, how: str, amount: str | None, text: str) -> Reading:
+        d = _amount(amount)
+        full = bool(re.search(r"\b(?:fully|completely|all the way|sufficiently|enough)\b",
+                              f"{how} {text}"))
+        need = d if d is not None else (FULL_STATE_CHANGE_M if full else STATE_CHANGE_M)
+        since = "stage" if state in _MOVE_WORDS else "first"
+        sign = 1.0 if state in _UP_WORDS else -1.0 if state in _DOWN_WORDS else 0.0
+
+        def test(s: Scene) -> bool:
+            if x.is_robot:
+                raise FlowError(f"'{text}' asks how far the gripper moved; name a part instead")
+            delta = _centre(s.cloud(x)) - _centre(s.cloud(x, since))
+            moved = float(sign * delta[2]) if sign else float(np.linalg.norm(delta))
+            return moved >= need - MOVE_SLACK_M
+
+        return Reading(f"{state}", (x,), False, test,
+                       f"{text} (moved ≥ {need * 100:.1f} cm since the {since} observation)")
+
+    def _stage_ok(self, s: Scene) -> bool:
+        stage = s.stage
+        if stage is None:
+            raise FlowError("'the stage succeeded' needs the stage that asks")
+        if stage.kind is StageKind.GRASP:
+            if stage.grasp_target is None:
+                return s.robot.gripper_closed
+            return self._grasped(stage.grasp_target)(s)
+        if stage.kind is StageKind.RELEASE:
+            return not s.robot.gripper_closed
+        from geomanip.constraints.compile import compile_stage
+        from geomanip.geometry.clouds import PartClouds
+
+        clouds = PartClouds(current=dict(s.clouds), initial=dict(s.stage_start))
+        compiled = compile_stage(stage, clouds, s.robot.ee_pose, s.robot.holding)
+        x0 = compiled.x0
+        return all(float(t.value(x0.copy())) <= t.tolerance for t in compiled.subgoal)
+
+    def _relation(self, text: str) -> Reading | None:
+        from geomanip.constraints.relations import parse_description
+
+        try:
+            rel = parse_description(text, ())
+        except GeomanipError:
+            return None
+        rel, used = _remap(rel, self.parts)
+
+        def test(s: Scene) -> bool:
+            from geomanip.constraints.compile import compile_relation
+            from geomanip.geometry.clouds import PartClouds
+
+            clouds = PartClouds(current=dict(s.clouds), initial=dict(s.stage_start))
+            term = compile_relation(rel, clouds, s.robot.ee_pose, s.robot.holding)
+            x0 = np.concatenate([np.asarray(s.robot.ee_pose.translation), np.zeros(3)])
+            cost = float(term.value(x0))
+            if not np.isfinite(cost):
+                raise FlowError(f"the cost of '{text}' is not finite ({cost})")
+            return cost <= term.tolerance
+
+        return Reading("relation", used, False, test, f"{text} ({type(rel).__name__})")
+
+    # -------------------------------------------------------------- the registry's interface
+    def lookup(self, condition_text: str) -> Predicate | None:
+        """The predicate deciding ``condition_text``, or None (raises FlowError for a form whose
+        part names are not the program's)."""
+        return self.reading(condition_text)
+
+    @property
+    def forms(self) -> tuple[str, ...]:
+        return self.FORMS
+
+
+def default_predicates(program: TaskProgram) -> DefaultPredicates:
+    """The default predicates for ``program``'s parts."""
+    return DefaultPredicates.for_program(program)
