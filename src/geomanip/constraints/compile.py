@@ -69,35 +69,62 @@ from geomanip.constraints.motion import (
 )
 from geomanip.constraints.position import (
     DISTANCE_TOLERANCE_M,
+    aligned_fn,
     coincide_points,
     colinear_fn,
     distance_fn,
     point_on_plane,
     side_fn,
 )
+from geomanip.constraints.region import (
+    REST_HEIGHT_M,
+    clearance_box_fn,
+    contact_fn,
+    inside_box_fn,
+    inside_disk_fn,
+    plane_offset_fn,
+    rest_on_fn,
+)
 from geomanip.constraints.relation_types import (
+    AlignAxis,
+    Aligned,
     AngleKind,
     Angular,
+    Clearance,
     Coincide,
     Colinear,
+    Contact,
     Distance,
+    Inside,
     Intersect,
     Move,
     Orbit,
     Positional,
+    Press,
     Relation,
     Remains,
+    Return,
     Rotate,
     relation_refs,
 )
-from geomanip.constraints.relations import GRIPPER_CENTER, parse_relation
+from geomanip.constraints.relations import GRIPPER_CENTER, is_plane_ref, parse_relation
 from geomanip.constraints.units import Band
 from geomanip.errors import GeometryError, PerceptionError, RelationError, SolverError
 from geomanip.geometry.clouds import CURRENT, INITIAL, PartClouds
-from geomanip.geometry.features import Feature, FeatureKind, compute_feature, geometry_kind
+from geomanip.geometry.features import (
+    Feature,
+    FeatureKind,
+    compute_feature,
+    geometry_kind,
+    geometry_side,
+    is_normal_word,
+    opening_disk,
+    orient_outward,
+    region_box,
+    world_direction,
+)
 from geomanip.geometry.pose import APPROACH_AXIS, BINORMAL_AXIS, Pose
 from geomanip.program.ir import (
-    DEFAULT_GEOMETRY,
     ROBOT_OBJECT,
     Constraint,
     GeometricRef,
@@ -243,10 +270,16 @@ class _Resolver:
     """Turns references into term sources; caches features per (part, word, timestamp)."""
 
     def __init__(
-        self, clouds: PartClouds, start_pose: Pose, attachment: Attachment, kin: Kinematics
+        self,
+        clouds: PartClouds,
+        start_pose: Pose,
+        attachment: Attachment,
+        kin: Kinematics,
+        home: Pose | None = None,
     ) -> None:
         self.clouds = clouds
         self.pose = start_pose
+        self.home = home
         self.attachment = attachment
         self.kin = kin
         self._cache: dict[tuple[PartRef, str, int], Feature] = {}
@@ -300,6 +333,9 @@ class _Resolver:
             e = np.zeros(3)
             e[_robot_axis(ref)] = 1.0
             return Source.moving_direction(e), False
+        fixed = world_direction(ref.geometry)
+        if fixed is not None:  # "the vertical axis of the table": no cloud needed
+            return Source.fixed_direction(fixed), False
         word = self._direction_word(ref)
         f = self.feature(ref, word, CURRENT)
         assert f.direction is not None
@@ -317,49 +353,110 @@ class _Resolver:
         assert f.direction is not None
         return f.point, f.direction
 
+    def interior(self, ref: GeometricRef, ts: int = CURRENT) -> Vec:
+        """A point inside ``ref``'s object: the centroid of all its parts' clouds at ``ts``."""
+        parts = [p for p in self.clouds.current if p.obj == ref.obj] or [ref.part_ref]
+        return np.concatenate([self.cloud(p, ts) for p in parts]).mean(axis=0)
+
+    def outward(self, ref: GeometricRef, f: Feature, ts: int = CURRENT) -> Vec:
+        """``f``'s normal pointing out of ``ref``'s object (see
+        :func:`~geomanip.geometry.features.orient_outward`): away from the object's interior,
+        else towards the gripper at the stage start (free space)."""
+        assert f.direction is not None
+        return orient_outward(f.direction, f.point, self.interior(ref, ts), self.pose.translation)
+
     def line(self, ref: GeometricRef) -> tuple[Source, Source, bool]:
-        """The line now as (anchor, direction) sources and whether its sign is meaningful."""
+        """The line now as (anchor, direction) sources and whether its sign is meaningful.
+
+        A perceived normal (or plane) points out of its object and a side surface's normal
+        towards its side, and a world direction ("the vertical axis of the table") is the
+        world's: those signs are meaningful ("colinear with the normal by 10 cm" is outside).
+        """
         if _is_robot(ref):
             d, _ = self.direction(ref)
             return self.point(ref), d, True
-        c, u = self.line_world(ref, CURRENT)
+        signed = False
+        if world_direction(ref.geometry) is not None:
+            f = self.feature(ref, ref.geometry, CURRENT)
+            assert f.direction is not None
+            c, u, signed = f.point, f.direction, True
+        elif _kind(ref) is not FeatureKind.POINT and (
+            is_normal_word(ref.geometry) or geometry_side(ref.geometry) is not None
+        ):
+            f = self.feature(ref, ref.geometry, CURRENT)
+            assert f.direction is not None
+            c, signed = f.point, True
+            u = f.direction if geometry_side(ref.geometry) is not None else self.outward(ref, f)
+        else:
+            c, u = self.line_world(ref, CURRENT)
         if self.moving(ref):
             t0 = self.pose.translation
             return (
                 Source.moving_point(self.kin.to_gripper_point(c, t0)),
                 Source.moving_direction(self.kin.to_gripper_direction(u)),
-                False,
+                signed,
             )
-        return Source.fixed_point(c), Source.fixed_direction(u), False
+        return Source.fixed_point(c), Source.fixed_direction(u), signed
 
-    def plane(self, ref: GeometricRef) -> tuple[Source, Source]:
-        """The plane now as (point, normal) sources."""
+    def plane(self, ref: GeometricRef, outward: bool = False) -> tuple[Source, Source]:
+        """The plane now as (point, normal) sources; ``outward``: the normal points out of
+        its object (a side surface's towards its side)."""
         if _is_robot(ref):
             d, _ = self.direction(ref)
             return self.point(ref), d
         word = ref.geometry if _kind(ref) is FeatureKind.PLANE else "plane"
         f = self.feature(ref, word, CURRENT)
         assert f.direction is not None
+        n = f.direction
+        if outward and geometry_side(word) is None:
+            n = self.outward(ref, f)
         if self.moving(ref):
             t0 = self.pose.translation
             return (
                 Source.moving_point(self.kin.to_gripper_point(f.point, t0)),
-                Source.moving_direction(self.kin.to_gripper_direction(f.direction)),
+                Source.moving_direction(self.kin.to_gripper_direction(n)),
             )
-        return Source.fixed_point(f.point), Source.fixed_direction(f.direction)
+        return Source.fixed_point(f.point), Source.fixed_direction(n)
+
+    def _anchor(self, p: Vec, ref: GeometricRef) -> Source:
+        if self.moving(ref):
+            return Source.moving_point(self.kin.to_gripper_point(p, self.pose.translation))
+        return Source.fixed_point(p)
+
+    def box(self, ref: GeometricRef) -> tuple[Source, Vec]:
+        """``ref``'s region box now: (centre source, world half extents). The robot's parts
+        are a point (zero extents) at the gripper centre. A held part's box translates with
+        the gripper (its axes stay the world's)."""
+        if _is_robot(ref):
+            return self.point(ref), np.zeros(3)
+        b = region_box(self.cloud(ref.part_ref, CURRENT))
+        return self._anchor(b.center, ref), b.half
+
+    def disk(self, ref: GeometricRef) -> tuple[Source, Source, float] | None:
+        """``ref``'s opening disk now (centre, axis, radius), or ``None`` when the reference
+        names no opening / ring / rim / hoop or its cloud spans no disk."""
+        if _is_robot(ref) or not _OPENING.search(f"{ref.geometry} {ref.part} {ref.obj}"):
+            return None
+        try:
+            d = opening_disk(self.cloud(ref.part_ref, CURRENT))
+        except GeometryError:
+            return None
+        if d.radius <= 0.0:
+            return None
+        if self.moving(ref):
+            n = Source.moving_direction(self.kin.to_gripper_direction(d.axis))
+        else:
+            n = Source.fixed_direction(d.axis)
+        return self._anchor(d.center, ref), n, d.radius
 
 
-_SURFACE_PART = re.compile(r"\b(?:surface|face|floor|wall|plane|tabletop|countertop)\b")
+_OPENING = re.compile(r"\b(?:openings?|rings?|rims?|hoops?|holes?|mouths?|loops?|annulus|apertures?)\b")
+"""Words that make a region the disk of an opening ("inside the hoop")."""
 
 
 def _is_plane_ref(ref: GeometricRef) -> bool:
-    """A plane: a PLANE geometry word, or the default "area" of a surface-like part
-    ("touches the surface of the table" means the table's plane, not its centroid)."""
-    if _is_robot(ref):
-        return False
-    if _kind(ref) is FeatureKind.PLANE:
-        return True
-    return ref.geometry == DEFAULT_GEOMETRY and _SURFACE_PART.search(ref.part) is not None
+    """A plane (:func:`~geomanip.constraints.relations.is_plane_ref`)."""
+    return is_plane_ref(ref)
 
 
 def _is_line_ref(ref: GeometricRef) -> bool:
@@ -430,7 +527,60 @@ def _build(rel: Relation, rs: _Resolver) -> _Built:
         b0 = rs.point_world(rel.b, INITIAL)
         u = move_direction(a0, b0, rel.toward)
         return _Built((rs.point(rel.a),), move_fn(a0, u, band), DISTANCE_TOLERANCE_M, {"direction": u})
+    if isinstance(rel, Contact | Inside | Clearance | Aligned | Press | Return):
+        return _build_region(rel, rs)
     raise RelationError(f"no cost for relation {rel!r}")  # pragma: no cover
+
+
+_ALIGN_VECTORS = {AlignAxis.X: np.array([1.0, 0.0, 0.0]), AlignAxis.Y: np.array([0.0, 1.0, 0.0]),
+                  AlignAxis.Z: np.array([0.0, 0.0, 1.0])}  # fmt: skip
+
+
+def _build_region(rel: Contact | Inside | Clearance | Aligned | Press | Return, rs: _Resolver) -> _Built:
+    """Contact, containment, clearance, alignment, press and return (see
+    :mod:`~geomanip.constraints.region` and :mod:`~geomanip.constraints.position`)."""
+    tol = DISTANCE_TOLERANCE_M
+    if isinstance(rel, Aligned):
+        u = _ALIGN_VECTORS.get(rel.axis)
+        return _Built((rs.point(rel.a), rs.point(rel.b)), aligned_fn(u), tol, {"axis": rel.axis.value})
+    if isinstance(rel, Return):
+        if _is_robot(rel.a) and rs.home is not None:
+            target = np.asarray(rs.home.translation, dtype=np.float64).copy()
+        else:
+            target = rs.point_world(rel.a, INITIAL)
+        return _Built(
+            (rs.point(rel.a), Source.fixed_point(target)), coincide_points, tol, {"target": target}
+        )
+    if isinstance(rel, Press):
+        a0 = rs.point_world(rel.a, INITIAL)
+        b0 = rs.point_world(rel.b, INITIAL)
+        d0 = float(np.linalg.norm(b0 - a0))
+        u = rs.pose.rotation[:, APPROACH_AXIS].copy() if d0 < 1e-6 else (b0 - a0) / d0
+        band = rel.band
+        shifted = Band(band.kind, band.low + d0, band.high + d0, band.nominal + d0, band.dimension)
+        return _Built((rs.point(rel.a),), move_fn(a0, u, shifted), tol, {"direction": u, "band": shifted})
+    a, b = rel.a, rel.b
+    if isinstance(rel, Contact):
+        if _is_plane_ref(b):
+            if rel.on_top:
+                q, n = rs.plane(b, outward=True)
+                return _Built((rs.point(a), q, n), plane_offset_fn(Band.between(0.0, REST_HEIGHT_M)), tol, {})
+            return _on_plane(a, b, rs)
+        c, half = rs.box(b)
+        fn = rest_on_fn(half) if rel.on_top else contact_fn(half)
+        return _Built((rs.point(a), c), fn, tol, {"half_extents": half})
+    if isinstance(rel, Inside):
+        disk = rs.disk(b)
+        if disk is not None:
+            c, n, r = disk
+            return _Built((rs.point(a), c, n), inside_disk_fn(r), tol, {"radius": r})
+        c, half = rs.box(b)
+        return _Built((rs.point(a), c), inside_box_fn(half), tol, {"half_extents": half})
+    if _is_plane_ref(b):
+        q, n = rs.plane(b, outward=True)
+        return _Built((rs.point(a), q, n), plane_offset_fn(Band.more_than(rel.clearance_m)), tol, {})
+    c, half = rs.box(b)
+    return _Built((rs.point(a), c), clearance_box_fn(half, rel.clearance_m), tol, {"half_extents": half})
 
 
 def _coincide(a: GeometricRef, b: GeometricRef, rs: _Resolver) -> _Built:
@@ -498,14 +648,17 @@ def compile_relation(
     name: str | None = None,
     kind: str = "sub-goal",
     kinematics: Kinematics | None = None,
+    home: Pose | None = None,
 ) -> GeometricTerm:
     """One relation as a cost term (``compile_stage`` calls this for each constraint).
 
-    ``grasped`` is the held part or a full :class:`Attachment`.
+    ``grasped`` is the held part or a full :class:`Attachment`; ``home`` the gripper pose at
+    the episode start, where "the gripper returns to its initial position" goes (default: the
+    stage start).
     """
     kin = kinematics if kinematics is not None else Kinematics(start_pose.rotation)
     att = grasped if isinstance(grasped, Attachment) else Attachment(grasped)
-    rs = _Resolver(clouds, start_pose, att, kin)
+    rs = _Resolver(clouds, start_pose, att, kin, home)
     built = _build(rel, rs)
     return GeometricTerm(
         name=name if name is not None else rel.describe(),
@@ -520,11 +673,16 @@ def compile_relation(
 
 
 def _compile_constraint(
-    c: Constraint, rs_args: tuple[PartClouds, Pose, Attachment], kin: Kinematics
+    c: Constraint,
+    rs_args: tuple[PartClouds, Pose, Attachment],
+    kin: Kinematics,
+    home: Pose | None = None,
 ) -> tuple[GeometricTerm, Relation]:
     rel = parse_relation(c)
     try:
-        term = compile_relation(rel, *rs_args, name=c.description, kind=c.kind.value, kinematics=kin)
+        term = compile_relation(
+            rel, *rs_args, name=c.description, kind=c.kind.value, kinematics=kin, home=home
+        )
         term.constraint = c
     except GeometryError as exc:
         raise GeometryError(f"constraint {c.description!r}: {exc}") from exc
@@ -542,6 +700,7 @@ def compile_stage(
     path_only: bool = False,
     grasp_reach: bool = True,
     moving: Collection[PartRef] | None = None,
+    home: Pose | None = None,
 ) -> CompiledStage:
     """Compile a stage's constraints into cost terms (see the module docstring).
 
@@ -554,6 +713,8 @@ def compile_stage(
         grasp_reach: add the "gripper centre reaches the grasp target" term to grasp stages.
         moving: the exact parts that move with the gripper (besides the robot's own),
             overriding the grasped-object rule of :class:`Attachment`.
+        home: the gripper pose at the episode start: the target of "the gripper returns to
+            its initial position" (default: the stage start, ``start_pose``).
 
     Raises:
         RelationError: a description maps to no relation, or names a part with no cloud.
@@ -580,11 +741,11 @@ def compile_stage(
                 sub_terms.append(term)
                 sub_rels.append(rel)
             for c in stage.subgoals:
-                term, rel = _compile_constraint(c, args, kin)
+                term, rel = _compile_constraint(c, args, kin, home)
                 sub_terms.append(term)
                 sub_rels.append(rel)
         for c in stage.paths:
-            term, rel = _compile_constraint(c, args, kin)
+            term, rel = _compile_constraint(c, args, kin, home)
             path_terms.append(term)
             path_rels.append(rel)
     return CompiledStage(

@@ -16,6 +16,10 @@ smoothed absolute value, norm and band distance of :mod:`geomanip.constraints.sm
   gripper's own directions) — default ``s ≥ 0``, the point ahead of the gripper — and
   the magnitude band of ``|s|`` for an unsigned one (perceived axes; no band term without a
   distance).
+* **aligned** (two points, "A is aligned with B [along the x / y / z axis]"): the line through
+  them runs along the axis ``u`` (default the world vertical): ``c = ‖o − (o · u) u‖_ε``;
+  "level with" / "at the same height as" (the line through them is horizontal):
+  ``c = |o · z|_ε``.
 * **intersect**: B a plane → A's point on B's plane; A a plane → B's point on A's plane; A a
   line → B's point on A's line; B a line → A's point on B's line; else the points coincide.
 """
@@ -116,5 +120,29 @@ def colinear_fn(band: Band | None, signed: bool) -> ResidualFn:
         gq = axpy(ds - gpu, u, gp)
         gu = axpy(ds - gpu, q, scale(-s, gp))
         return cost, (neg(gq), gu, gq)
+
+    return fn
+
+
+def aligned_fn(u_world: Vec | None) -> ResidualFn:
+    """Residual over ``(p_a, p_b)``: the line through them along unit ``u`` (``None``: the
+    two points at the same height)."""
+    if u_world is None:
+
+        def level(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
+            pa, pb = world
+            c, s = smooth_abs(pa[2] - pb[2])
+            return c, ((0.0, 0.0, s), (0.0, 0.0, -s))
+
+        return level
+    u = v3(np.asarray(u_world, dtype=np.float64) / np.linalg.norm(u_world))
+
+    def fn(world: Sequence[V3]) -> tuple[float, Sequence[V3]]:
+        pa, pb = world
+        o = sub(pa, pb)
+        s = dot(o, u)
+        c, gp = smooth_norm(axpy(-s, u, o))
+        go = axpy(-dot(gp, u), u, gp)
+        return c, (go, neg(go))
 
     return fn

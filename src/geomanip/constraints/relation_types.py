@@ -199,6 +199,110 @@ class Move:
 
 
 @dataclass(frozen=True)
+class Contact:
+    """``a`` touches ``b``: its point within
+    :data:`~geomanip.constraints.region.CONTACT_TOLERANCE_M` of ``b``'s surface (the surface of
+    its robust box; a plane ``b`` means lying on the plane, as :class:`Coincide`).
+
+    ``on_top`` ("A rests on B"): ``a`` over ``b``'s top face and at most
+    :data:`~geomanip.constraints.region.REST_HEIGHT_M` above it.
+    """
+
+    a: GeometricRef
+    b: GeometricRef
+    on_top: bool = False
+
+    def describe(self, verb: str = "is") -> str:
+        if self.on_top:
+            return f"{self.a.text} {verb} resting on {self.b.text}"
+        return f"{self.a.text} {verb} in contact with {self.b.text}"
+
+
+@dataclass(frozen=True)
+class Inside:
+    """``a``'s point inside ``b``'s region: the disk of an opening / ring / rim / hoop (within
+    its radius, near its plane), else ``b``'s robust axis-aligned box
+    (:mod:`geomanip.constraints.region`)."""
+
+    a: GeometricRef
+    b: GeometricRef
+
+    def describe(self, verb: str = "is") -> str:
+        return f"{self.a.text} {verb} inside {self.b.text}"
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """``a``'s point at least ``clearance_m`` outside ``b`` (its robust box; a plane: on the
+    free side of it) — "A avoids collision with B", "A does not touch B"."""
+
+    a: GeometricRef
+    b: GeometricRef
+    clearance_m: float
+
+    def describe(self, verb: str = "is") -> str:
+        return f"{self.a.text} {verb} clear of {self.b.text} by at least {self.clearance_m!r} m"
+
+
+class AlignAxis(enum.Enum):
+    """The direction of the line through two aligned points."""
+
+    X = "x"
+    Y = "y"
+    Z = "z"
+    LEVEL = "level"
+    """The line is horizontal: the two points are at the same height."""
+
+
+@dataclass(frozen=True)
+class Aligned:
+    """Two points aligned: the line through ``a`` and ``b`` runs along ``axis`` (Z: ``a``
+    directly above or below ``b``, the horizontal offset zero — the default, gravity's line;
+    X / Y: offsets across that axis zero; LEVEL: the same height)."""
+
+    a: GeometricRef
+    b: GeometricRef
+    axis: AlignAxis = AlignAxis.Z
+
+    def describe(self, verb: str = "is") -> str:
+        if self.axis is AlignAxis.LEVEL:
+            return f"{self.a.text} {verb} level with {self.b.text}"
+        if self.axis is AlignAxis.Z:
+            return f"{self.a.text} {verb} vertically aligned with {self.b.text}"
+        return f"{self.a.text} {verb} aligned with {self.b.text} along the {self.axis.value} axis"
+
+
+@dataclass(frozen=True)
+class Press:
+    """``a`` presses (pushes) ``b`` by ``band``: ``a`` moves from its stage-start point ``a₀``
+    towards ``b``'s ``b₀`` and on past it, ``(p_a − a₀) · u ∈ ‖b₀ − a₀‖ + band`` with
+    ``u = (b₀ − a₀)/‖b₀ − a₀‖`` (the gripper's approach axis when the two coincide), no
+    sideways drift."""
+
+    a: GeometricRef
+    b: GeometricRef
+    band: Band
+
+    def describe(self, verb: str = "is") -> str:
+        v = "presses" if verb == "is" else f"{verb} pressing"
+        return f"{self.a.text} {v} {self.b.text} {self.band.describe()}"
+
+
+@dataclass(frozen=True)
+class Return:
+    """``a`` returns to its initial position: its point coincides with where it was at the
+    stage start (t = −2) — for the robot, the episode's home pose when the compiler is given
+    one."""
+
+    a: GeometricRef
+
+    def describe(self, verb: str = "is") -> str:
+        if verb == "is":
+            return f"{self.a.text} returns to its initial position"
+        return f"{self.a.text} {verb} at its initial position"
+
+
+@dataclass(frozen=True)
 class Remains:
     """The path form ("A remains parallel to B"): ``inner`` holds all along the stage."""
 
@@ -208,7 +312,10 @@ class Remains:
         return self.inner.describe("remains")
 
 
-Relation = Angular | Positional | Distance | Colinear | Coincide | Intersect | Rotate | Orbit | Move | Remains
+Relation = (
+    Angular | Positional | Distance | Colinear | Coincide | Intersect | Rotate | Orbit | Move
+    | Contact | Inside | Clearance | Aligned | Press | Return | Remains
+)
 """Any typed relation."""
 
 
@@ -226,6 +333,8 @@ def relation_refs(rel: Relation) -> tuple[GeometricRef, ...]:
         return (rel.a, rel.center)
     if isinstance(rel, Positional) and rel.b_initial:
         return (rel.a,)
+    if isinstance(rel, Return):
+        return (rel.a,)
     return (rel.a, rel.b)
 
 
@@ -237,19 +346,26 @@ def unwrap(rel: Relation) -> Relation:
 
 
 __all__ = [
+    "AlignAxis",
+    "Aligned",
     "AngleKind",
     "Angular",
     "Band",
     "BandKind",
+    "Clearance",
     "Coincide",
     "Colinear",
+    "Contact",
     "Distance",
+    "Inside",
     "Intersect",
     "Move",
     "Orbit",
     "Positional",
+    "Press",
     "Relation",
     "Remains",
+    "Return",
     "Rotate",
     "SIDE_WORDS",
     "relation_refs",

@@ -20,8 +20,11 @@ constraint's ``refs``), because descriptions are sloppy: a tuple reference with 
 and object wins (the description's geometry word is kept when it is a known one — "parallel to
 the normal of the surface" with the tuple's "the plane of the surface" — else the tuple's);
 failing that, one whose part is named anywhere in the words ("the hinge of the body of the
-door" → "the axis of the hinge of the door"), or one with the same part. An unmatched
-reference is kept as written. A missing subject ("orbit the center of B by 30 degrees") is the
+door" → "the axis of the hinge of the door"), or one with the same part; failing that, the one
+whose part and object names share the most words with the reference's ("the center of the
+button" → "the center of the body of the red button"; "the red button" → "the red button of
+the button"), unless the two name different colours. An unmatched reference is kept as
+written. A missing subject ("orbit the center of B by 30 degrees") is the
 first tuple reference the words do not name, else the gripper centre.
 
 A description that maps to no relation raises :class:`~geomanip.errors.RelationError` listing
@@ -38,21 +41,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from geomanip.constraints.region import DEFAULT_CLEARANCE_M
 from geomanip.constraints.relation_types import (
+    AlignAxis,
+    Aligned,
     AngleKind,
     Angular,
+    Clearance,
     Coincide,
     Colinear,
+    Contact,
     Distance,
+    Inside,
     Intersect,
     Move,
     Orbit,
     Positional,
+    Press,
     Relation,
     Remains,
+    Return,
     Rotate,
 )
-from geomanip.constraints.units import Band, Dimension, find_quantity
+from geomanip.constraints.units import Band, BandKind, Dimension, find_quantity
 from geomanip.errors import GeometryError, ProgramError, RelationError
 from geomanip.geometry.features import FeatureKind, Side, geometry_kind, is_geometry_word
 from geomanip.program.ir import DEFAULT_GEOMETRY, ROBOT_OBJECT, Constraint, GeometricRef
@@ -62,17 +73,34 @@ log = logging.getLogger(__name__)
 
 SUPPORTED_FORMS = """supported relations (A, B are "the <geometry> of the <part> of the <object>"):
   A is parallel to B | A is perpendicular to B | A is vertical | A is horizontal
-  A is [directly] above | below | to the left of | to the right of | in front of | behind B
-      [by 10 cm | around 10 cm | more than 10 cm | less than 10 cm | between 10 and 20 cm]
+  A is [directly] above | below | over | under | higher than | lower than | to the left of |
+      to the right of | in front of | behind B
+      [by 10 cm | around 10 cm | more than 10 cm | at least 10 cm | less than 10 cm |
+       between 2 and 5 cm | 2-5 cm | from 2 cm to 5 cm]
+  A is at a height of 20 cm above B | A is 20 cm above B | A is at least 10 cm above B
   A is above its initial position by 20 cm | A moves up | down | left | right | forward | backward by 10 cm
+  A is raised | lifted | lowered by 10 cm | lift A by 10 cm
+  A returns to its initial position | A moves back to where it started | A is at its initial position
   the distance between A and B is around 20 cm | the distance between A and B remains unchanged
-  A is colinear with B [by 10 cm]   (one of A, B an axis, normal or heading direction)
-  A reaches | coincides with | touches | is at B
+  A is within 3 cm of B | A is near | close to | next to B [by 0 cm = coincide]
+  A is colinear with B [by 10 cm]   (one of A, B an axis, normal or heading direction;
+      a perceived normal points out of its object, so "by 10 cm" is outside)
+  A is aligned with B [along the x | y | z axis]   (two points: the line through them along
+      the axis, default the vertical: A directly above / below B) | A is vertically aligned
+      with B | A is level with | flush with | at the same height as B | A is centered on B
+  A reaches | coincides with | is at B
+  A touches | is in contact with | is touching B   (within 2 cm of B's surface)
+  A rests on | is on | lies on B   (over B's top face, at most 3 cm above it)
+  A is inside | within | in | into B   (B's box, or the disk of an opening / ring / rim / hoop)
+  A avoids collision with | does not touch | is clear of B [by at least 5 cm]   (default 3 cm)
+  A presses | pushes B by 2 cm | B is pressed by 2 cm   (past B's point along A→B)
   A intersects B
   A rotates around B by 30 degrees   (B an axis or normal; "clockwise" negates)
   A orbits B by 30 degrees
-  A moves towards | away from B [by 30 cm]
-  A remains <any of the above>   (the path form)"""
+  A moves towards | away from B [by 30 cm] | A approaches B
+  A remains <any of the above>   (the path form)
+  geometry words: center, axis, normal, plane, top | bottom | front | back | left | right
+      surface | face | side, vertical axis, horizontal plane, edge, tip, rim, opening, ring …"""
 
 GRIPPER_CENTER = GeometricRef("center", "gripper", ROBOT_OBJECT)
 """The default subject of an imperative description with no subject."""
@@ -120,6 +148,22 @@ def _is_direction_like(ref: GeometricRef) -> bool:
         return False
 
 
+_SURFACE_PART = re.compile(r"\b(?:surface|face|floor|wall|plane|tabletop|countertop)\b")
+
+
+def is_plane_ref(ref: GeometricRef) -> bool:
+    """A plane: a PLANE geometry word, or the default "area" of a surface-like part
+    ("touches the surface of the table" means the table's plane, not its centroid)."""
+    if ref.obj == ROBOT_OBJECT:
+        return False
+    try:
+        if geometry_kind(ref.geometry) is FeatureKind.PLANE:
+            return True
+    except GeometryError:
+        return False
+    return ref.geometry == DEFAULT_GEOMETRY and _SURFACE_PART.search(ref.part) is not None
+
+
 def _match_score(ref: GeometricRef, cand: GeometricRef) -> int:
     if ref == cand:
         return 100
@@ -143,7 +187,36 @@ def _match_score(ref: GeometricRef, cand: GeometricRef) -> int:
         return 20
     if ref.obj == cand.obj and set(ref.part.split()) & set(cand.part.split()):
         return 15
-    return 0
+    return _overlap_score(ref, cand)
+
+
+_COLOURS = frozenset(
+    {
+        "red", "blue", "green", "yellow", "black", "white", "grey", "gray", "orange", "purple",
+        "pink", "brown", "silver", "gold", "cyan", "magenta", "violet", "beige",
+    }
+)  # fmt: skip
+_NAME_STOP = frozenset({"the", "of", "a", "an", "body", "part", "object", "its"})
+
+
+def _name_tokens(ref: GeometricRef) -> set[str]:
+    return {w for w in f"{ref.part} {ref.obj}".split() if w not in _NAME_STOP}
+
+
+def _overlap_score(ref: GeometricRef, cand: GeometricRef) -> int:
+    """The last tier: the names share words ("the center of the button" and "the center of
+    the body of the red button"; "the red button" and "the red button of the button"), and
+    name no different colours. 5 + 2 per shared word (at most 14)."""
+    if ref.obj == cand.obj:
+        return 0  # the same object, other parts: not a naming variant
+    a, b = _name_tokens(ref), _name_tokens(cand)
+    shared = a & b
+    if not shared or shared <= _COLOURS:
+        return 0
+    ca, cb = a & _COLOURS, b & _COLOURS
+    if ca and cb and not (ca & cb):
+        return 0
+    return min(14, 5 + 2 * len(shared))
 
 
 def is_robot_part(ref: GeometricRef) -> bool:
@@ -278,7 +351,7 @@ _SIDE_PATTERNS: tuple[tuple[re.Pattern[str], Side], ...] = tuple(
     )
 )
 _DIRECTLY = re.compile(
-    r"(?:\b(?:directly|exactly|right|straight|vertically|immediately|precisely|just)\s+)$"
+    r"(?:\b(?:directly|exactly|right|straight|vertically|immediately|precisely|just|centered|centred)\s+)$"
 )
 _MOVE_SIDE = {
     "up": Side.TOP, "upward": Side.TOP, "upwards": Side.TOP, "higher": Side.TOP,
@@ -297,7 +370,10 @@ _MOVE_HOW = re.compile(
     r"\b(?P<away>away from|further from|farther from|apart from|back from|backwards? from|against|backwards?|opposite to)\b"
 )
 _MOVE_DIR = re.compile(r"\b(" + "|".join(sorted(_MOVE_SIDE, key=len, reverse=True)) + r")\b")
-_COLINEAR = re.compile(r"\b(?:colinear|aligned|in line|in a line|on the same line)(?:\s+(?:with|to))?\b|\bpoints? (?:at|to|towards)\b")
+_COLINEAR = re.compile(
+    r"\b(?:colinear|aligned|in line|in a line|lined up|on the same line)(?:\s+(?:with|to))?\b"
+    r"|\b(?:points?|pointing|aims?|aiming|is directed|directed)\s+(?:at|to|towards?)\b|\b(?:faces|facing)\b"
+)
 _ANGULAR = re.compile(r"\b(parallel|perpendicular|orthogonal|normal)\s+(?:to|with)\b")
 _UPRIGHT = re.compile(r"\b(vertical|vertically|upright|horizontal|horizontally|level|flat)\s*$")
 _INTERSECT = re.compile(r"\b(?:intersects?|intersected|intersecting|crosses|crossing|pierces?|passes through|goes through|cuts? through|cuts? into|penetrates?)(?:\s+with)?\b")
@@ -310,10 +386,82 @@ _DISTANCE = re.compile(
     r"^(?:the\s+)?distance\s+(?:between|from)\s+(?P<a>.+?)\s+(?:and|to)\s+(?P<b>.+?)"
     r"(?:\s+(?:is|are|should be|must be|be|equals?|stays?)\b(?P<rest>.*))?$"
 )
-_DISTANCE_FROM = re.compile(r"^(?P<a>.+?)\s+(?:is|are|be|stays?)\s+(?:away\s+)?from\s+(?P<b>.+)$")
+_DISTANCE_FROM = re.compile(
+    r"^(?P<a>.+?)\s+(?:is|are|be|stays?)\s+(?:at\s+)?(?:a\s+)?(?:distance\s+)?(?:away\s+)?from\s+(?P<b>.+)$"
+)
 _UNCHANGED = re.compile(r"\b(?:unchanged|the same|same|constant|fixed|unchanging|as before|invariant)\b")
 _PREP_AXIS = re.compile(r"\b(?:around|about|along|on|with respect to|relative to|w\.r\.t\.)\b")
 _CLOCKWISE = re.compile(r"\b(counter-?clockwise|anti-?clockwise|clockwise|ccw|cw)\b")
+
+_RETURN = re.compile(
+    r"\b(?:returns?|returned|returning|(?:moves?|moved|goes|go|comes?|came|gets?|got|is brought|brought)\s+back)"
+    r"(?:\s+to)?\s+(?:(?:its|the|their)\s+)?(?:own\s+)?(?:initial|original|starting|start|home|previous|rest)\s+"
+    r"(?:position|pose|location|place|point|configuration|state)(?:\s+of\s+.+)?$"
+    r"|\b(?:returns?|returned|(?:moves?|moved|goes|go|comes?|gets?)\s+back)\s+(?:to\s+)?(?:where it (?:was|started|began)|home)$"
+    r"|\b(?:is|are)\s+(?:back\s+)?(?:at|in)\s+(?:its|the|their)\s+(?:own\s+)?(?:initial|original|starting|start)\s+"
+    r"(?:position|pose|location|place)$"
+    r"|\breturns?$"
+)
+_CLEAR = re.compile(
+    r"\b(?:avoids?|avoiding|avoided)(?:\s+(?:any\s+)?(?:collisions?|colliding|contact|touching|hitting|bumping))?"
+    r"(?:\s+(?:with|into))?\b"
+    r"|\b(?:does|do|did|should|must|will|shall|can)\s+not\s+(?:touch|collide with|hit|contact|bump into|"
+    r"come into contact with|make contact with)\b"
+    r"|\b(?:doesn't|don't|never)\s+(?:touch|collide with|hit|contact|bump into|come into contact with)(?:es)?\b"
+    r"|\b(?:is|are|be)\s+not\s+(?:touching|in contact with|colliding with)\b"
+    r"|\b(?:clear of|without (?:touching|colliding with|hitting)|out of contact with)\b"
+)
+_PRESS = re.compile(r"\b(?:press(?:es|ed|ing)?|depress(?:es|ed|ing)?|push(?:es|ed|ing)?)\b")
+_PUSH = re.compile(r"\bpush(?:es|ed|ing)?\b")
+_PRESS_FILLER = re.compile(
+    r"^(?:\s*\b(?:down|in|inwards?|on|onto|against|into|upon|further|fully|the button)\b)+"
+)
+_APPROACH = re.compile(r"\bapproach(?:es|ed|ing)\b")
+_IMPLIED_DIR = re.compile(
+    r"\b(?P<up>raises?|raised|raising|lifts?|lifted|lifting|elevates?|elevated|elevating)\b|"
+    r"\b(?P<down>lowers|lowered|lowering|drops|dropped|dropping)\b|^(?P<down2>lower|drop)\b"
+)
+_LEVEL = re.compile(
+    r"\b(?:is|are|be)\s+(?:(?:exactly|directly)\s+)?(?P<w>level|flush|even)\s+with\b"
+    r"|\b(?:is|are|be)\s+at\s+(?:exactly\s+)?the\s+same\s+(?:height|level|elevation|altitude)\s+(?:as|with)\b"
+)
+_CENTERED = re.compile(r"\b(?:is|are|be)?\s*(?:centered|centred|concentric)\s+(?:on|over|in|at|with|to|within|inside)\b")
+_CONTACT = re.compile(
+    r"\b(?:is|are|be)\s+in\s+contact\s+with\b|\b(?:makes?|made|comes?|came)\s+(?:in|into)?\s*contact\s+with\b"
+    r"|\btouch(?:es|ed|ing)?\b|\bcontacts?\b|\bcontacting\b"
+)
+_REST = re.compile(
+    r"\b(?:rests?|resting|rested|lies|lying|stands?|standing|placed|put|set|laid|is|are|be)\s+(?:on|onto|upon)\b"
+    r"(?!\s+top\s+of\b)"
+)
+_NEAR = re.compile(
+    r"\b(?:is|are|be)\s+(?:(?:very|quite|really)\s+)?(?:near(?:\s+to)?|close(?:\s+to)?|next\s+to|beside|nearby|"
+    r"adjacent\s+to|around|of)\b"
+)
+_WITHIN_Q = re.compile(r"\bwithin\s+(?:about\s+|around\s+)?[-+]?\.?\d")
+_INSIDE = re.compile(
+    r"\b(?:is|are|be|lies|lying|sits?|sitting|stays?|placed|located|positioned|put|goes|go|moves?|moved|"
+    r"falls?|fell|drops?|dropped|gets?|got|inserted|contained|held|kept)\s+"
+    r"(?:(?:fully|completely|entirely|deep|well)\s+)?(?:inside(?:\s+of)?|within|in|into)\b"
+    r"(?!\s+(?:front|contact|line|a line|the direction|the middle of|the center of|the centre of))"
+    r"|\b(?:enters?|entered|entering)\b"
+)
+_ALIGN_WORD = re.compile(r"\b(?:aligned|aligns?|in line|in a line|lined up)\b")
+_ALIGN_AXIS = re.compile(
+    r"\s*\b(?:along|on|in)\s+(?:the\s+)?(?:world\s+)?(?P<ax>x|y|z|vertical|gravity|horizontal)"
+    r"(?:[\s-]+(?:axis|direction|line))?(?:\s+of\s+.+)?$"
+)
+_ALIGN_ADVERB = re.compile(r"\b(?P<adv>vertically|horizontally)\s*")
+_POS_VERBS = frozenset(
+    {
+        "is", "are", "be", "moves", "move", "moved", "goes", "hovers", "hover", "hovering",
+        "floats", "floating", "held", "positioned", "located", "placed", "situated", "raised",
+        "elevated", "lifted", "kept", "sits", "stays", "lies", "remains",
+    }
+)  # fmt: skip
+_HEIGHT_PHRASE = re.compile(r"\s+(?:at\s+)?(?:a|the)\s+(?:height|elevation|distance|level)(?:\s+of)?\s*$")
+NEAR_DISTANCE_M = 0.05
+"""The distance of "A is near / close to / next to B" without a quantity: at most 5 cm."""
 
 
 def _error(description: str, why: str) -> RelationError:
@@ -324,21 +472,48 @@ def _family(text: str) -> str:
     """The keyword family of a normalised description (see the module docstring)."""
     if re.match(r"^(?:the\s+)?distance\s+(?:between|from)\b", text):
         return "distance"
+    if _RETURN.search(text):
+        return "return"
+    if _CLEAR.search(text):
+        return "clearance"
     if _ROTATE.search(text):
         return "rotate"
     if _ORBIT.search(text):
         return "orbit"
-    if _MOVE.search(text) and (
-        _MOVE_HOW.search(text)
-        or (_MOVE_DIR.search(text) and not any(p.search(text) for p, _ in _SIDE_PATTERNS))
+    sided = any(p.search(text) for p, _ in _SIDE_PATTERNS)
+    if _PRESS.search(text) and not _MOVE_HOW.search(text) and not sided and not (
+        _PUSH.search(text) and _MOVE_DIR.search(text)
     ):
+        return "press"
+    if _APPROACH.search(text):
+        return "approach"
+    if (
+        _MOVE.search(text)
+        and (_MOVE_HOW.search(text) or (_MOVE_DIR.search(text) and not sided))
+    ) or (_IMPLIED_DIR.search(text) and not sided):
         return "move"
+    if _LEVEL.search(text):
+        return "level"
+    if _CENTERED.search(text) and not sided:
+        return "centered"
     if _COLINEAR.search(text):
         return "colinear"
     if _ANGULAR.search(text) or _UPRIGHT.search(text):
         return "angular"
-    if any(p.search(text) for p, _ in _SIDE_PATTERNS):
+    if _CONTACT.search(text) or (_REST.search(text) and not sided):
+        return "contact"
+    if sided:
         return "positional"
+    try:
+        bare, _ = _cut_quantity(text, None)
+    except RelationError:
+        bare = text
+    if _DISTANCE_FROM.match(bare) and not _WITHIN_Q.search(text):
+        return "distance"
+    if _WITHIN_Q.search(text) or _NEAR.search(bare):
+        return "near"
+    if _INSIDE.search(bare):
+        return "inside"
     if _INTERSECT.search(text):
         return "intersect"
     if _REACH.search(text) or re.search(r"\bat\b", text):
@@ -459,7 +634,7 @@ def _parse_orbit(text: str, rd: _Reader) -> Relation:
 
 def _parse_move(text: str, rd: _Reader) -> Relation:
     body, band = _cut_quantity(text, Dimension.LENGTH)
-    m = _MOVE.search(body)
+    m = _MOVE.search(body) or _IMPLIED_DIR.search(body)
     assert m is not None
     before, after = _split(body, m)
     how = _MOVE_HOW.search(after)
@@ -477,7 +652,14 @@ def _parse_move(text: str, rd: _Reader) -> Relation:
             return Move(a, b, toward, band)
     d = _MOVE_DIR.search(after)
     if d is None:
-        raise RelationError("a move needs 'towards B', 'away from B' or a direction (up, left, …)")
+        implied = _IMPLIED_DIR.search(body)
+        if implied is None:
+            raise RelationError("a move needs 'towards B', 'away from B' or a direction (up, left, …)")
+        side = Side.TOP if implied.group("up") else Side.BOTTOM
+        i_before, i_after = _split(body, implied)
+        subj_text = i_after if _clean(i_after) else i_before
+        a = rd.subject(subj_text, [])
+        return Positional(a, a, side, band, directly=True, b_initial=True)
     subj_text = before if _clean(before) else after[: d.start()]
     a = rd.subject(subj_text, [])
     return Positional(a, a, _MOVE_SIDE[d.group(1)], band, directly=True, b_initial=True)
@@ -487,9 +669,22 @@ def _parse_colinear(text: str, rd: _Reader) -> Relation:
     body, band = _cut_quantity(text, Dimension.LENGTH)
     m = _COLINEAR.search(body)
     assert m is not None
+    aligned = _ALIGN_WORD.search(m.group(0)) is not None
     before, after = _split(body, m)
+    axis: AlignAxis | None = None
+    if aligned:
+        before, axis_b = _align_axis(before)
+        after, axis_a = _align_axis(after)
+        axis = axis_a or axis_b
     a = rd.ref(before)
     b = rd.ref(after, a)
+    two_points = not _is_direction_like(a) and not _is_direction_like(b)
+    if aligned and two_points and (axis is not None or a.obj != ROBOT_OBJECT):
+        if _is_zero(band) or band is None:
+            return Aligned(a, b, axis or AlignAxis.Z)
+        raise RelationError(
+            "two aligned points take no distance; write 'A is directly above B by 10 cm'"
+        )
     if _is_direction_like(b):
         return Colinear(b, a, band)
     if _is_direction_like(a):
@@ -528,17 +723,166 @@ def _parse_positional(text: str, rd: _Reader) -> Relation:
         raise RelationError("no side word (above, below, to the left of, …)")
     m, side = found
     before, after = _split(body, m)
-    before = re.sub(r"\b(?:is|are|be|moves?|moved|goes)\s*$", "", before.rstrip()).rstrip() + " "
+    before = _strip_position_fillers(before) + " "
     directly = False
     dm = _DIRECTLY.search(before)
     if dm is not None:
         directly = True
-        before = before[: dm.start()]
+        before = _strip_position_fillers(before[: dm.start()])
     a = rd.ref(before)
     other = _clean(after)
     if not other or _INITIAL.match(other):
         return Positional(a, a, side, band, directly, b_initial=True)
     return Positional(a, rd.ref(other, a), side, band, directly)
+
+
+def _strip_position_fillers(before: str) -> str:
+    """``before`` without the verbs and height phrases that precede a side word ("… is held
+    at a height of" → "…")."""
+    text = before.rstrip()
+    while True:
+        m = _HEIGHT_PHRASE.search(text)
+        if m is not None:
+            text = text[: m.start()].rstrip()
+            continue
+        head, _, last = text.rpartition(" ")
+        if head and last in _POS_VERBS:
+            text = head.rstrip()
+            continue
+        return text
+
+
+def _band_or(band: Band | None, default: Band) -> Band:
+    return default if band is None else band
+
+
+def _is_zero(band: Band | None) -> bool:
+    return band is not None and band.low == band.high == 0.0
+
+
+def _parse_return(text: str, rd: _Reader) -> Relation:
+    m = _RETURN.search(text)
+    assert m is not None
+    return Return(rd.subject(text[: m.start()], []))
+
+
+def _parse_clearance(text: str, rd: _Reader) -> Relation:
+    body, band = _cut_quantity(text, Dimension.LENGTH)
+    m = _CLEAR.search(body)
+    assert m is not None
+    before, after = _split(body, m)
+    after = re.sub(r"^\s*(?:with|into|of)\b", "", after)
+    other = rd.ref(after) if not _clean(before) else None
+    a = rd.ref(before) if _clean(before) else rd.subject("", [other] if other else [])
+    b = other if other is not None else rd.ref(after, a)
+    d = DEFAULT_CLEARANCE_M if band is None else (band.low if band.kind is not BandKind.LESS_THAN else band.high)
+    return Clearance(a, b, float(d))
+
+
+def _parse_press(text: str, rd: _Reader) -> Relation:
+    body, band = _cut_quantity(text, Dimension.LENGTH)
+    m = _PRESS.search(body)
+    assert m is not None
+    before, after = _split(body, m)
+    after = _PRESS_FILLER.sub("", after.strip())
+    if band is None:
+        raise RelationError("a press needs a depth ('presses the button by 2 cm')")
+    if _clean(after):
+        if _clean(before):
+            a = rd.ref(before)
+            return Press(a, rd.ref(after, a), band)
+        b = rd.ref(after)
+        return Press(rd.subject("", [b]), b, band)
+    if not _clean(before):
+        raise RelationError("a press needs what is pressed ('the gripper presses the button by 2 cm')")
+    b = rd.ref(before)  # the passive "B is pressed by 2 cm"
+    return Press(rd.subject("", [b]), b, band)
+
+
+def _parse_approach(text: str, rd: _Reader) -> Relation:
+    body, band = _cut_quantity(text, Dimension.LENGTH)
+    m = _APPROACH.search(body)
+    assert m is not None
+    before, after = _split(body, m)
+    if _clean(before):
+        a = rd.ref(before)
+        return Move(a, rd.ref(after, a), True, band)
+    b = rd.ref(after)
+    return Move(rd.subject("", [b]), b, True, band)
+
+
+def _parse_level(text: str, rd: _Reader) -> Relation:
+    m = _LEVEL.search(text)
+    assert m is not None
+    before, after = _split(text, m)
+    a = rd.ref(before)
+    b = rd.ref(after, a)
+    if m.group("w") == "flush" and is_plane_ref(b):
+        return Coincide(a, b)
+    return Aligned(a, b, AlignAxis.LEVEL)
+
+
+def _parse_centered(text: str, rd: _Reader) -> Relation:
+    m = _CENTERED.search(text)
+    assert m is not None
+    before, after = _split(text, m)
+    a = rd.ref(before)
+    return Aligned(a, rd.ref(after, a), AlignAxis.Z)
+
+
+_AXES = {"x": AlignAxis.X, "y": AlignAxis.Y, "z": AlignAxis.Z, "vertical": AlignAxis.Z,
+         "gravity": AlignAxis.Z, "horizontal": AlignAxis.LEVEL}  # fmt: skip
+
+
+def _align_axis(text: str) -> tuple[str, AlignAxis | None]:
+    """The axis words of an alignment cut out of ``text`` ("along the x axis", "vertically")."""
+    axis: AlignAxis | None = None
+    m = _ALIGN_AXIS.search(text)
+    if m is not None:
+        axis = _AXES[m.group("ax")]
+        text = text[: m.start()]
+    adv = _ALIGN_ADVERB.search(text)
+    if adv is not None:
+        if axis is None:
+            axis = AlignAxis.Z if adv.group("adv") == "vertically" else AlignAxis.LEVEL
+        text = text[: adv.start()] + text[adv.end() :]
+    return " ".join(text.split()), axis
+
+
+def _parse_contact(text: str, rd: _Reader) -> Relation:
+    m = _CONTACT.search(text)
+    rest = _REST.search(text)
+    on_top = m is None or (rest is not None and rest.start() < m.start())
+    hit = rest if on_top else m
+    assert hit is not None
+    before, after = _split(text, hit)
+    a = rd.ref(before)
+    b = rd.ref(after, a)
+    if is_plane_ref(b) and not is_plane_ref(a) and not on_top:
+        return Coincide(a, b)
+    return Contact(a, b, on_top)
+
+
+def _parse_near(text: str, rd: _Reader) -> Relation:
+    body, band = _cut_quantity(text, Dimension.LENGTH)
+    m = _NEAR.search(body)
+    if m is None:
+        raise RelationError("expected 'A is near B' or 'A is within 3 cm of B'")
+    before, after = _split(body, m)
+    a = rd.ref(before)
+    b = rd.ref(re.sub(r"^\s*(?:to|of|with)\b", "", after), a)
+    if _is_zero(band):
+        return Coincide(a, b)
+    return Distance(a, b, _band_or(band, Band.less_than(NEAR_DISTANCE_M)))
+
+
+def _parse_inside(text: str, rd: _Reader) -> Relation:
+    body, band = _cut_quantity(text, Dimension.LENGTH)
+    m = _INSIDE.search(body)
+    assert m is not None
+    before, after = _split(body, m)
+    a = rd.subject(before, [])
+    return Inside(a, rd.ref(after, a))
 
 
 def _parse_intersect(text: str, rd: _Reader) -> Relation:
@@ -559,6 +903,15 @@ def _parse_reach(text: str, rd: _Reader) -> Relation:
 
 _PARSERS = {
     "distance": _parse_distance,
+    "return": _parse_return,
+    "clearance": _parse_clearance,
+    "press": _parse_press,
+    "approach": _parse_approach,
+    "level": _parse_level,
+    "centered": _parse_centered,
+    "contact": _parse_contact,
+    "near": _parse_near,
+    "inside": _parse_inside,
     "rotate": _parse_rotate,
     "orbit": _parse_orbit,
     "move": _parse_move,

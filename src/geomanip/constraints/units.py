@@ -204,18 +204,28 @@ def find_quantity(text: str, expected: Dimension | None = None) -> Quantity | No
     Only numbers count: a unit without a number is ignored. A trailing word that is not a
     unit is not swallowed ("by 10 cm above" keeps "above").
     """
-    best: Quantity | None = None
-    for name, pat in _PATTERNS:
+    found: list[tuple[int, int, Quantity | RelationError]] = []
+    for order, (name, pat) in enumerate(_PATTERNS):
         for m in pat.finditer(text):
             if m.start() > 0 and (text[m.start() - 1].isalnum() or text[m.start() - 1] == "."):
                 continue
-            q = _quantity_from_match(name, m, expected)
+            try:
+                q = _quantity_from_match(name, m, expected)
+            except RelationError as exc:
+                # Only an error if no earlier-starting (or same-start, earlier-listed) pattern
+                # reads the text: "by 2 to 5 cm" is a range, not a bare "by 2".
+                found.append((m.start(), order, exc))
+                break
             if q is None:
                 continue
-            if best is None or q.start < best.start:
-                best = q
+            found.append((q.start, order, q))
             break
-    return best
+    if not found:
+        return None
+    _, _, first = min(found, key=lambda f: (f[0], f[1]))
+    if isinstance(first, RelationError):
+        raise first
+    return first
 
 
 def _quantity_from_match(

@@ -26,6 +26,28 @@ Degenerate inputs raise :class:`~geomanip.errors.GeometryError`: empty or non-(N
 NaN/inf, fewer than :data:`MIN_POINTS_DIRECTION` points for any direction, all points at one
 place for an axis, all points on one line for a normal/binormal/plane.
 
+**Side surfaces** ("top surface", "bottom face", "front face", "left side", …) are planes of
+the extreme band on that side: the point is the band's mean (as for "top"), the normal the
+PCA normal of the band's points oriented towards the side (``n · u_side ≥ 0``), or ``u_side``
+itself when the band is too thin or too few points to fit a plane.
+
+**World directions** ("vertical axis", "vertical direction", "z axis", "up direction", "x
+axis", "y axis") are the world's axes anchored at the cloud centre ("the vertical axis of the
+table" is +z through the table's centre); "horizontal plane" / "horizontal surface" is the
+plane through the centre with normal +z.
+
+**Outward normals** (:func:`orient_outward`): a PCA normal's sign is only the sign rule; where
+the side matters (a point "colinear with the normal of the surface by 10 cm", a clearance from
+a plane) the constraint compiler flips it to point out of its object, into free space: away
+from the interior (the centroid of the whole object's perceived clouds) when that lies clearly
+off the surface's plane, else towards a point known to be in free space (the gripper at the
+stage start), else the sign rule stands.
+
+**Regions** (:func:`region_box`, :func:`opening_disk`): the robust axis-aligned box of a cloud
+(per-axis percentiles :data:`BOX_PERCENTILE` … 100 − it, so one stray depth pixel does not
+grow it) and the disk of an opening or ring (centre, unit axis, in-plane radius = the median
+distance of the points from the centre in the ring's plane).
+
 Geometry words (``GeometricRef.geometry``) map to a :class:`FeatureKind` with
 :func:`geometry_kind`; :func:`compute_feature` evaluates a word on a cloud.
 """
@@ -50,6 +72,10 @@ EXTREME_BAND_MIN_M = 0.002
 """Smallest extreme-point band, metres."""
 _REL_EIG_TOL = 1e-10
 """An eigenvalue below this fraction of the largest counts as zero (degenerate spread)."""
+OUTWARD_MIN_M = 0.005
+"""A reference point must lie this far off a surface's plane to decide its outward side."""
+BOX_PERCENTILE = 2.0
+"""Per-axis percentile that bounds a region box (2 … 98 %)."""
 
 
 class FeatureKind(enum.Enum):
@@ -218,6 +244,7 @@ _CENTER_WORDS = (
     "center", "centre", "center point", "centre point", "centroid", "middle", "middle point",
     "area", "point", "position", "location", "edge", "tip", "end", "rim", "hole", "opening",
     "body", "part", "handle", "region", "spot", "mass center", "center of mass",
+    "ring", "mouth", "loop", "annulus", "rim center", "opening center", "midpoint",
 )  # fmt: skip
 _AXIS_WORDS = (
     "heading direction", "heading", "direction", "long axis", "main axis", "principal axis",
@@ -226,14 +253,26 @@ _AXIS_WORDS = (
 _SYMMETRY_AXIS_WORDS = ("axis", "axis of rotation", "rotation axis", "symmetry axis", "axis of symmetry")
 _NORMAL_WORDS = ("normal", "normal direction", "normal vector", "surface normal")
 _BINORMAL_WORDS = ("binormal", "binormal direction")
-_PLANE_WORDS = ("plane", "surface", "face", "flat surface")
+_PLANE_WORDS = ("plane", "surface", "face", "flat surface", "side", "side surface", "side face")
 _SIDE_ALIASES: dict[str, Side] = {
     "left": Side.LEFT, "leftmost": Side.LEFT, "right": Side.RIGHT, "rightmost": Side.RIGHT,
     "front": Side.FRONT, "frontmost": Side.FRONT, "back": Side.BACK, "rear": Side.BACK,
     "top": Side.TOP, "topmost": Side.TOP, "upper": Side.TOP, "highest": Side.TOP,
     "bottom": Side.BOTTOM, "lower": Side.BOTTOM, "lowest": Side.BOTTOM,
 }  # fmt: skip
-_SIDE_NOUNS = ("", "edge", "point", "area", "side", "end", "corner", "part", "tip", "region")
+_SIDE_NOUNS = ("", "edge", "point", "area", "end", "corner", "part", "tip", "region")
+_SIDE_PLANE_NOUNS = ("surface", "face", "plane", "layer", "side", "wall", "panel")
+"""Nouns that make "<side> <noun>" a plane of the side's extreme band ("top surface")."""
+_WORLD_DIRECTIONS: dict[str, tuple[float, float, float]] = {
+    "vertical axis": (0.0, 0.0, 1.0), "vertical direction": (0.0, 0.0, 1.0),
+    "vertical line": (0.0, 0.0, 1.0),
+    "z axis": (0.0, 0.0, 1.0), "z direction": (0.0, 0.0, 1.0), "world z axis": (0.0, 0.0, 1.0),
+    "up direction": (0.0, 0.0, 1.0), "upward direction": (0.0, 0.0, 1.0),
+    "gravity direction": (0.0, 0.0, 1.0), "gravity axis": (0.0, 0.0, 1.0), "x axis": (1.0, 0.0, 0.0), "x direction": (1.0, 0.0, 0.0),
+    "y axis": (0.0, 1.0, 0.0), "y direction": (0.0, 1.0, 0.0),
+}  # fmt: skip
+"""World directions a geometry word can name (anchored at the cloud centre)."""
+_HORIZONTAL_PLANE_WORDS = ("horizontal plane", "horizontal surface", "horizontal face", "level surface")
 
 
 class _Extract(enum.Enum):
@@ -243,10 +282,21 @@ class _Extract(enum.Enum):
     NORMAL = "normal"
     BINORMAL = "binormal"
     PLANE = "plane"
+    HORIZONTAL_PLANE = "horizontal plane"
 
 
-def _build_vocabulary() -> dict[str, tuple[FeatureKind, _Extract | Side]]:
-    vocab: dict[str, tuple[FeatureKind, _Extract | Side]] = {}
+@dataclass(frozen=True)
+class _World:
+    """A world direction named by a geometry word."""
+
+    vector: tuple[float, float, float]
+
+
+_How = _Extract | Side | _World
+
+
+def _build_vocabulary() -> dict[str, tuple[FeatureKind, _How]]:
+    vocab: dict[str, tuple[FeatureKind, _How]] = {}
     for w in _CENTER_WORDS:
         vocab[w] = (FeatureKind.POINT, _Extract.CENTER)
     for w in _AXIS_WORDS:
@@ -262,10 +312,16 @@ def _build_vocabulary() -> dict[str, tuple[FeatureKind, _Extract | Side]]:
     for adj, side in _SIDE_ALIASES.items():
         for noun in _SIDE_NOUNS:
             vocab[f"{adj} {noun}".strip()] = (FeatureKind.POINT, side)
+        for noun in _SIDE_PLANE_NOUNS:
+            vocab[f"{adj} {noun}"] = (FeatureKind.PLANE, side)
+    for w, vec in _WORLD_DIRECTIONS.items():
+        vocab[w] = (FeatureKind.DIRECTION, _World(vec))
+    for w in _HORIZONTAL_PLANE_WORDS:
+        vocab[w] = (FeatureKind.PLANE, _Extract.HORIZONTAL_PLANE)
     return vocab
 
 
-GEOMETRY_WORDS: dict[str, tuple[FeatureKind, _Extract | Side]] = _build_vocabulary()
+GEOMETRY_WORDS: dict[str, tuple[FeatureKind, _How]] = _build_vocabulary()
 """Every known geometry word → (kind, how it is computed)."""
 
 
@@ -283,7 +339,7 @@ def known_geometry_words() -> tuple[str, ...]:
     return tuple(sorted(GEOMETRY_WORDS))
 
 
-def _lookup(word: str) -> tuple[FeatureKind, _Extract | Side]:
+def _lookup(word: str) -> tuple[FeatureKind, _How]:
     w = normalize_geometry_word(word)
     found = GEOMETRY_WORDS.get(w)
     if found is None and w.endswith("s") and w[:-1] in GEOMETRY_WORDS:
@@ -310,9 +366,29 @@ def geometry_kind(word: str) -> FeatureKind:
 
 
 def geometry_side(word: str) -> Side | None:
-    """The extreme side a geometry word names ("left edge" → LEFT), or ``None``."""
+    """The extreme side a geometry word names ("left edge" → LEFT, "top surface" → TOP), or
+    ``None``."""
     how = _lookup(word)[1]
     return how if isinstance(how, Side) else None
+
+
+def world_direction(word: str) -> NDArray[np.float64] | None:
+    """The world direction a geometry word names ("vertical axis" → +z), or ``None``."""
+    try:
+        how = _lookup(word)[1]
+    except GeometryError:
+        return None
+    return np.array(how.vector, dtype=np.float64) if isinstance(how, _World) else None
+
+
+def is_normal_word(word: str) -> bool:
+    """True for words whose direction is a surface normal (normal and plane words): their
+    sign can be oriented outward (:func:`orient_outward`)."""
+    try:
+        kind, how = _lookup(word)
+    except GeometryError:
+        return False
+    return how is _Extract.NORMAL or (kind is FeatureKind.PLANE and how is _Extract.PLANE)
 
 
 def compute_feature(points: NDArray[np.float64], word: str) -> Feature:
@@ -323,8 +399,14 @@ def compute_feature(points: NDArray[np.float64], word: str) -> Feature:
     """
     kind, how = _lookup(word)
     if isinstance(how, Side):
+        if kind is FeatureKind.PLANE:
+            return side_surface(points, how)
         return Feature(FeatureKind.POINT, extreme_point(points, how))
     c = center(points)
+    if isinstance(how, _World):
+        return Feature(FeatureKind.DIRECTION, c, np.array(how.vector, dtype=np.float64))
+    if how is _Extract.HORIZONTAL_PLANE:
+        return Feature(FeatureKind.PLANE, c, np.array([0.0, 0.0, 1.0]))
     if how is _Extract.CENTER:
         return Feature(FeatureKind.POINT, c)
     if how is _Extract.AXIS:
@@ -336,3 +418,89 @@ def compute_feature(points: NDArray[np.float64], word: str) -> Feature:
     if how is _Extract.BINORMAL:
         return Feature(FeatureKind.DIRECTION, c, binormal(points))
     return Feature(kind, c, normal(points))
+
+
+def side_surface(points: NDArray[np.float64], side: Side) -> Feature:
+    """The plane of the extreme band on ``side`` ("the top surface"): the band's mean, and the
+    band's PCA normal oriented towards ``side`` — or the side's vector when the band does not
+    span a plane (fewer than :data:`MIN_POINTS_DIRECTION` points, or collinear)."""
+    P = check_cloud(points)
+    u = side.vector
+    s = P @ u
+    hi = float(s.max())
+    band = max(EXTREME_BAND_FRACTION * (hi - float(s.min())), EXTREME_BAND_MIN_M)
+    layer = P[s >= hi - band]
+    c = layer.mean(axis=0)
+    n = u.copy()
+    if layer.shape[0] >= MIN_POINTS_DIRECTION:
+        Q = layer - c
+        vals, vecs = np.linalg.eigh(Q.T @ Q / layer.shape[0])
+        if vals[2] > 1e-24 and vals[1] > _REL_EIG_TOL * vals[2]:
+            n = vecs[:, 0]
+            n = -n if float(n @ u) < 0.0 else n
+    return Feature(FeatureKind.PLANE, c, n / float(np.linalg.norm(n)))
+
+
+def orient_outward(
+    direction: NDArray[np.float64],
+    anchor: NDArray[np.float64],
+    interior: NDArray[np.float64] | None = None,
+    free_point: NDArray[np.float64] | None = None,
+    min_offset: float = OUTWARD_MIN_M,
+) -> NDArray[np.float64]:
+    """A surface normal flipped to point out of its object (towards free space).
+
+    With the normal ``n`` of the plane through ``anchor``: if ``interior`` (a point inside the
+    object, e.g. the centroid of all of the object's perceived clouds) lies at least
+    ``min_offset`` off the plane, ``n`` is chosen with ``n · (anchor − interior) > 0``;
+    otherwise, if ``free_point`` (a point in free space, e.g. the gripper) lies that far off
+    the plane, ``n · (free_point − anchor) > 0``; otherwise ``n`` is returned as it is (the
+    sign rule).
+    """
+    n = np.asarray(direction, dtype=np.float64)
+    a = np.asarray(anchor, dtype=np.float64)
+    if interior is not None:
+        s = float(n @ (a - np.asarray(interior, dtype=np.float64)))
+        if abs(s) >= min_offset:
+            return n if s > 0 else -n
+    if free_point is not None:
+        s = float(n @ (np.asarray(free_point, dtype=np.float64) - a))
+        if abs(s) >= min_offset:
+            return n if s > 0 else -n
+    return n
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box: ``center`` and non-negative ``half`` extents (metres)."""
+
+    center: NDArray[np.float64]
+    half: NDArray[np.float64]
+
+
+def region_box(points: NDArray[np.float64], percentile: float = BOX_PERCENTILE) -> Box:
+    """The robust axis-aligned box of a cloud: per axis, from the ``percentile``-th to the
+    ``(100 − percentile)``-th percentile of the coordinates."""
+    P = check_cloud(points)
+    lo = np.percentile(P, percentile, axis=0)
+    hi = np.percentile(P, 100.0 - percentile, axis=0)
+    return Box((lo + hi) / 2.0, (hi - lo) / 2.0)
+
+
+@dataclass(frozen=True)
+class Disk:
+    """The disk of an opening or ring: ``center``, unit ``axis`` (its normal) and ``radius``."""
+
+    center: NDArray[np.float64]
+    axis: NDArray[np.float64]
+    radius: float
+
+
+def opening_disk(points: NDArray[np.float64]) -> Disk:
+    """The disk spanned by a ring / rim / opening cloud: centre = the mean, axis = the PCA
+    normal (sign rule), radius = the median in-plane distance of the points from the centre."""
+    c = center(points)
+    n = normal(points)
+    Q = np.asarray(points, dtype=np.float64) - c
+    inplane = Q - np.outer(Q @ n, n)
+    return Disk(c, n, float(np.median(np.linalg.norm(inplane, axis=1))))

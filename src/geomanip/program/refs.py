@@ -43,6 +43,10 @@ GEOMETRY_WORDS: frozenset[str] = frozenset(
         "vector", "midpoint", "left edge", "right edge", "top edge", "bottom edge", "front edge", "back edge",
         "left point", "right point", "top point", "bottom point", "left area", "right area",
         "top area", "bottom area",
+        # side surfaces (planes of a side's extreme layer) and world directions / planes
+        "top surface", "bottom surface", "upper surface", "lower surface", "top face",
+        "bottom face", "front face", "back face", "front surface", "back surface", "left face",
+        "right face", "left surface", "right surface", "horizontal surface", "side surface",
     }
 )  # fmt: skip
 """Whole segments that name a geometric primitive rather than a part."""
