@@ -362,3 +362,43 @@ def test_mask_code_runs_in_sandbox(llm_server: ScriptedServer, llm_config: LLMCo
     expected = np.zeros_like(mask)
     expected[1:5, 3] = True
     np.testing.assert_array_equal(out, expected)
+
+
+UNDECIDABLE_FLOW = TEXT_ANSWER.replace(
+    '  - <"release">',
+    '  - <"release">\n  - <"flow constraints", "the crowd cheers loudly"> (go to stage 1 if not satisfied)',
+)
+DECIDABLE_FLOW = TEXT_ANSWER.replace(
+    '  - <"grasp", "the body of the basketball">',
+    '  - <"grasp", "the body of the basketball">\n'
+    '  - <"flow constraints", "if the basketball is grasped, go to stage 2; otherwise retry stage 1">',
+)
+
+
+def test_undecidable_flow_condition_is_refused_at_planning_time(
+    llm_server: ScriptedServer, llm_config: LLMConfig
+) -> None:
+    """With no vision-language model for conditions, a condition no predicate decides goes back
+    to the model naming the condition and the supported predicates; a decidable one is taken."""
+    llm_server.push(UNDECIDABLE_FLOW, DECIDABLE_FLOW)
+    result = _planner(llm_config).plan(TASK)
+    error = result.attempts[0].error or ""
+    assert "the crowd cheers loudly" in error and "stage 4" in error
+    assert "supported predicates" in error and "is grasped" in error
+    assert len(result.attempts) == 2
+    assert result.program.stages[0].flow is not None
+
+
+def test_code_modes_check_flows_too() -> None:
+    """Every cost mode refuses an undecidable flow condition before the episode."""
+    from geomanip.errors import FlowError
+    from geomanip.planning.llm_planner import check_for_cost_mode
+    from geomanip.program.text import parse_program
+
+    program = parse_program(UNDECIDABLE_FLOW.split("```")[1])
+    for mode in ("typed", "auto", "code"):
+        check = check_for_cost_mode(mode)
+        assert check is not None
+        with pytest.raises(FlowError, match="the crowd cheers loudly"):
+            check(program)
+    check_for_cost_mode("typed")(parse_program(DECIDABLE_FLOW.split("```")[1]))  # type: ignore[misc]

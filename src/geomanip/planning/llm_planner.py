@@ -154,11 +154,30 @@ def check_relations(program: TaskProgram) -> None:
                 raise RelationError(f"stage {number} ({stage.name!r}): {exc}") from exc
 
 
+def check_flows(program: TaskProgram, *, ask_model: bool = False) -> None:
+    """Every flow reads, and every condition a flow asks is decided by the default predicates
+    (:mod:`geomanip.execution.predicates`) — or, with ``ask_model``, may be asked of a
+    vision-language model. Else FlowError naming the stage, the condition and the supported
+    predicates, which the repair loop sends back to the model."""
+    from geomanip.execution.conditions import PredicateRegistry, check_flow_conditions
+    from geomanip.execution.predicates import DefaultPredicates
+
+    registry = PredicateRegistry(sources=(DefaultPredicates.for_program(program),))
+    check_flow_conditions(program, registry, ask_model=ask_model)
+
+
+def check_program(program: TaskProgram) -> None:
+    """:func:`check_relations` and :func:`check_flows`: what a typed-mode episode can run."""
+    check_relations(program)
+    check_flows(program)
+
+
 def check_for_cost_mode(cost_mode: str) -> Callable[[TaskProgram], None] | None:
-    """The program check of a cost mode: :func:`check_relations` in ``"typed"`` mode (every
-    description must be readable by the typed compiler, else the model is asked to repair
-    it); none in ``"auto"`` / ``"code"`` mode, where a description the typed compiler cannot
-    read becomes model-written cost code (:mod:`geomanip.constraints.code_terms`).
+    """The program check of a cost mode: :func:`check_program` in ``"typed"`` mode (every
+    description must be readable by the typed compiler and every flow decidable, else the
+    model is asked to repair it); only :func:`check_flows` in ``"auto"`` / ``"code"`` mode,
+    where a description the typed compiler cannot read becomes model-written cost code
+    (:mod:`geomanip.constraints.code_terms`).
 
     Raises:
         ConfigError: an unknown mode (the valid ones listed).
@@ -168,7 +187,7 @@ def check_for_cost_mode(cost_mode: str) -> Callable[[TaskProgram], None] | None:
 
     if cost_mode not in MODES:
         raise ConfigError(f"unknown cost mode {cost_mode!r}; valid modes: {', '.join(MODES)}")
-    return check_relations if cost_mode == "typed" else None
+    return check_program if cost_mode == "typed" else check_flows
 
 
 class LLMPlanner:
@@ -181,8 +200,9 @@ class LLMPlanner:
         run_dir: where attempt records are written (one sub-folder per question kind);
             None records nothing. Never point this into the source tree.
         check: a check of a parsed program that raises GeomanipError, whose message goes
-            back to the model; by default :func:`check_relations` (every description maps
-            to a supported relation); None checks nothing beyond parsing.
+            back to the model; by default :func:`check_program` (every description maps
+            to a supported relation and every flow condition is decidable); None checks
+            nothing beyond parsing.
     """
 
     def __init__(
@@ -190,7 +210,7 @@ class LLMPlanner:
         client: LLMClient,
         config: LLMConfig | None = None,
         run_dir: str | Path | None = None,
-        check: Callable[[TaskProgram], None] | None = check_relations,
+        check: Callable[[TaskProgram], None] | None = check_program,
     ) -> None:
         self.client = client
         self.config = config or client.config
