@@ -26,10 +26,20 @@ clouds) reuses the code accepted the first time: the code is loaded into a fresh
 the new clouds and checked at the new stage-start pose; only if that check fails is the code
 source asked again.
 
+**Names the model wrote.** Clouds are served under their canonical keys ("the body of the red
+hoop"), and the prompt lists those; but a model writes ``get_point_cloud("the red hoop", -1)``.
+Every string literal of the code is mapped to the served part it means
+(:func:`geomanip.perception.cloud_names.resolve_cloud_name`: normal form, the part the name
+reads as, robot words, and — with the scene's
+:class:`~geomanip.perception.selection.LabelSelector` — the same mapping onto the scene as
+perception makes), and that part's cloud is also served under the exact string written
+(:class:`NamedClouds`; moving parts stay moving). The aliases are recorded.
+
 **Record.** :attr:`CodeFallbackCompiler.records` lists every constraint that ran as code:
 stage, function, description, why (the typed compiler's message, or "code mode"), how many
-times it was compiled and how many answers were asked for; :meth:`~CodeFallbackCompiler.to_json`
-is what an episode's result keeps under ``"cost_code"``.
+times it was compiled and how many answers were asked for; :attr:`CodeFallbackCompiler.aliases`
+the names served for what the model wrote; :meth:`~CodeFallbackCompiler.to_json` is what an
+episode's result keeps under ``"cost_code"``.
 
 :func:`run_code_mode_episode` runs a MetaWorld episode with such a compiler and returns a
 :class:`CodeEpisodeResult` (the episode's result plus that record).
@@ -40,6 +50,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import logging
+from collections.abc import MutableMapping
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import TYPE_CHECKING, Any, cast
@@ -54,17 +65,67 @@ from geomanip.constraints.code_terms import (
     compile_stage_with_fallback,
     open_code_session,
 )
-from geomanip.errors import ConfigError, SandboxError
+from geomanip.errors import ConfigError, GeomanipError, SandboxError
 from geomanip.execution.episode import EpisodeResult
 from geomanip.geometry.clouds import PartClouds
 from geomanip.geometry.pose import Pose
+from geomanip.perception.cloud_names import cloud_aliases
 from geomanip.program.ir import ConstraintKind, PartRef, Stage, TaskProgram
+from geomanip.program.refs import parse_part
 from geomanip.sandbox import CostCodeSession, Limits
+from geomanip.sandbox.module import CloudData
+
+if TYPE_CHECKING:
+    from geomanip.perception.selection import LabelSelector
 
 if TYPE_CHECKING:
     from geomanip.execution.episode import EpisodeConfig
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class NamedClouds(CloudData):
+    """Clouds that, once the code is known, are also served under the names it writes.
+
+    :class:`~geomanip.sandbox.CostCodeSession` calls :meth:`for_code` with the code before it
+    ships the clouds; the result is plain :class:`CloudData` with one more entry per alias
+    (the aliased part's arrays; moving when the part moves).
+
+    Attributes:
+        selector: the scene's vocabulary for the mapping (None: text rules only).
+        record: where the aliases made are written (alias → served key).
+    """
+
+    selector: LabelSelector | None = field(default=None, compare=False)
+    record: MutableMapping[str, str] = field(default_factory=dict, compare=False)
+
+    @classmethod
+    def of(cls, clouds: CloudData, selector: LabelSelector | None,
+           record: MutableMapping[str, str]) -> NamedClouds:
+        return cls(clouds.clouds, clouds.moving, clouds.R0, clouds.t0, selector=selector, record=record)
+
+    def served_parts(self) -> list[PartRef]:
+        """The served keys read back as parts (keys that are not part texts are skipped)."""
+        out = []
+        for key in self.clouds:
+            try:
+                out.append(parse_part(key))
+            except GeomanipError:
+                continue
+        return [p for p in out if p.key in self.clouds]
+
+    def for_code(self, code: str) -> CloudData:
+        """Plain clouds with an entry for every name ``code`` writes that means a served part."""
+        aliases = cloud_aliases(code, self.served_parts(), self.selector)
+        data = {k: dict(v) for k, v in self.clouds.items()}
+        moving = set(self.moving)
+        for alias, part in aliases.items():
+            data[alias] = dict(self.clouds[part.key])
+            if part.key in self.moving:
+                moving.add(alias)
+            self.record[alias] = part.key
+        return CloudData(data, frozenset(moving), self.R0, self.t0)
 
 
 @dataclass
@@ -96,15 +157,23 @@ class CodeConstraintRecord:
 
 
 class _ReusingSource:
-    """A :class:`CodeSource` that tries the stage's previously accepted code first."""
+    """A :class:`CodeSource` that tries the stage's previously accepted code first, and serves
+    the clouds also under the names the code writes (:class:`NamedClouds`)."""
 
-    def __init__(self, inner: CodeSource, code: str | None, limits: Limits | None) -> None:
+    def __init__(self, inner: CodeSource, code: str | None, limits: Limits | None,
+                 selector: LabelSelector | None = None,
+                 aliases: MutableMapping[str, str] | None = None) -> None:
         self.inner = inner
         self.code = code
         self.limits = limits
+        self.selector = selector
+        self.aliases: MutableMapping[str, str] = aliases if aliases is not None else {}
         self.asked = False
 
     def cost_code(self, request: CodeRequest) -> CostCodeSession:
+        if not isinstance(request.clouds, NamedClouds):
+            request = dataclasses.replace(
+                request, clouds=NamedClouds.of(request.clouds, self.selector, self.aliases))
         if self.code is not None:
             try:
                 return open_code_session(self.code, request, self.limits)
@@ -128,6 +197,8 @@ class CodeFallbackCompiler:
         code_tolerance: tolerance of every code term (the cost's units, typically metres).
         grasp_reach: keep a grasp stage's typed reach term.
         limits: sandbox limits used when the accepted code is reloaded for a replan.
+        selector: the scene's vocabulary, to map the names the code writes onto the served
+            parts as perception would (None: text rules only).
 
     Raises:
         ConfigError: an unknown mode (the valid ones listed), or ``"code"`` mode without a
@@ -143,6 +214,7 @@ class CodeFallbackCompiler:
         code_tolerance: float = CODE_TOLERANCE,
         grasp_reach: bool = True,
         limits: Limits | None = None,
+        selector: LabelSelector | None = None,
     ) -> None:
         if mode not in MODES:
             raise ConfigError(f"unknown cost mode {mode!r}; valid modes: {', '.join(MODES)}")
@@ -154,6 +226,8 @@ class CodeFallbackCompiler:
         self.code_tolerance = code_tolerance
         self.grasp_reach = grasp_reach
         self.limits = limits
+        self.selector = selector
+        self.aliases: dict[str, str] = {}
         self.compiles = 0
         self._current: FallbackStage | None = None
         self._code: dict[int, str] = {}
@@ -195,7 +269,8 @@ class CodeFallbackCompiler:
         number = self.stage_number(stage)
         source = None
         if self.code_source is not None:
-            source = _ReusingSource(self.code_source, self._code.get(number), self.limits)
+            source = _ReusingSource(self.code_source, self._code.get(number), self.limits,
+                                    self.selector, self.aliases)
         compiled = compile_stage_with_fallback(
             stage, clouds, start_pose, grasped, code_source=source, mode=self.mode,
             stage_number=number, code_tolerance=self.code_tolerance, grasp_reach=self.grasp_reach,
@@ -252,9 +327,11 @@ class CodeFallbackCompiler:
         return list(self._records.values())
 
     def to_json(self) -> dict[str, Any]:
-        """``{"mode", "compiles", "constraints": [...]}`` for an episode's result."""
+        """``{"mode", "compiles", "constraints": [...], "cloud_aliases": {...}}`` for an
+        episode's result (``cloud_aliases``: name written in the code → served key)."""
         return {"mode": self.mode, "compiles": self.compiles,
-                "constraints": [r.to_json() for r in self.records]}
+                "constraints": [r.to_json() for r in self.records],
+                "cloud_aliases": dict(self.aliases)}
 
 
 def code_fallback_compiler(
@@ -330,8 +407,10 @@ def run_code_mode_episode(
         Whatever :func:`~geomanip.execution.episode.run_metaworld_episode` raises.
     """
     from geomanip.execution.episode import run_metaworld_episode
+    from geomanip.perception.selection import LabelSelector
 
-    compiler = code_fallback_compiler(program, code_source, mode)
+    selector = LabelSelector.for_metaworld(config.task)
+    compiler = code_fallback_compiler(program, code_source, mode, selector=selector)
     try:
         result = run_metaworld_episode(
             config, program=program, program_text=program_text, program_source=program_source,
@@ -343,6 +422,7 @@ def run_code_mode_episode(
 
 
 __all__ = [
+    "NamedClouds",
     "CodeConstraintRecord",
     "CodeEpisodeResult",
     "CodeFallbackCompiler",

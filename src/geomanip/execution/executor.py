@@ -41,6 +41,10 @@ parts that stage reads are parsed from it (:meth:`StageExecutor._stage_parts`: a
 stage's constraint parts; a grasp's target object). A stage that reads only the robot (e.g.
 "the gripper moves forward by 9 cm") is solved from proprioception and needs no render; a
 stage with a flow condition has the whole scene perceived at its end, for the condition.
+A part that cannot be perceived (a name no object of the scene answers to) fails only the
+stage that reads it, as a stage failure with the perception error as its message: a grasp
+perceives its target and, where it can, the target object's parts later stages name, and a
+flow stage's end perceives what it can.
 
 Geometry comes only from observations; the environment's success flag is read only to stop
 the episode. The episode stops at the first success, when the step budget is spent, or when a
@@ -59,7 +63,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from geomanip.envs.base import EnvAdapter, ExecutionReport, Observation
-from geomanip.errors import GeomanipError, GeometryError
+from geomanip.errors import GeomanipError, GeometryError, PerceptionError, RelationError
 from geomanip.execution.replan import ReplanBudget, estimate_translation
 from geomanip.execution.stage_machine import StageContext, StageOutcome
 from geomanip.geometry.clouds import PartClouds
@@ -411,6 +415,27 @@ class StageExecutor:
         assert self._obs is not None and self._clouds is not None
         return self._obs, self._clouds
 
+    def _fresh_optional(self, required: Sequence[PartRef],
+                        optional: Sequence[PartRef]) -> tuple[Observation, PartClouds]:
+        """:meth:`_fresh` of ``required`` and, where they can be perceived, ``optional``: an
+        optional part that cannot (a name no object of the scene answers to) is left out and
+        recorded, so that only the stage that reads it fails."""
+        try:
+            return self._fresh([*required, *optional])
+        except PerceptionError:
+            if not optional:
+                raise
+        self._fresh(required)
+        for p in optional:
+            try:
+                self._fresh([p])
+            except PerceptionError as exc:
+                log.info("%s is not perceived now (%s); the stage that reads it will fail", p.key, exc)
+                self.perception_reports.append(
+                    {"step": self.env.steps, "unresolved": [{"part": p.key, "error": str(exc)}]})
+        assert self._obs is not None and self._clouds is not None
+        return self._obs, self._clouds
+
     def _stage_parts(self, stage: Stage) -> tuple[PartRef, ...]:
         """The perceived parts ``stage`` reads: for a grasp, every part of the target's object
         (they are carried with the hand afterwards); for a move, the parts its constraints
@@ -488,6 +513,9 @@ class StageExecutor:
                 record.message = "skipped: the episode is over"
                 return StageOutcome.done(message=record.message)
             ok, message = self._run_stage(number, stage, record)
+        except (PerceptionError, RelationError) as exc:
+            # a part this stage reads cannot be perceived or related: the stage fails cleanly
+            ok, message = False, f"stage {number} cannot run: {exc}"
         except EpisodeOver:
             ok = bool(self.env.success())
             message = "task success observed" if ok else "the step budget ran out"
@@ -500,7 +528,7 @@ class StageExecutor:
         if not ok:
             return StageOutcome.fail(message, steps=record.steps)
         if stage.flow is not None:  # its condition may look at the scene: perceive it all now
-            self._fresh(self._parts)
+            self._fresh_optional((), self._parts)
         return StageOutcome.done(steps=record.steps, message=message,
                                  observation=self._obs,
                                  state={"clouds": self._clouds} if self._clouds else {})
@@ -541,7 +569,8 @@ class StageExecutor:
         if self._attached is not None:
             self._open()
             self._attached = None
-        obs, clouds = self._fresh([target, *(p for p in self._parts if p.obj == target.obj)])
+        obs, clouds = self._fresh_optional(
+            [target], [p for p in self._parts if p.obj == target.obj and p != target])
         if target not in clouds:
             return False, f"{target.key} was not perceived"
         pre = np.asarray(clouds.get(target))

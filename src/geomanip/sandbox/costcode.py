@@ -59,6 +59,9 @@ class CostCodeSession:
         required: Sequence[str] | None = None,
         limits: Limits = DEFAULT_LIMITS,
     ) -> None:
+        for_code = getattr(clouds, "for_code", None)  # clouds that add names the code uses
+        if callable(for_code):
+            clouds = for_code(code)
         self.clouds = clouds
         self._R0 = clouds.R0 if clouds.R0 is not None else np.eye(3)
         self.module: SandboxModule = load_functions(
