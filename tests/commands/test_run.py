@@ -92,3 +92,50 @@ def test_the_cli_cameras_are_the_adapters() -> None:
     from geomanip.envs import metaworld
 
     assert PERCEPTION_CAMERAS == metaworld.PERCEPTION_CAMERAS
+
+
+def _library_with(tmp_path: Path, task: str, old: str, new: str) -> Path:
+    """A copy of the library whose ``task`` program has ``old`` replaced by ``new``."""
+    root = tmp_path / "programs"
+    (root / "metaworld").mkdir(parents=True)
+    text = (Path(__file__).resolve().parents[2] / "programs" / "metaworld" / f"{task}.txt").read_text()
+    assert old in text
+    (root / "metaworld" / f"{task}.txt").write_text(text.replace(old, new))
+    return root
+
+
+def test_run_writes_result_json_when_the_flow_is_undecidable(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A program whose flow condition nothing can decide is refused before the episode: the
+    run still writes result.json, with success false and the error naming the condition and the
+    supported predicates, and exits 1."""
+    root = _library_with(tmp_path, "button-press-topdown", '<"grasp", "">',
+                         '<"grasp", "">\n    - <"flow constraints", "the moon is full">')
+    monkeypatch.setenv("GEOMANIP_PROGRAMS", str(root))
+    out = tmp_path / "run"
+    rc = main(["run", "metaworld:button-press-topdown", "--out", str(out),
+               "--image-size", "160x120"])
+    assert rc == 1
+    doc = json.loads((out / "result.json").read_text())
+    assert set(doc) >= RESULT_KEYS
+    assert doc["success"] is False and doc["steps"] == 0
+    assert "the moon is full" in doc["error"] and "supported predicates" in doc["error"]
+    assert "error" in capsys.readouterr().out
+
+
+def test_run_records_a_runaway_flow_and_exits_1(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A loop that never ends (an unconditional goto back to a stage that takes no steps) is a
+    recorded FlowError naming max_transitions' bound, not a crash; result.json is written."""
+    root = _library_with(tmp_path, "button-press-topdown", '<"grasp", "">',
+                         '<"grasp", "">\n    - <"flow constraints", "go to stage 1">')
+    monkeypatch.setenv("GEOMANIP_PROGRAMS", str(root))
+    out = tmp_path / "loop"
+    assert main(["run", "metaworld:button-press-topdown", "--out", str(out),
+                 "--image-size", "160x120"]) == 1
+    doc = json.loads((out / "result.json").read_text())
+    assert doc["success"] is False
+    assert doc["error"].startswith("RunawayFlowError") and "50 transitions" in doc["error"]
+    assert len(doc["flow"]) == 50

@@ -6,6 +6,13 @@ writes ``DIR/result.json`` (success, steps, replans, the program's source and te
 stage's solves and tracking, the perception reports with the parts that used the
 ground-truth-mask fallback, timings) and, with ``--video``, ``DIR/video.mp4`` (frames from the
 episode's camera, flipped upright for display). Prints a one-line summary.
+
+Every run that gets past its arguments writes ``result.json``, also when it fails: an error
+while planning or during the episode (an unreadable or undecidable flow, a runaway loop, a
+model that gave no usable program, …) is recorded under ``"error"`` with ``"success": false``
+(or the environment's flag, when the task had already succeeded), and the exit status is 1.
+Exit status 0: the episode ran (``success`` says whether the task was achieved); 2: a bad
+argument.
 """
 
 from __future__ import annotations
@@ -100,8 +107,9 @@ def register(subparsers: Any, bench_subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the episode and write its record; exit status 0 whether or not the task succeeded
-    (the record says), 2 on a bad argument."""
+    """Run the episode and write its record; exit status 0 when the episode ran, whether or
+    not the task succeeded (the record says), 1 when it ended in an error (result.json still
+    written, with the error), 2 on a bad argument."""
     from geomanip.execution.episode import EpisodeConfig, run_metaworld_episode, write_video
 
     _suite, task = parse_target(args.target)
@@ -115,24 +123,52 @@ def run(args: argparse.Namespace) -> int:
     config = EpisodeConfig(task=task, seed=args.seed, camera=args.camera,
                            max_replans=args.max_replans, max_steps=args.max_steps,
                            image_size=size, video=bool(args.video))
+    from geomanip.bench.metaworld_runner import write_json_atomic
     from geomanip.commands.planner_args import planner_from_args
+    from geomanip.errors import GeomanipError
     from geomanip.planning.planner import LibraryPlanner, run_planned_episode
 
-    planner = planner_from_args(args, out / "llm")
-    if isinstance(planner, LibraryPlanner):
-        result = run_metaworld_episode(config)
-    else:
-        result = run_planned_episode(planner, config)
+    try:
+        planner = planner_from_args(args, out / "llm")
+        if isinstance(planner, LibraryPlanner):
+            result = run_metaworld_episode(config)
+        else:
+            result = run_planned_episode(planner, config)
+    except ConfigError:
+        raise
+    except GeomanipError as exc:
+        error = f"{type(exc).__name__}: {exc}"
+        doc = failed_result(config, error, planner=str(getattr(args, "planner", "library")))
+        write_json_atomic(out / "result.json", doc)
+        print(f"metaworld:{task} seed {args.seed} camera {args.camera}: error → "
+              f"{out / 'result.json'}\n  {error[:500]}")
+        return 1
     doc = result.to_json()
-    if args.video:
+    if args.video and result.frames:
         video = out / "video.mp4"
         write_video(result.frames, video)
         doc["video"] = str(video)
-    from geomanip.bench.metaworld_runner import write_json_atomic
-
     write_json_atomic(out / "result.json", doc)
     status = "success" if result.success else "failure"
     print(f"metaworld:{task} seed {args.seed} camera {args.camera}: {status} in {result.steps} "
           f"steps, {result.replans} replans, {result.wall_s:.2f} s → {out / 'result.json'}")
     log.info("result: %s", json.dumps({k: doc[k] for k in ("success", "steps", "replans")}))
+    if result.error:
+        print(f"  error: {result.error[:500]}")
+        return 1
     return 0
+
+
+def failed_result(config: Any, error: str, *, planner: str = "library") -> dict[str, Any]:
+    """The result.json of a run that ended in ``error`` before an episode record existed
+    (e.g. the model gave no usable program): the protocol, ``success`` false and the error."""
+    return {
+        "task": config.task, "seed": config.seed, "camera": config.camera, "success": False,
+        "steps": 0, "replans": 0, "replan_reasons": [],
+        "protocol": {"max_replans": config.max_replans, "max_steps": config.max_steps,
+                     "image_size": list(config.image_size)},
+        "program": {"source": planner, "text": ""}, "stages": [],
+        "perception": {"gt_mask_parts": [], "perceptions": 0, "reports": []},
+        "timings": {}, "wall_s": 0.0, "completed": False, "message": error, "flow": [],
+        "error": error,
+    }
