@@ -2,6 +2,8 @@
 # Install the system libraries geomanip needs for headless rendering, when they are missing.
 #   MuJoCo's EGL backend: libegl1 + Mesa's EGL/GL drivers (llvmpipe renders on the CPU).
 #   The OSMesa fallback:  libosmesa6.
+#   The sandbox's jail:   bubblewrap (PID, mount, network, IPC and UTS namespaces around each
+#                         worker) and libseccomp2 (the system-call filter, through pyseccomp).
 # Does nothing when everything is present; uses apt-get (as root, or through sudo) otherwise.
 set -euo pipefail
 
@@ -13,6 +15,8 @@ have_lib 'libGL.so.1' || missing+=(libgl1)
 have_lib 'libgbm.so.1' || missing+=(libgbm1)
 [ -d /usr/lib/x86_64-linux-gnu/dri ] || [ -d /usr/lib/aarch64-linux-gnu/dri ] || missing+=(libgl1-mesa-dri)
 python3 -c 'import venv, ensurepip' 2>/dev/null || missing+=(python3-venv)
+command -v bwrap >/dev/null 2>&1 || missing+=(bubblewrap)
+have_lib 'libseccomp.so.2' || missing+=(libseccomp2)
 
 [ ${#missing[@]} -eq 0 ] && exit 0
 

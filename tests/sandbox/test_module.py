@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import sys
@@ -287,10 +288,25 @@ def test_worker_runs_under_resource_limits(module: SandboxModule) -> None:
     assert soft("Max core file size") == "0"
     assert int(soft("Max address space")) == FAST.memory_mb * 1024 * 1024
     assert soft("Max cpu time") != "unlimited"
-    cwd = os.readlink(f"/proc/{module.pid}/cwd")
-    assert cwd != os.getcwd() and os.listdir(cwd) == []
-    if network_namespace_available():
-        assert os.readlink(f"/proc/{module.pid}/ns/net") != os.readlink("/proc/self/ns/net")
+    # the jail: an empty root and cwd, its own namespaces (see tests/sandbox/test_jail.py)
+    assert os.listdir(f"/proc/{module.pid}/root") == []
+    assert os.listdir(f"/proc/{module.pid}/cwd") == []
+    for ns in ("net", "pid", "mnt", "ipc", "uts"):
+        assert os.readlink(f"/proc/{module.pid}/ns/{ns}") != os.readlink(f"/proc/self/ns/{ns}")
+
+
+def test_unjailed_worker_keeps_its_limits_and_empty_cwd() -> None:
+    """Without the jail (--unsafe-no-jail) the worker still has its kernel limits, an empty
+    read-only cwd and, where unshare allows, its own network namespace."""
+    with load_functions("def f():\n    return 0.0\n", limits=dataclasses.replace(FAST, jail=False)) as m:
+        limits = Path(f"/proc/{m.pid}/limits").read_text()
+        assert re.search(r"^Max file size\s+0\s", limits, re.M)
+        assert re.search(r"^Max open files\s+4\s", limits, re.M)
+        cwd = os.readlink(f"/proc/{m.pid}/cwd")
+        assert cwd != os.getcwd() and os.listdir(cwd) == []
+        if network_namespace_available():
+            assert os.readlink(f"/proc/{m.pid}/ns/net") != os.readlink("/proc/self/ns/net")
+        assert m.call("f") == 0.0
 
 
 def test_directives() -> None:

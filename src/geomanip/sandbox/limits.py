@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from geomanip.errors import ConfigError
+from geomanip.sandbox.jail import unsafe_no_jail_requested
 
 
 @dataclass(frozen=True)
@@ -22,8 +23,13 @@ class Limits:
         memory_mb: address-space limit (RLIMIT_AS) of the worker, MiB. numpy and cv2 alone take
             about 300 MiB of address space.
         recursion: Python recursion limit inside the worker.
-        network_namespace: run the worker in a fresh network namespace (``unshare -rn``) when
-            the system allows it; silently skipped where it does not.
+        network_namespace: without the jail, run the worker in a fresh network namespace
+            (``unshare -rn``) when the system allows it; silently skipped where it does not.
+            (The jail always has its own network namespace.)
+        jail: run the worker in the kernel jail of :mod:`geomanip.sandbox.jail` (namespaces,
+            unprivileged uid, seccomp). True unless this process was started with
+            ``--unsafe-no-jail`` (``GEOMANIP_UNSAFE_NO_JAIL=1``); where the jail cannot be set
+            up, no model code runs. False is unsafe: a warning is logged at every start.
     """
 
     cpu_s: float = 5.0
@@ -33,6 +39,7 @@ class Limits:
     memory_mb: int = 1024
     recursion: int = 400
     network_namespace: bool = True
+    jail: bool = field(default_factory=lambda: not unsafe_no_jail_requested())
 
     def __post_init__(self) -> None:
         for name in ("cpu_s", "session_cpu_s", "wall_s", "start_s"):

@@ -233,11 +233,14 @@ class SandboxModule:
             raise SandboxError("poses must be finite")
         enc = _Encoder()
         spec = enc.array(arr)
+        batch = int(arr.shape[0])
         reply, _ = self._worker.request(
             {"op": "call", "name": name, "mode": "cost", "args": [], "poses": spec},
             enc.payload,
             what=name,
             timeout_s=self.limits.wall_s,
+            max_reply=8192 + 32 * batch,
+            max_items=max(batch, 1),
         )
         values = reply.get("values")
         if not isinstance(values, list) or len(values) != arr.shape[0]:
@@ -329,6 +332,26 @@ def load_functions(
     """
     provided = CLOUD_API if clouds is not None else ()
     checked = check_code(code, provided=provided, required=required)
+    return _start(checked, clouds, limits, {})
+
+
+def load_unchecked_for_jail_tests(
+    code: str, functions: Sequence[str], *, preload: Sequence[str] = (), limits: Limits = DEFAULT_LIMITS
+) -> SandboxModule:
+    """TEST-ONLY: run ``code`` in a worker with NO static check, the real builtins and the
+    modules ``preload`` (imported before the jail, as a breach would find them), so that tests
+    can try every effect as arbitrary code would. Only the kernel jail stands in the way.
+
+    Never call this with code from a model: it exists to prove the jail holds on its own.
+    """
+    checked = CheckedCode(source=code, functions=tuple(functions), modules=frozenset())
+    return _start(checked, None, limits, {"unrestricted": True, "preload": list(preload)})
+
+
+def _start(
+    checked: CheckedCode, clouds: CloudData | None, limits: Limits, extra: Mapping[str, Any]
+) -> SandboxModule:
+    """Start a worker and load ``checked`` into it (the jail entered before the code runs)."""
     enc = _Encoder()
     init: dict[str, Any] = {
         "op": "init",
@@ -338,6 +361,7 @@ def load_functions(
         "policy": worker_policy(),
         "limits": limits.as_plain(),
         "cloud_api": clouds is not None,
+        **extra,
     }
     if clouds is not None:
         init["clouds"] = {
@@ -358,4 +382,5 @@ def load_functions(
     if reply.get("functions") != list(checked.functions):
         worker.close()
         raise SandboxError("loading the code: the worker reported a different set of functions")
+    worker.mark_loaded()
     return SandboxModule(checked, worker, limits)

@@ -1,25 +1,32 @@
 """The parent's side of the worker boundary: start, talk to and kill one worker process.
 
-Isolation of the worker (Linux, no root needed):
+Isolation of the worker (Linux):
 
+* by default, the kernel jail of :mod:`geomanip.sandbox.jail`: bubblewrap's PID, mount,
+  network, IPC and UTS namespaces (a file system of read-only system libraries, the Python
+  installation and the environment, then a ``chroot`` into an empty directory), the worker
+  killed with its parent; before model code runs, an unprivileged uid/gid (65534 when the
+  parent is root), ``no_new_privs`` and a seccomp allow-list. Where the jail cannot be set up
+  the worker is not started (:class:`~geomanip.errors.SandboxError` naming what is missing);
 * a fresh interpreter, ``python -I -B worker.py``: isolated mode ignores ``PYTHON*`` variables,
   the user site directory and the caller's cwd; nothing of the parent's memory is inherited
   (no fork of the parent's state, no pickled objects);
-* a minimal environment (``PATH``, one BLAS thread, ``HOME``/``TMPDIR`` = the empty cwd);
+* a minimal environment (``PATH``, one BLAS thread, ``HOME``/``TMPDIR`` = the jail's empty cwd);
 * its own session and process group (``start_new_session``), so a timeout kills everything
   it might have started;
-* an empty temporary working directory, made read-only and removed on close;
 * only fds 0 (requests), 1/2 (→ /dev/null after start-up) and a private protocol fd are open
   (``close_fds``, then the worker closes the rest);
-* when ``unshare -rn`` works here, a fresh network namespace with no interfaces but loopback;
 * the worker lowers its own limits before running model code: RLIMIT_AS (memory), RLIMIT_CPU
   (per request and per session), RLIMIT_NOFILE = 4 (no new files or sockets), RLIMIT_FSIZE = 0
-  (no file writes), RLIMIT_NPROC = 0 (no fork or threads; not enforced for root),
-  RLIMIT_CORE = 0.
+  (no file writes), RLIMIT_NPROC = 0 (no fork or threads), RLIMIT_CORE = 0.
 
-Replies are parsed as JSON only (``json.loads`` with NaN/Infinity refused) and raw bytes whose
-length the parent fixed in advance; the parent never unpickles, imports or evaluates what the
-worker sends.
+Without the jail (``Limits(jail=False)``, ``--unsafe-no-jail``): an empty read-only temporary
+cwd, and a fresh network namespace when ``unshare -rn`` works — no file-system, PID or uid
+isolation and no system-call filter.
+
+Replies are parsed with hard limits (:mod:`geomanip.sandbox.reply`: size before parsing,
+structure, number sizes, field types after) and raw bytes whose length the parent fixed in
+advance; the parent never unpickles, imports or evaluates what the worker sends.
 """
 
 from __future__ import annotations
@@ -43,14 +50,26 @@ from pathlib import Path
 from typing import Any
 
 from geomanip.errors import SandboxError
+from geomanip.sandbox.jail import (
+    bwrap_prefix,
+    describe_exit,
+    innermost_child,
+    jail_spec,
+    kill_namespace,
+    require_jail,
+)
 from geomanip.sandbox.limits import Limits
+from geomanip.sandbox.reply import parse_reply
 
 log = logging.getLogger(__name__)
 
 WORKER_SCRIPT = Path(__file__).with_name("worker.py")
 """The standalone script each worker runs."""
-MAX_REPLY_HEADER = 16 * 1024 * 1024
-"""Largest JSON reply header accepted from a worker (bytes)."""
+MAX_REPLY_HEADER = 64 * 1024
+"""Largest JSON reply header accepted from a worker by default (bytes); a request that expects
+more (a batch of many costs) raises it with ``max_reply``."""
+MAX_REPLY_ITEMS = 4096
+"""Most elements of any array in a reply by default (``max_items`` raises it)."""
 
 
 @functools.cache
@@ -73,19 +92,29 @@ def network_namespace_available() -> bool:
     return done.returncode == 0
 
 
-def _reap(proc: subprocess.Popen[bytes], cwd: str) -> None:
-    """Kill the worker's process group and remove its directory (close() or garbage collection)."""
+def _kill_tree(proc: subprocess.Popen[bytes], jailed: bool) -> None:
+    """SIGKILL the worker: in the jail its PID namespace first (bwrap then exits once every
+    process in it is gone), then the process group of what this process started."""
+    if proc.poll() is not None:
+        return
+    if jailed:
+        kill_namespace(proc.pid)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=2)
     if proc.poll() is None:
         with contextlib.suppress(ProcessLookupError, PermissionError):
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+def _reap(proc: subprocess.Popen[bytes], cwd: str | None, jailed: bool) -> None:
+    """Kill the worker's process group and remove its directory (close() or garbage collection)."""
+    if proc.poll() is None:
+        _kill_tree(proc, jailed)
         proc.wait()
-    with contextlib.suppress(OSError):
-        os.chmod(cwd, 0o755)
-    shutil.rmtree(cwd, ignore_errors=True)
-
-
-def _reject_constant(name: str) -> float:
-    raise ValueError(f"non-finite JSON constant {name}")
+    if cwd is not None:
+        with contextlib.suppress(OSError):
+            os.chmod(cwd, 0o755)
+        shutil.rmtree(cwd, ignore_errors=True)
 
 
 class WorkerProcess:
@@ -97,17 +126,28 @@ class WorkerProcess:
 
     def __init__(self, limits: Limits) -> None:
         self.limits = limits
-        self._cwd = tempfile.mkdtemp(prefix="geomanip-sandbox-")
-        os.chmod(self._cwd, 0o555)
+        self.jailed = limits.jail
         cmd = [sys.executable, "-I", "-B", str(WORKER_SCRIPT)]
-        if limits.network_namespace and network_namespace_available():
-            exe = shutil.which("unshare")
-            assert exe is not None
-            cmd = [exe, "-rn", *cmd]
+        self._cwd: str | None = None
+        if self.jailed:
+            require_jail()
+            cmd = [*bwrap_prefix(binds=[WORKER_SCRIPT.parent]), *cmd]
+            home, cwd = "/", "/"
+        else:
+            log.warning(
+                "starting a sandbox worker WITHOUT the kernel jail (Limits.jail is False, "
+                "--unsafe-no-jail): only the static check and resource limits hold"
+            )
+            self._cwd = cwd = home = tempfile.mkdtemp(prefix="geomanip-sandbox-")
+            os.chmod(self._cwd, 0o555)
+            if limits.network_namespace and network_namespace_available():
+                exe = shutil.which("unshare")
+                assert exe is not None
+                cmd = [exe, "-rn", *cmd]
         env = {
             "PATH": "/usr/bin:/bin",
-            "HOME": self._cwd,
-            "TMPDIR": self._cwd,
+            "HOME": home,
+            "TMPDIR": home,
             "LANG": "C.UTF-8",
             "OPENBLAS_NUM_THREADS": "1",
             "OMP_NUM_THREADS": "1",
@@ -120,13 +160,14 @@ class WorkerProcess:
                 stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE,
                 stderr=subprocess.DEVNULL,
-                cwd=self._cwd,
+                cwd=cwd,
                 env=env,
                 close_fds=True,
                 start_new_session=True,
             )
         except OSError as exc:
-            shutil.rmtree(self._cwd, ignore_errors=True)
+            if self._cwd is not None:
+                shutil.rmtree(self._cwd, ignore_errors=True)
             raise SandboxError(f"could not start the sandbox worker: {exc}") from exc
         assert self._proc.stdin is not None and self._proc.stdout is not None
         self._in = self._proc.stdin.fileno()
@@ -134,14 +175,28 @@ class WorkerProcess:
         os.set_blocking(self._in, False)
         os.set_blocking(self._out, False)
         self._dead_reason: str | None = None
+        self._worker_pid: int | None = None
+        self._loaded = False
         self._lock = threading.Lock()
-        self._finalizer = weakref.finalize(self, _reap, self._proc, self._cwd)
+        self._finalizer = weakref.finalize(self, _reap, self._proc, self._cwd, self.jailed)
         log.debug("sandbox worker %d started", self._proc.pid)
 
     @property
     def pid(self) -> int:
-        """The worker's process id."""
-        return self._proc.pid
+        """The worker's process id (in the jail: the Python process inside bwrap's namespaces,
+        as this process sees it; bwrap's own pid until the worker has started)."""
+        if not self.jailed:
+            return self._proc.pid
+        if self._worker_pid is None and self._proc.poll() is None:
+            inner = innermost_child(self._proc.pid)
+            if inner is not None and self._loaded:
+                self._worker_pid = inner
+            return inner if inner is not None else self._proc.pid
+        return self._worker_pid if self._worker_pid is not None else self._proc.pid
+
+    def mark_loaded(self) -> None:
+        """The worker answered its init request: its pid is final (it cannot fork)."""
+        self._loaded = True
 
     @property
     def alive(self) -> bool:
@@ -152,9 +207,7 @@ class WorkerProcess:
     def _kill(self, reason: str) -> None:
         if self._dead_reason is None:
             self._dead_reason = reason
-        if self._proc.poll() is None:
-            with contextlib.suppress(ProcessLookupError, PermissionError):
-                os.killpg(self._proc.pid, signal.SIGKILL)
+        _kill_tree(self._proc, self.jailed)
         try:
             self._proc.wait(timeout=5)
         except subprocess.TimeoutExpired:
@@ -167,16 +220,28 @@ class WorkerProcess:
         except subprocess.TimeoutExpired:
             self._kill(f"{what}: the worker stopped answering")
             return f"{what}: the worker stopped answering"
-        if code == -signal.SIGXCPU:
+        sig, status = describe_exit(code) if self.jailed else (
+            (-code, None) if code < 0 else (None, code)
+        )
+        if sig == signal.SIGSYS:
+            return (
+                f"{what} was killed by the sandbox's system-call filter: it tried an operation "
+                "model code may never make (open a file or socket, start a process, signal, ...)"
+            )
+        if sig == signal.SIGXCPU:
             return f"{what} exceeded the CPU-time limit of {self.limits.cpu_s:g} s; the worker was killed"
-        if code == -signal.SIGKILL:
+        if sig == signal.SIGKILL:
             return (
                 f"{what} was killed (out of memory, limit {self.limits.memory_mb} MiB, or past the "
                 f"session's CPU budget of {self.limits.session_cpu_s:g} s)"
             )
-        if code < 0:
-            return f"{what} crashed the worker (signal {signal.Signals(-code).name})"
-        return f"{what}: the worker exited unexpectedly with status {code}"
+        if sig is not None:
+            try:
+                name = signal.Signals(sig).name
+            except ValueError:
+                name = str(sig)
+            return f"{what} crashed the worker (signal {name})"
+        return f"{what}: the worker exited unexpectedly with status {status}"
 
     def _write_all(self, data: bytes, deadline: float, what: str) -> None:
         view = memoryview(data)
@@ -239,6 +304,8 @@ class WorkerProcess:
         what: str,
         timeout_s: float,
         expect_payload: list[int] | None = None,
+        max_reply: int = MAX_REPLY_HEADER,
+        max_items: int = MAX_REPLY_ITEMS,
     ) -> tuple[dict[str, Any], list[bytes]]:
         """Send one request and wait for its reply.
 
@@ -249,6 +316,8 @@ class WorkerProcess:
             timeout_s: wall-clock limit for the whole exchange.
             expect_payload: byte lengths of the raw buffers a successful reply must carry
                 (chosen by the caller, never by the worker).
+            max_reply: largest reply header accepted (bytes), checked before it is read.
+            max_items: most elements of any array in the reply.
 
         Returns:
             The reply header (a JSON object with ``ok`` true) and its raw buffers.
@@ -257,7 +326,9 @@ class WorkerProcess:
             SandboxError: the worker reported an error, timed out, died, or broke protocol.
         """
         with self._lock:
-            return self._request(header, payload, what, timeout_s, expect_payload)
+            return self._request(
+                header, payload, what, timeout_s, expect_payload, max_reply, max_items
+            )
 
     def _request(
         self,
@@ -266,6 +337,8 @@ class WorkerProcess:
         what: str,
         timeout_s: float,
         expect_payload: list[int] | None,
+        max_reply: int,
+        max_items: int,
     ) -> tuple[dict[str, Any], list[bytes]]:
         if not self.alive:
             raise SandboxError(
@@ -273,20 +346,20 @@ class WorkerProcess:
             )
         deadline = time.monotonic() + timeout_s
         header = dict(header, payload=[len(p) for p in payload])
+        if header.get("op") == "init":
+            # the jail is this class's to set, never the caller's to leave out
+            header["jail"] = jail_spec() if self.jailed else None
         body = json.dumps(header, allow_nan=False).encode("utf-8")
         self._write_all(struct.pack(">I", len(body)) + body + b"".join(payload), deadline, what)
 
         (n,) = struct.unpack(">I", self._read_exact(4, deadline, what))
-        if n > MAX_REPLY_HEADER:
-            raise self._protocol_error(what, f"header of {n} bytes")
+        if n > max_reply:
+            raise self._protocol_error(what, f"header of {n} bytes, at most {max_reply}")
         raw = self._read_exact(n, deadline, what)
         try:
-            reply = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
-        except (ValueError, UnicodeDecodeError, RecursionError) as exc:
-            # RecursionError: nesting deeper than the parser's stack (b"[" * 10**5)
-            raise self._protocol_error(what, f"not JSON: {type(exc).__name__}: {exc}") from None
-        if not isinstance(reply, dict) or not isinstance(reply.get("ok"), bool):
-            raise self._protocol_error(what, "no 'ok' field")
+            reply = parse_reply(raw, max_items=max_items)
+        except SandboxError as exc:
+            raise self._protocol_error(what, str(exc)) from None
         sizes = reply.get("payload", [])
         wanted = (expect_payload or []) if reply["ok"] else []
         if sizes != wanted:

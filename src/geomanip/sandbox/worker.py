@@ -9,13 +9,18 @@ it. It speaks the framing of :mod:`geomanip.sandbox.process` over stdin/stdout:
 where the JSON's ``"payload"`` lists the byte length of each raw buffer that follows.
 
 Start-up order matters: read the ``init`` request, import modules, build the namespace, move
-the protocol channel off fd 1, then lower the resource limits (address space, CPU, no new
-files, no file writes, no new processes, no core dumps) and only then execute model code.
+the protocol channel off fd 1, lower the resource limits (address space, CPU, no new files, no
+file writes, no new processes, no core dumps), enter the jail (see
+:mod:`geomanip.sandbox.jail`: ``chroot`` into an empty directory, drop to an unprivileged
+uid/gid, ``no_new_privs``, the seccomp allow-list, then a self-test that an ``open`` fails)
+and only then execute model code. A jail that cannot be entered is an error reply; no model
+code runs.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
@@ -148,9 +153,22 @@ class _Worker:
                 self.moving_gripper[name] = (self.clouds[name][-1] - t0) @ R0
         self.pose: Any = None
         self.directive: dict[str, Any] | None = None
-        self.namespace = self._namespace(init)
+        self.namespace = (
+            self._unrestricted(init) if init.get("unrestricted") else self._namespace(init)
+        )
 
     # --- the namespace model code sees -----------------------------------------------------
+    def _unrestricted(self, init: dict[str, Any]) -> dict[str, Any]:
+        """The jail tests' namespace: the real builtins and real modules, imported now (before
+        the jail, as a breach would find them in this module's globals)."""
+        import builtins
+        import importlib
+
+        ns: dict[str, Any] = {"__builtins__": builtins, "np": self.np, "math": math}
+        for name in init.get("preload", []):
+            ns[name.replace(".", "_")] = importlib.import_module(name)
+        return ns
+
     def _module(self, real: Any, names: list[str]) -> types.SimpleNamespace:
         return types.SimpleNamespace(**{n: getattr(real, n) for n in names if hasattr(real, n)})
 
@@ -362,6 +380,79 @@ def _apply_limits(limits: dict[str, Any]) -> None:
     sys.setrecursionlimit(int(limits.get("recursion", 400)))
 
 
+class _JailError(Exception):
+    """The jail could not be entered: no model code may run."""
+
+
+def _build_filter(spec: dict[str, Any]) -> Any:
+    """The seccomp filter of :mod:`geomanip.sandbox.jail`, built (not loaded) while the file
+    system can still be read. Every call not listed kills the process."""
+    import ctypes.util
+
+    # pyseccomp resolves its libraries with ctypes.util.find_library, which runs `ldconfig -p`
+    # in a shell; name the two sonames directly (the dynamic linker finds them).
+    real_find = ctypes.util.find_library
+    sonames = {"c": "libc.so.6", "seccomp": "libseccomp.so.2"}
+    ctypes.util.find_library = lambda name: sonames.get(name) or real_find(name)
+    try:
+        import pyseccomp
+    except (ImportError, OSError, AttributeError) as exc:
+        raise _JailError(f"pyseccomp/libseccomp.so.2 could not be loaded: {exc}") from None
+    finally:
+        ctypes.util.find_library = real_find
+    flt = pyseccomp.SyscallFilter(pyseccomp.KILL_PROCESS)
+    flt.set_attr(pyseccomp.Attr.CTL_NNP, 1)
+    flt.set_attr(pyseccomp.Attr.CTL_TSYNC, 1)
+
+    def add(action: int, name: str, *args: Any) -> None:
+        # OSError: not a system call of this architecture (open/stat on aarch64)
+        with contextlib.suppress(OSError):
+            flt.add_rule(action, name, *args)
+
+    for name in spec["allow"]:
+        add(pyseccomp.ALLOW, name)
+    for name in spec["eperm"]:
+        add(pyseccomp.ERRNO(errno.EPERM), name)
+    for name in spec["self_only"]:
+        add(pyseccomp.ALLOW, name, pyseccomp.Arg(0, pyseccomp.EQ, 0))
+    return flt
+
+
+def _enter_jail(spec: dict[str, Any], flt: Any) -> None:
+    """chroot into the empty jail directory, drop to an unprivileged uid/gid, load the seccomp
+    filter (it sets no_new_privs), then check that the jail holds."""
+    try:
+        os.chroot(spec["root"])
+        os.chdir("/")
+    except OSError as exc:
+        raise _JailError(f"chroot into the empty jail directory failed: {exc}") from None
+    if os.geteuid() == 0 or os.getuid() == 0:
+        try:
+            os.setgroups([])
+            os.setresgid(spec["gid"], spec["gid"], spec["gid"])
+            os.setresuid(spec["uid"], spec["uid"], spec["uid"])
+        except OSError as exc:
+            raise _JailError(f"dropping to uid {spec['uid']} failed: {exc}") from None
+    if 0 in os.getresuid() or 0 in os.getresgid():
+        raise _JailError(f"the worker still has root ids {os.getresuid()}/{os.getresgid()}")
+    try:
+        os.setuid(0)
+    except PermissionError:
+        pass
+    else:
+        raise _JailError("the worker could become root again after dropping its uid")
+    try:
+        flt.load()
+    except OSError as exc:
+        raise _JailError(f"loading the seccomp filter failed: {exc}") from None
+    try:
+        fd = os.open("/", os.O_RDONLY)
+    except PermissionError:
+        return
+    os.close(fd)
+    raise _JailError("the seccomp filter did not take effect (an open succeeded)")
+
+
 def main() -> int:
     try:
         init, payload = _receive()
@@ -369,8 +460,12 @@ def main() -> int:
         return 0
     try:
         worker = _Worker(init, payload)
+        jail = init.get("jail")
+        seccomp_filter = _build_filter(jail) if jail is not None else None
         _isolate_fds()
         _apply_limits(init["limits"])
+        if jail is not None:
+            _enter_jail(jail, seccomp_filter)
         worker.load(init["source"], list(init["functions"]))
         _send({"ok": True, "functions": list(worker.functions)})
     except BaseException as exc:  # noqa: BLE001
