@@ -37,8 +37,9 @@ Markdown mode (:func:`build_markdown`), for model answers:
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
 from typing import TypeVar
 
 from geomanip.errors import ProgramError
@@ -96,7 +97,14 @@ class _StageAcc:
 
     @property
     def label(self) -> str:
-        return f"stage {self.header.name!r}" if self.header.name else "this stage"
+        n = self.header.number
+        if self.header.name:
+            return (
+                f"stage {n} ({self.header.name!r})"
+                if n is not None
+                else f"stage {self.header.name!r}"
+            )
+        return f"stage {n}" if n is not None else "this stage"
 
     def add(self, t: TupleItem) -> None:
         self.count += 1
@@ -177,30 +185,85 @@ class _StageAcc:
 
 @dataclass(frozen=True)
 class Located:
-    """A program and where it starts in the input (its task header or first stage header)."""
+    """A program, where it starts in the input (its task header or first stage header), and
+    whether some tuple was placed by the stage it names rather than by the header above it."""
 
     program: TaskProgram
     pos: Pos
+    redirected: bool = False
 
 
 @dataclass
 class _ProgAcc:
     header: HeaderItem | None
-    stages: list[Stage] = field(default_factory=list)
+    stages: list[_StageAcc] = field(default_factory=list)
     first: Pos | None = None
+    pending: list[TupleItem] = field(default_factory=list)
+    redirected: bool = False
 
     def add(self, stage: _StageAcc) -> None:
         if self.first is None:
             self.first = stage.header.pos
-        self.stages.append(stage.finish())
+        self.stages.append(stage)
+
+    def resolve(self, number: int) -> _StageAcc | None:
+        """The stage written as ``number``: by the numbers its headers carry when every stage
+        header has one, else by position (1-based)."""
+        if self.stages and all(a.header.number is not None for a in self.stages):
+            return next((a for a in self.stages if a.header.number == number), None)
+        return self.stages[number - 1] if 1 <= number <= len(self.stages) else None
+
+    def place(self, t: TupleItem, under: _StageAcc | None) -> None:
+        """Add a tuple that names its stage now if that stage exists, else at the end."""
+        assert t.stage_ref is not None
+        target = self.resolve(t.stage_ref.number)
+        if target is None:
+            self.pending.append(t)
+            return
+        if target is not under:
+            self.redirected = True
+        target.add(_with_transition(t))
+
+    def _stage_numbers(self) -> str:
+        if self.stages and all(a.header.number is not None for a in self.stages):
+            return ", ".join(str(a.header.number) for a in self.stages)
+        return f"1..{len(self.stages)}" if self.stages else "none"
 
     def finish(self) -> Located:
         pos = self.header.pos if self.header else self.first or Pos(1, 1)
+        for t in self.pending:
+            assert t.stage_ref is not None
+            target = self.resolve(t.stage_ref.number)
+            if target is None:
+                raise _err(
+                    f"the tuple names stage {t.stage_ref.number}, but the program's stages "
+                    f"are {self._stage_numbers()}",
+                    t.stage_ref.pos,
+                    "a stage number the answer defines with a stage header",
+                )
+            self.redirected = True
+            target.add(_with_transition(t))
         if not self.stages:
             raise _err("the task has no stages", pos, "stage headers indented under the task")
+        stages = tuple(a.finish() for a in self.stages)
         return Located(
-            TaskProgram(self.header.name if self.header else "", tuple(self.stages)), pos
+            TaskProgram(self.header.name if self.header else "", stages), pos, self.redirected
         )
+
+
+def transition_note(target: int, note: str | None) -> str:
+    """The note of a flow written "Stage N to Stage ``target``": the note as written when it
+    names a stage, else ``"go to stage <target> if satisfied"`` followed by ``"; <note>"``."""
+    if note is not None and re.search(r"\bstage\b", note):
+        return note
+    head = f"go to stage {target} if satisfied"
+    return f"{head}; {note}" if note else head
+
+
+def _with_transition(t: TupleItem) -> TupleItem:
+    if t.type is TupleType.FLOW and t.stage_ref is not None and t.stage_ref.target is not None:
+        return replace(t, note=transition_note(t.stage_ref.target, t.note))
+    return t
 
 
 def _outside(t: TupleItem) -> ProgramError:
@@ -284,12 +347,39 @@ def build_text(items: list[Item]) -> list[Located]:
 
 
 def _owns(items: list[Item], i: int, rank: int) -> bool:
+    """Does header ``i`` own a tuple: one after it before the next header of rank ≥ ``rank``,
+    or, for a numbered stage header, one anywhere later in its task naming its number?"""
+    own = items[i]
+    number = own.number if isinstance(own, HeaderItem) else None
     for x in items[i + 1 :]:
-        if isinstance(x, TupleItem):
+        if isinstance(x, TupleItem) and (x.stage_ref is None or x.stage_ref.number == number):
             return True
         if isinstance(x, HeaderItem) and (x.task_marker or x.rank >= rank):
+            break
+    if number is None:
+        return False
+    for x in items[i + 1 :]:
+        if isinstance(x, HeaderItem) and x.task_marker:
             return False
+        if isinstance(x, TupleItem) and x.stage_ref is not None and x.stage_ref.number == number:
+            return True
     return False
+
+
+def build_numbered(
+    stages: Sequence[tuple[HeaderItem, Sequence[TupleItem]]], task: str = ""
+) -> TaskProgram:
+    """A program from stages given directly, each a header and its tuples, in order (the code
+    form, :mod:`geomanip.program.codeform`). The per-stage rules are the shared ones."""
+    if not stages:
+        raise ProgramError("the program has no stages", 1, 1, f"a stage header like {STAGE_FORM}")
+    out: list[Stage] = []
+    for header, tuples in stages:
+        acc = _StageAcc(header)
+        for t in tuples:
+            acc.add(t)
+        out.append(acc.finish())
+    return TaskProgram(normalize_text(task), tuple(out))
 
 
 def build_markdown(items: list[Item]) -> list[Located]:
@@ -333,6 +423,12 @@ def build_markdown(items: list[Item]) -> list[Located]:
     for i, it in enumerate(items):
         role = roles.get(i)
         if isinstance(it, TupleItem):
+            if it.stage_ref is not None:
+                if prog is None:
+                    prog = _ProgAcc(None)
+                    progs.append(prog)
+                prog.place(it, stage)
+                continue
             if stage is None:
                 raise _outside(it)
             stage.add(it)
@@ -352,4 +448,4 @@ def build_markdown(items: list[Item]) -> list[Located]:
     if stage is not None:
         assert prog is not None
         prog.add(stage)
-    return [p.finish() for p in progs if p.stages]
+    return [p.finish() for p in progs if p.stages or p.pending]

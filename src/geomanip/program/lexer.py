@@ -43,6 +43,7 @@ from dataclasses import dataclass, replace
 
 from geomanip.errors import ProgramError
 from geomanip.program.normalize import normalize_note, normalize_text
+from geomanip.program.stageref import DASHES, read_stage_ref
 from geomanip.program.vocab import VALID_TYPES_TEXT, TupleType, resolve_tuple_type
 
 OPENERS: dict[str, str] = {'"': '"', "'": "'", "“": '”"', "‘": "’'"}
@@ -76,8 +77,23 @@ class StrTok:
 
 
 @dataclass(frozen=True)
+class StageRef:
+    """A stage named by number where a tuple is written (Markdown mode only).
+
+    Attributes:
+        number: the stage the tuple belongs to, as written ("Stage 2 …", "after stage 2").
+        target: the stage a transition goes to ("Stage 1 to Stage 2" → 2), if written.
+        pos: where the words naming the stage start.
+    """
+
+    number: int
+    target: int | None
+    pos: Pos
+
+
+@dataclass(frozen=True)
 class TupleItem:
-    """A tuple: its type, its remaining strings, and the note after it."""
+    """A tuple: its type, its remaining strings, the note after it, and the stage it names."""
 
     pos: Pos
     indent: int
@@ -86,6 +102,7 @@ class TupleItem:
     args: tuple[StrTok, ...]
     note: str | None = None
     end_line: int = 0
+    stage_ref: StageRef | None = None
 
 
 @dataclass(frozen=True)
@@ -100,6 +117,7 @@ class HeaderItem:
     task_marker: bool = False
     quoted: bool = False
     colon: bool = False
+    number: int | None = None
 
 
 @dataclass(frozen=True)
@@ -136,6 +154,9 @@ _STAGE_PREFIX = re.compile(r"^(?:stage|step)\s*#?\s*\d+\s*[:.)\-–—]*\s*", re
 _STAGE_PAREN = re.compile(r"\([^()]*\bstage\b[^()]*\)", re.IGNORECASE)
 _STAGE_COLON = re.compile(r"\bstage\s*:?\s*$", re.IGNORECASE)
 _QUOTED_NAME = re.compile(r"[\"“]([^\"”]+)[\"”]")
+_MARK_PAREN = re.compile(r"\(\s*(?:stage|step)\s*#?\s*\d+\s*\)", re.IGNORECASE)
+_MARK_NUMBER = re.compile(r"\b(?:stage|step)\s*#?\s*(\d+)", re.IGNORECASE)
+_DASH_TABLE = {ord(c): "-" for c in DASHES}
 
 
 def unescape(text: str) -> str:
@@ -203,6 +224,7 @@ def quoted_header(line: str, li: int, col0: int) -> HeaderItem | None:
             stage_marker=marker,
             quoted=True,
             colon=bool(m.group("c1") or m.group("c2")),
+            number=int(m.group("num")) if m.group("num") else None,
         )
     return None
 
@@ -324,11 +346,18 @@ def _attach_note(items: list[Item], stripped: str, li: int, markdown: bool) -> b
 
 
 def _lex_tuples(
-    lines: list[str], li: int, ci: int, indent: int, items: list[Item], markdown: bool
+    lines: list[str],
+    li: int,
+    ci: int,
+    indent: int,
+    items: list[Item],
+    markdown: bool,
+    ref: StageRef | None = None,
 ) -> int:
     skip = " \t,;*_`|" if markdown else " \t,;"
     while True:
         item, li, ci = _scan_tuple(lines, li, ci, indent)
+        item = replace(item, stage_ref=ref)
         line = lines[li] if li < len(lines) else ""
         j = ci
         while j < len(line) and line[j] in skip:
@@ -407,7 +436,7 @@ def markdown_header(line: str, li: int, col0: int) -> HeaderItem | None:
             rank = RANK_BOLD
         elif b:
             rank = RANK_LIST
-    clean = _MD_NOISE.sub("", body).strip()
+    clean = _MD_NOISE.sub("", body).translate(_DASH_TABLE).strip()
     inner_bullet = _BULLET.match(clean)
     clean = clean[inner_bullet.end() :] if inner_bullet else clean
     pos = Pos(li + 1, col0 + 1)
@@ -415,8 +444,10 @@ def markdown_header(line: str, li: int, col0: int) -> HeaderItem | None:
     task = _TASK.match(clean)
     if task and rank != RANK_LIST:
         return HeaderItem(pos, indent, _header_name(task.group(1)), RANK_MARKED, False, True)
-    marked = bool(_MARK_AT_START.match(clean)) or (
-        rank in (RANK_HEADING, RANK_BOLD) and bool(_MARK_ANY.search(clean))
+    marked = (
+        bool(_MARK_AT_START.match(clean))
+        or (rank in (RANK_HEADING, RANK_BOLD) and bool(_MARK_ANY.search(clean)))
+        or (rank == RANK_LIST and bool(_MARK_PAREN.search(clean)))
     )
     if marked:
         rank = RANK_MARKED
@@ -425,13 +456,72 @@ def markdown_header(line: str, li: int, col0: int) -> HeaderItem | None:
     name = _header_name(clean)
     if rank < RANK_MARKED and _is_label(name):
         return None
-    return HeaderItem(pos, indent, name, rank, marked, colon=clean.endswith(":"))
+    number = _MARK_NUMBER.search(clean) if marked else None
+    return HeaderItem(
+        pos,
+        indent,
+        name,
+        rank,
+        marked,
+        colon=clean.endswith(":"),
+        number=int(number.group(1)) if number else None,
+    )
+
+
+class _Labels:
+    """Markdown mode: the stage a label line names, for the tuples after it (see the module
+    docstring, "stage labels")."""
+
+    def __init__(self) -> None:
+        self.numbers: set[int] = set()
+        self.headers = 0
+        self.current: StageRef | None = None
+        self.last: HeaderItem | None = None
+
+    def saw_header(self, hdr: HeaderItem) -> None:
+        self.current = None
+        self.last = hdr
+        if hdr.task_marker:
+            self.numbers.clear()
+            self.headers = 0
+            self.last = None
+
+    def saw_tuple(self) -> None:
+        """The last header owns a tuple: it is (very likely) a stage."""
+        hdr, self.last = self.last, None
+        if hdr is None:
+            return
+        if hdr.number is not None:
+            self.numbers.add(hdr.number)
+        self.headers += 1
+
+    def known(self, number: int) -> bool:
+        if self.numbers:
+            return number in self.numbers
+        return 1 <= number <= self.headers
+
+    def inline(self, prefix: str, li: int) -> StageRef | None:
+        m = read_stage_ref(prefix)
+        if m is None:
+            if self.current is None:
+                self.saw_tuple()
+            return self.current
+        return StageRef(m.number, m.target, Pos(li + 1, m.column + 1))
+
+    def label(self, line: str, li: int) -> bool:
+        """Is ``line`` a label naming a stage already seen (or a transition)? Remember it."""
+        m = read_stage_ref(line)
+        if m is None or not (m.target is not None or self.known(m.number)):
+            return False
+        self.current = StageRef(m.number, m.target, Pos(li + 1, m.column + 1))
+        return True
 
 
 def lex(text: str, markdown: bool) -> list[Item]:
     """Split ``text`` into items; see the module docstring for the rules."""
     lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     items: list[Item] = []
+    labels = _Labels()
     li = 0
     while li < len(lines):
         line = lines[li]
@@ -452,20 +542,27 @@ def lex(text: str, markdown: bool) -> list[Item]:
             cleaned = _MD_NOISE.sub("", line)
             hdr = quoted_header(cleaned, li, len(cleaned) - len(cleaned.lstrip()))
         if hdr is not None:
+            labels.saw_header(hdr)
             items.append(hdr)
             li += 1
             continue
         m = _TUPLE_START.search(line)
         if m:
-            li = _lex_tuples(lines, li, m.start(), _indent(line), items, markdown)
+            ref = labels.inline(line[: m.start()], li) if markdown else None
+            li = _lex_tuples(lines, li, m.start(), _indent(line), items, markdown, ref)
             continue
         if _attach_note(items, s, li, markdown):
             li += 1
             continue
         _check_broken(line, li, col0, markdown)
         if markdown:
+            if labels.label(line, li):
+                items.append(ProseItem(Pos(li + 1, col0 + 1), _indent(line), s))
+                li += 1
+                continue
             hdr = markdown_header(line, li, col0)
             if hdr is not None:
+                labels.saw_header(hdr)
                 items.append(hdr)
                 li += 1
                 continue
