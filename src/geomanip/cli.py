@@ -26,6 +26,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "geomanip.commands.bench_readme",
     "geomanip.commands.run",
     "geomanip.commands.bench_metaworld",
+    "geomanip.commands.bench_corpus",
 )
 """Modules with a ``register(subparsers, bench_subparsers)`` function, in help order."""
 

@@ -8,7 +8,7 @@ units, synonyms and wording.
 
 from __future__ import annotations
 
-from tests.corpus.plan import APPROACH_DOWN, G, M, P, R, S, Flow, Plan
+from tests.corpus.plan import APPROACH_DOWN, Flow, G, M, P, Plan, R, S
 
 GRIPPER = "the center of the gripper of the robot"
 APPROACH = "the heading direction of the gripper approach of the robot"

@@ -7,8 +7,8 @@ the part names; the benchmark reports them as a split of their own.
 
 from __future__ import annotations
 
-from tests.corpus.bases_dev import A_DOWN, A_NORMAL, A_PERP, A_VERTICAL, APPROACH, GRIPPER
-from tests.corpus.plan import G, M, P, R, S, Flow, Plan
+from tests.corpus.bases_dev import A_DOWN, A_PERP, A_VERTICAL, APPROACH, GRIPPER
+from tests.corpus.plan import Flow, G, M, P, Plan, R, S
 
 A_TOP = S(APPROACH, "the top surface of the table",
           f"{APPROACH} is perpendicular to the top surface of the table")

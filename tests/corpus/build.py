@@ -35,7 +35,7 @@ SPLITS: dict[str, tuple[Plan, ...]] = {"dev": bases_dev.PLANS, "heldout": bases_
 
 def layouts_for(index: int) -> tuple[str, ...]:
     names = list(LAYOUTS)
-    return tuple(names[(index * 3 + k) % len(names)] for k in range(LAYOUTS_PER_PLAN))
+    return tuple(names[(index * 3 + k * 2 + index // 5) % len(names)] for k in range(LAYOUTS_PER_PLAN))
 
 
 def entries() -> dict[tuple[str, str], list[dict[str, Any]]]:

@@ -21,7 +21,12 @@ Styles (names are the ``layout`` field of a corpus entry):
 * ``code`` — the paper's cost-code form (``### <stage constraints splitter> ###``,
   ``def stage_2_subgoal_constraint1():`` with the tuple in a ``constraints: <…>`` docstring
   ``return grasp("…")``, ``release()``), fenced or after unfenced prose;
-* ``json`` — the JSON form of the program in a ```` ```json ```` fence, with prose around.
+* ``json`` — the JSON form of the program in a ```` ```json ```` fence, with prose around;
+* ``overview`` — a numbered plan overview first (not stages), then per stage a bold
+  "**Stage N (name):**" label, prose, and labelled tuples ("Sub-goal constraint 1: <…>"),
+  long tuples wrapped over several lines;
+* ``compact`` — one line per stage, "Stage N (name): <…>; <…>", flows gathered at the end as
+  "Stage N Flow Constraint: <…> (…)".
 """
 
 from __future__ import annotations
@@ -318,6 +323,49 @@ def json_layout(plan: Plan, task_text: str, variant: int) -> str:
     return _join(intro, "```json\n" + json.dumps(doc, indent=2) + "\n```", outro)
 
 
+def _multiline(t: str) -> str:
+    """A long tuple broken after each element, as some models wrap them."""
+    if len(t) < 120:
+        return t
+    inner = t[1:-1].split('", "')
+    return "<" + '",\n     "'.join(inner) + ">"
+
+
+def overview(plan: Plan, task_text: str, variant: int) -> str:
+    """A plan overview list first, then per stage a bold label, prose and labelled tuples
+    ("Sub-goal constraint 1: <…>"), long tuples wrapped over several lines."""
+    intro, outro = _prose(plan, variant)
+    plan_list = "\n".join(f"{n}. {_cap(st.name)}" for n, st in enumerate(plan.stages, 1))
+    blocks = [intro, "**Plan overview**", plan_list, "**Details**"]
+    for n, st in enumerate(plan.stages, 1):
+        lines = [f"**Stage {n} ({st.name}):**", st.why or WHY[st.kind]]
+        if st.grasp is not None:
+            lines.append(f"- Grasp: {grasp_text(st)}")
+        if st.release:
+            lines.append('- Release: <"release">')
+        for k, t in enumerate([t for t in st.tuples if t.kind == "sub-goal"], 1):
+            lines.append(f"- Sub-goal constraint {k}: {_multiline(tuple_text(t))}")
+        for k, t in enumerate([t for t in st.tuples if t.kind == "path"], 1):
+            lines.append(f"- Path constraint {k}: {_multiline(tuple_text(t))}")
+        if st.flow is not None:
+            lines.append(f"- Flow constraint: {flow_text(st.flow)}")
+        blocks.append("\n".join(lines))
+    blocks.append(outro)
+    return _join(*blocks)
+
+
+def compact(plan: Plan, task_text: str, variant: int) -> str:
+    """One line per stage: "Stage N (name): <…>; <…>", flows gathered at the end as
+    "Stage N Flow Constraint: <…> (…)"."""
+    intro, outro = _prose(plan, variant)
+    lines = []
+    for n, st in enumerate(plan.stages, 1):
+        body = [t for t in stage_lines(_without_flow(st))]
+        lines.append(f"Stage {n} ({st.name}): " + "; ".join(body))
+    flows = [f"Stage {n} Flow Constraint: {flow_text(fl)}" for n, fl in _flows(plan)]
+    return _join(intro, "\n".join(lines), "\n".join(flows), outro)
+
+
 LAYOUTS: dict[str, Printer] = {
     "paper": paper,
     "headings": headings,
@@ -327,6 +375,8 @@ LAYOUTS: dict[str, Printer] = {
     "stage_lines": stage_lines_layout,
     "json": json_layout,
     "fenced": fenced,
+    "overview": overview,
+    "compact": compact,
 }
 """Every layout printer by name."""
 
