@@ -1,0 +1,262 @@
+"""The default flow predicates: decided from clouds and proprioception, refused when unknown."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from geomanip.errors import FlowError  # noqa: E402
+from geomanip.execution.conditions import (  # noqa: E402
+    AskWhenUndecided,
+    ConditionContext,
+    PredicateRegistry,
+    check_flow_conditions,
+)
+from geomanip.execution.predicates import (  # noqa: E402
+    ROBOT,
+    DefaultPredicates,
+    RobotState,
+    Scene,
+    resolve_part,
+)
+from geomanip.geometry.pose import Pose  # noqa: E402
+from geomanip.program.ir import FlowConstraint, PartRef, Stage, StageKind, TaskProgram  # noqa: E402
+
+BALL = PartRef("body", "basketball")
+RIM = PartRef("rim", "hoop")
+TABLE = PartRef("surface", "table")
+HANDLE = PartRef("grip", "red handle")
+PARTS = (BALL, RIM, TABLE, HANDLE)
+
+
+def sphere(centre, r=0.02, n=300, seed=0):
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=(n, 3))
+    return np.asarray(centre) + r * v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def ring(centre, r=0.08, n=200):
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.asarray(centre) + np.stack([r * np.cos(a), r * np.sin(a), 0 * a], axis=1)
+
+
+def slab(centre, half=(0.3, 0.3, 0.005), n=400, seed=1):
+    rng = np.random.default_rng(seed)
+    return np.asarray(centre) + rng.uniform(-1, 1, size=(n, 3)) * np.asarray(half)
+
+
+def robot(hand=(0.0, 0.6, 0.3), closed=False, opening=1.0, holding=None, touch=None):
+    return RobotState(Pose(np.eye(3), np.asarray(hand, dtype=float)), opening, closed, holding,
+                      touch, empty_closed_opening=0.3)
+
+
+def scene(clouds, rb=None, first=None, start=None, stage=None):
+    return Scene(robot=rb or robot(), clouds=clouds, stage_start=start or clouds,
+                 first=first or clouds, stage=stage)
+
+
+def ask(text, sc, parts=PARTS):
+    reading = DefaultPredicates(parts).reading(text)
+    assert reading is not None, text
+    return reading(ConditionContext(stage=1, iteration=1, state={"scene": sc}))
+
+
+def test_names_resolve_to_the_programs_parts():
+    """Object words name the program's part; the gripper is the robot; unknown words are None."""
+    assert resolve_part("the basketball", PARTS) == BALL
+    assert resolve_part("the ball", PARTS) == BALL
+    assert resolve_part("the hoop", PARTS) == RIM
+    assert resolve_part("the handle", PARTS) == HANDLE
+    assert resolve_part("the gripper", PARTS) == ROBOT
+    assert resolve_part("the moon", PARTS) is None
+
+
+def test_grasped_needs_fingers_closed_on_something_and_the_grasp_record():
+    """'grasped' holds exactly when the fingers are closed on something and the verified grasp
+    holds that object; 'released' and 'the gripper is open' are its complements here."""
+    clouds = {BALL: sphere((0, 0.6, 0.1))}
+    held = scene(clouds, robot(closed=True, opening=0.45, holding=BALL))
+    assert ask("the basketball is grasped", held)
+    assert ask("the gripper is holding the ball", held)
+    assert ask("the basketball is in the gripper", held)
+    assert not ask("the basketball is released", held)
+    assert not ask("the gripper is open", held) and ask("the gripper is closed", held)
+    assert not ask("the basketball is not grasped", held)
+    closed_empty = scene(clouds, robot(closed=True, opening=0.29, holding=BALL))
+    assert not ask("the basketball is grasped", closed_empty)  # fingers closed on nothing
+    touching = scene(clouds, robot(closed=True, opening=0.31, holding=BALL, touch=True))
+    assert ask("the basketball is grasped", touching)  # a thin part stops the fingers early
+    other = scene(clouds, robot(closed=True, opening=0.45, holding=HANDLE))
+    assert not ask("the basketball is grasped", other) and ask("the ball is released", other)
+    opened = scene(clouds, robot(closed=False, opening=1.0, holding=None))
+    assert ask("the gripper is open", opened) and ask("the basketball is released", opened)
+
+
+def test_inside_on_and_touching_hold_exactly_in_their_configurations():
+    hoop = ring((0.0, 0.8, 0.25))
+    table = slab((0.0, 0.6, 0.0))
+    inside = {BALL: sphere((0.01, 0.8, 0.25)), RIM: hoop, TABLE: table}
+    beside = {BALL: sphere((0.3, 0.8, 0.25)), RIM: hoop, TABLE: table}
+    assert ask("the ball is in the hoop", scene(inside))
+    assert ask("the basketball is inside the rim of the hoop", scene(inside))
+    assert not ask("the ball is in the hoop", scene(beside))
+    resting = {BALL: sphere((0.0, 0.6, 0.025)), RIM: hoop, TABLE: table}
+    floating = {BALL: sphere((0.0, 0.6, 0.2)), RIM: hoop, TABLE: table}
+    assert ask("the ball is on the table", scene(resting))
+    assert not ask("the ball is on the table", scene(floating))
+    assert ask("the ball is touching the table", scene(resting))
+    assert ask("the ball is in contact with the table", scene(resting))
+    assert not ask("the ball touches the table", scene(floating))
+    assert ask("the gripper is touching the ball", scene(resting, robot(hand=(0, 0.6, 0.06))))
+    assert not ask("the gripper is touching the ball", scene(resting, robot(hand=(0, 0.6, 0.3))))
+
+
+def test_pressed_and_moved_compare_with_the_first_and_the_stage_start_observation():
+    """'pressed by d' holds once the part moved at least d since the episode's first view;
+    'moved by d' since the stage start; 'fully' asks for more than plain 'pressed'."""
+    first = {HANDLE: sphere((0.0, 0.7, 0.20))}
+    now = {HANDLE: sphere((0.0, 0.7, 0.165))}  # 3.5 cm down
+    sc = scene(now, first=first, start=now)
+    assert ask("the handle is pressed by 3 cm", sc)
+    assert not ask("the handle is pressed by 5 cm", sc)
+    assert ask("the handle is fully pressed", sc) and ask("the red handle is pressed down", sc)
+    assert not ask("the handle has moved by 2 cm", sc)  # not since the stage start
+    little = scene({HANDLE: sphere((0.0, 0.7, 0.185))}, first=first)  # 1.5 cm
+    assert ask("the handle is pressed", little) and not ask("the handle is fully pressed", little)
+    moved = scene(now, first=first, start=first)
+    assert ask("the handle has moved by 2 cm", moved)
+    assert ask("the handle is lowered", moved) and not ask("the handle is lifted", moved)
+
+
+def test_geometric_relations_use_the_typed_cost():
+    """'X is above Y by 10 cm' holds at that offset (within the relation's tolerance), not 5 cm
+    off it; 'the stage succeeded' holds when the stage's sub-goal costs are within tolerance."""
+    hoop = ring((0.0, 0.8, 0.25))
+    at = {BALL: sphere((0.0, 0.8, 0.35)), RIM: hoop}
+    off = {BALL: sphere((0.0, 0.8, 0.40)), RIM: hoop}
+    text = "the center of the body of the basketball is directly above the center of the rim of the hoop by 10 cm"
+    assert ask(text, scene(at)) and not ask(text, scene(off))
+    assert ask("the basketball is above the hoop", scene(off))
+    assert not ask("the basketball is below the hoop", scene(off))
+    from geomanip.program.text import parse_program
+
+    program = parse_program(
+        '- "t":\n  - "over" stage: (stage 1)\n'
+        f'    - <"sub-goal constraints", "the center of the body of the basketball", '
+        f'"the center of the rim of the hoop", "{text}">\n'
+    )
+    stage = program.stages[0]
+    assert ask("the stage succeeded", scene(at, stage=stage))
+    assert ask("the constraints are satisfied", scene(at, stage=stage))
+    assert not ask("the sub-goal is reached", scene(off, stage=stage))
+
+
+def test_unknown_conditions_are_none_and_unknown_parts_are_errors():
+    d = DefaultPredicates(PARTS)
+    assert d.reading("the cup is filled with water") is None
+    with pytest.raises(FlowError, match=r"names 'the moon'.*the body of the basketball"):
+        d.reading("the moon is grasped")
+
+
+def _program(condition: str) -> TaskProgram:
+    return TaskProgram("t", (
+        Stage("grasp", StageKind.GRASP, grasp_target=BALL, flow=FlowConstraint(condition)),
+        Stage("release", StageKind.RELEASE),
+    ))
+
+
+def test_undecidable_condition_is_refused_unless_a_model_can_be_asked():
+    """Planning-time check: an undecidable condition is an error naming it and the supported
+    predicates; with a vision-language model configured it is accepted and asked."""
+    program = _program("the crowd is happy")
+    registry = PredicateRegistry(sources=(DefaultPredicates.for_program(program),))
+    with pytest.raises(FlowError) as info:
+        check_flow_conditions(program, registry)
+    message = str(info.value)
+    assert "'the crowd is happy'" in message and "supported predicates" in message
+    assert "is grasped" in message and "stage 1" in message
+    check_flow_conditions(program, registry, ask_model=True)
+    check_flow_conditions(_program("if the ball is grasped, go to stage 2; otherwise retry stage 1"),
+                          registry)
+    from geomanip.execution.conditions import YesNoQuestion
+
+    asked = []
+    cond = AskWhenUndecided(registry, YesNoQuestion(lambda q, o: asked.append(q) or "yes"))
+    ctx = ConditionContext(stage=1, iteration=1, observation=object())  # type: ignore[arg-type]
+    assert cond.evaluate("the crowd is happy", ctx) and "the crowd is happy" in asked[0]
+    with pytest.raises(FlowError, match="no vision-language model is configured"):
+        AskWhenUndecided(registry).evaluate("the crowd is happy", ctx)
+
+
+# --------------------------------------------------------------------------- real MetaWorld
+
+
+def test_predicates_after_a_real_basketball_grasp():
+    """After the basketball grasp stage of a real episode, 'the basketball is grasped' is true,
+    'the gripper is open' and 'the basketball is released' false; the ball is above the table."""
+    from geomanip.execution.episode import (
+        EpisodeConfig,
+        LabelPerceiver,
+        _FlowStages,
+        cached_env,
+        perceived_parts,
+    )
+    from geomanip.execution.executor import ExecutorConfig, StageExecutor
+    from geomanip.execution.stage_machine import StageContext
+    from geomanip.planning.library import load_program
+    from geomanip.program.text import parse_program
+
+    text = load_program("metaworld", "basketball").text.replace(
+        '<"grasp", "the body of the basketball">',
+        '<"grasp", "the body of the basketball">\n    - <"flow constraints", "the basketball is grasped">',
+    )
+    program = parse_program(text)
+    config = EpisodeConfig("basketball", 0, image_size=(240, 180))
+    env = cached_env(config)
+    env.reset(0)
+    executor = StageExecutor(env, program, LabelPerceiver(env, "basketball"),
+                             ExecutorConfig(camera="corner", observe_rgb=False),
+                             parts=(*perceived_parts(program), TABLE))
+    executor.begin()
+    predicates = DefaultPredicates.for_program(program)
+    stages = _FlowStages(executor, env, program, (BALL, TABLE))
+    outcome = stages(1, program.stages[0], StageContext(1, 1, 0, None))
+    assert not outcome.failed and not outcome.finished
+    ctx = ConditionContext(stage=1, iteration=1, observation=outcome.observation,
+                           state=outcome.state)
+
+    def holds(t: str) -> bool:
+        r = predicates.reading(t)
+        assert r is not None, t
+        return r(ctx)
+
+    assert holds("the basketball is grasped") and holds("the gripper is holding the basketball")
+    assert not holds("the gripper is open") and not holds("the basketball is released")
+    assert holds("the basketball is above the table") and holds("the stage succeeded")
+
+
+def test_success_ends_the_episode_before_an_undecidable_condition_is_asked():
+    """A flow whose condition would fail if asked cannot turn a success into an error: the
+    episode stops at the first success, so the condition is never asked."""
+    from geomanip.execution.episode import EpisodeConfig, run_metaworld_episode
+    from geomanip.planning.library import load_program
+    from geomanip.program.text import parse_program
+
+    text = load_program("metaworld", "basketball").text.replace(
+        '<"release">', '<"release">\n    - <"flow constraints", "the crowd cheers"> (go to stage 1 if not satisfied)',
+    ).replace(
+        "by 5 cm\">", "by 5 cm\">\n    - <\"flow constraints\", \"the crowd cheers\"> (go to stage 1 if not satisfied)",
+    )
+    program = parse_program(text)
+
+    def never(question: str, observation: object) -> str:
+        raise AssertionError(f"asked {question!r} after success")
+
+    result = run_metaworld_episode(EpisodeConfig("basketball", 0, image_size=(240, 180)),
+                                   program=program, ask=never)
+    assert result.success and not result.error, result.error
+    assert "task success observed" in result.trace_message
