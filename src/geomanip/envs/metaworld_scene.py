@@ -235,7 +235,6 @@ _FAUCET = _spec(
                 "hub": ("faucet_link2.head",),
                 "base": ("faucet_link",),
                 "stand": ("faucet_link",),
-                "body": ("faucet_link",),
                 "pipe": ("faucet_link",),
             },
             default=("faucet_link2.head", "faucet_link2.handle", "faucet_link"),

@@ -160,14 +160,15 @@ _KEEP_S = ("ss", "us", "is", "ous", "ics")
 
 def singular(word: str) -> str:
     """A word's singular by simple English rules (irregulars first; ``-ies → -y``,
-    ``-(s|x|z|ch|sh)es → -$1``, a final ``s`` dropped unless ``-ss``, ``-us``, ``-is``)."""
+    ``-(ss|x|ch|sh)es → -$1``, else a final ``s`` dropped unless ``-ss``, ``-us``, ``-is``:
+    ``cases → case``, ``boxes → box``)."""
     if word in _IRREGULAR:
         return _IRREGULAR[word]
     if len(word) <= 3 or not word.endswith("s") or word.endswith(_KEEP_S):
         return word
     if word.endswith("ies") and len(word) > 4:
         return word[:-3] + "y"
-    if re.search(r"(s|x|z|ch|sh)es$", word):
+    if re.search(r"(ss|x|ch|sh)es$", word):
         return word[:-2]
     return word[:-1]
 
