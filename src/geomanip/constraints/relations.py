@@ -442,8 +442,8 @@ _WITHIN_Q = re.compile(r"\bwithin\s+(?:about\s+|around\s+)?[-+]?\.?\d")
 _INSIDE = re.compile(
     r"\b(?:is|are|be|lies|lying|sits?|sitting|stays?|placed|located|positioned|put|goes|go|moves?|moved|"
     r"falls?|fell|drops?|dropped|gets?|got|inserted|contained|held|kept)\s+"
-    r"(?:(?:fully|completely|entirely|deep|well)\s+)?(?:inside(?:\s+of)?|within|in|into)\b"
-    r"(?!\s+(?:front|contact|line|a line|the direction|the middle of|the center of|the centre of))"
+    r"(?:(?:fully|completely|entirely|deep|well)\s+)?(?:inside(?:\s+of)?|within|into|in"
+    r"(?!\s+(?:front|contact|line|a line|the direction|the middle of|the center of|the centre of)\b))\b"
     r"|\b(?:enters?|entered|entering)\b"
 )
 _ALIGN_WORD = re.compile(r"\b(?:aligned|aligns?|in line|in a line|lined up)\b")
