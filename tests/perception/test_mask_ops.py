@@ -8,13 +8,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from geomanip.envs.base import CameraIntrinsics, Observation
 from geomanip.errors import PerceptionError
+from geomanip.geometry.pose import Pose
 from geomanip.perception.mask_ops import (
     ALIASES,
+    DEPTH_OPS,
     EDGE_FRACTION,
     MASK_OPS,
     apply_mask_op,
     canonical_op_name,
+    needs_depth,
 )
 
 masks = arrays(dtype=bool, shape=st.tuples(st.integers(3, 24), st.integers(3, 24))).filter(lambda m: m.any())
@@ -155,3 +159,49 @@ def test_upside_down_agrees_with_the_renderers_test(w: list[float]) -> None:
     assert is_upside_down(obs) == render_upside_down(T)
     assert is_upside_down(make_observation(upside_down=True))
     assert not is_upside_down(make_observation(upside_down=False))
+
+
+def looking_down(depth: np.ndarray) -> Observation:
+    """An observation from a camera 1 m above the origin looking straight down (world z =
+    1 − depth at every pixel)."""
+    h, w = depth.shape
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[2, 3] = 1.0
+    return Observation(
+        camera="down", rgb=None, depth_m=depth.astype(np.float32),
+        segmentation=np.zeros((h, w), np.int32), candidates=(),
+        intrinsics=CameraIntrinsics(50.0, 50.0, w / 2 - 0.5, h / 2 - 0.5, w, h),
+        T_world_camera=T, ee_pose=Pose.identity(), gripper_opening=1.0,
+    )
+
+
+@settings(max_examples=30, deadline=None)
+@given(mask=masks, data=st.data())
+def test_depth_layers_are_nonempty_submasks_at_their_end_of_the_part(mask: np.ndarray, data: st.DataObject) -> None:
+    """top/bottom surface and front/back face keep a non-empty part of the mask, and each
+    lies at its end: the top layer no lower than the bottom layer, the front nearer the camera."""
+    depth = data.draw(arrays(np.float64, mask.shape, elements=st.floats(0.5, 0.9)))
+    obs = looking_down(depth)
+    z = 1.0 - depth
+    layers = {name: apply_mask_op(name, mask, obs=obs) for name in DEPTH_OPS}
+    for name, out in layers.items():
+        assert out.any() and not np.any(out & ~mask), name
+    assert z[layers["top surface"]].min() >= z[layers["bottom surface"]].min()
+    assert z[layers["top surface"]].max() >= z[layers["bottom surface"]].max()
+    assert depth[layers["front face"]].min() <= depth[layers["back face"]].min()
+    assert depth[layers["front face"]].mean() <= depth[mask].mean() + 1e-9 <= depth[layers["back face"]].mean() + 2e-9
+
+
+def test_depth_layer_thickness_and_the_observation_requirement() -> None:
+    """A slab 0..10 cm tall: the top layer is the pixels within 1.5 cm of the top (15 % of the
+    extent); a depth operation without an observation is refused."""
+    obs = looking_down(1.0 - np.tile(np.linspace(0.0, 0.10, 21), (5, 1)))
+    heights = 1.0 - obs.depth_m.astype(np.float64)
+    mask = np.ones(heights.shape, bool)
+    top = apply_mask_op("top face", mask, obs=obs)
+    hi = np.percentile(heights, 99)
+    np.testing.assert_array_equal(top, heights >= hi - 0.15 * (hi - np.percentile(heights, 1)))
+    assert canonical_op_name("underside") == "bottom surface" and needs_depth("underside")
+    with pytest.raises(PerceptionError, match="reads depth"):
+        apply_mask_op("bottom surface", mask)

@@ -148,3 +148,76 @@ def test_voxel_downsampling_reduces_points(env: MetaWorldEnv) -> None:
     coarse, _ = parser_for(env, voxel_m=0.02).parse([PartRef("surface", "table")], obs)
     part = PartRef("surface", "table")
     assert len(coarse.get(part)) < len(full.get(part)) / 4
+
+
+# --------------------------------------------------------------------------- open vocabulary
+
+
+@pytest.mark.parametrize("camera", ["corner", "corner2", "corner3"])
+def test_the_round_ring_of_the_green_object_is_the_ring_in_the_simulator(camera: str) -> None:
+    """A model's name for the assembly ring ("the green object": its handle is green) gives the
+    cloud of the ring itself: every point on the annulus around the true ring centre, none on
+    the handle; the report records the mapping."""
+    env = MetaWorldEnv("assembly", camera_size=(320, 240))
+    try:
+        env.reset(0)
+        ring = PartRef("round ring", "green object")
+        clouds, report = parser_for(env).parse([ring], env.observe(camera))
+        pts = clouds.get(ring)
+        centre = env.ground_truth.geom_position("asmbly_peg.ring")
+        radius = np.linalg.norm(pts[:, :2] - centre[:2], axis=1)
+        assert radius.max() < 0.075  # the ring's outer radius is 6.6 cm
+        assert np.all(np.abs(pts[:, 2] - centre[2]) < 0.025)
+        handle = env.ground_truth.geom_position("asmbly_peg.handle")
+        assert np.linalg.norm(pts[:, :2] - handle[:2], axis=1).min() > 0.02
+        (entry,) = report.to_json()["parts"]
+        assert entry["label"] == "asmbly_peg.ring"
+        assert "green object" in entry["mapping"] and "asmbly_peg.ring" in entry["mapping"]
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("camera", ["corner", "corner2", "corner3"])
+def test_bottom_and_top_surface_of_the_blue_cube_are_its_bottom_and_top(camera: str) -> None:
+    """'the bottom surface of the blue cube' is a layer of the cube's own points at its true
+    bottom (and the top surface at its true top): inside the cube, within a layer's thickness
+    of the face."""
+    env = MetaWorldEnv("shelf-place", camera_size=(320, 240))
+    try:
+        env.reset(0)
+        bottom = PartRef("bottom surface", "blue cube")
+        top = PartRef("top surface", "blue cube")
+        clouds, report = parser_for(env).parse([bottom, top], env.observe(camera))
+        centre = env.ground_truth.body_position("obj")
+        half = float(env._mw.model.geom_size[env._part_by_label("obj").geom_ids[0]][0])
+        for part, face_z in ((bottom, centre[2] - half), (top, centre[2] + half)):
+            pts = clouds.get(part)
+            assert len(pts) > 0
+            assert np.all(np.abs(pts - centre).max(axis=1) < half + 0.004)  # the cube's own points
+            assert np.all(np.abs(pts[:, 2] - face_z) < 0.009), part.key  # a layer at that face
+        assert [p.geometry_hint for p in report.parts] == ["bottom surface", "top surface"]
+        assert all("blue cube" in p.mapping and "op" in p.mapping for p in report.parts)
+    finally:
+        env.close()
+
+
+def test_shelf_opening_is_the_middle_stack_and_an_optional_unknown_part_is_left_out() -> None:
+    """'the shelf opening of the shelf' is the middle stack's cloud; a part no object answers
+    to, asked for as optional, is left out and reported instead of failing the parse."""
+    env = MetaWorldEnv("shelf-place", camera_size=(320, 240))
+    try:
+        env.reset(0)
+        opening = PartRef("shelf opening", "shelf")
+        stack = PartRef("middle stack", "shelf")
+        ghost = PartRef("spout", "teapot")
+        obs = env.observe("corner")
+        clouds, report = parser_for(env).parse([opening, stack, ghost], obs, optional=[ghost])
+        np.testing.assert_array_equal(clouds.get(opening), clouds.get(stack))
+        assert ghost not in clouds
+        record = report.to_json()
+        assert [u["part"] for u in record["unresolved"]] == [ghost.key]
+        assert "known objects" in record["unresolved"][0]["error"]
+        with pytest.raises(PerceptionError, match="teapot"):
+            parser_for(env).parse([opening, ghost], obs)
+    finally:
+        env.close()
