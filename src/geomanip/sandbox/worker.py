@@ -418,6 +418,24 @@ def _build_filter(spec: dict[str, Any]) -> Any:
     return flt
 
 
+def _clear_capabilities() -> None:
+    """capset(2) to empty effective, permitted and inheritable sets (dropping the uid clears
+    the first two; the inheritable set bwrap gave would stay)."""
+    import ctypes
+
+    class Header(ctypes.Structure):
+        _fields_ = [("version", ctypes.c_uint32), ("pid", ctypes.c_int)]
+
+    class Data(ctypes.Structure):
+        _fields_ = [(n, ctypes.c_uint32) for n in ("effective", "permitted", "inheritable")]
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    header = Header(0x20080522, 0)  # _LINUX_CAPABILITY_VERSION_3: two 32-bit words
+    data = (Data * 2)()
+    if libc.capset(ctypes.byref(header), data) != 0:
+        raise _JailError(f"clearing capabilities failed: errno {ctypes.get_errno()}")
+
+
 def _enter_jail(spec: dict[str, Any], flt: Any) -> None:
     """chroot into the empty jail directory, drop to an unprivileged uid/gid, load the seccomp
     filter (it sets no_new_privs), then check that the jail holds."""
@@ -437,10 +455,11 @@ def _enter_jail(spec: dict[str, Any], flt: Any) -> None:
         raise _JailError(f"the worker still has root ids {os.getresuid()}/{os.getresgid()}")
     try:
         os.setuid(0)
-    except PermissionError:
-        pass
+    except OSError:
+        pass  # EPERM; EINVAL in a user namespace where uid 0 is not even mapped
     else:
         raise _JailError("the worker could become root again after dropping its uid")
+    _clear_capabilities()
     try:
         flt.load()
     except OSError as exc:
