@@ -91,12 +91,11 @@ def _by_selector(reading: PartRef, served: Sequence[PartRef], selector: LabelSel
             continue
         if r.object_name == want.object_name:
             same.append((s, r))
-    whole = want.op is None and (want.fallback or "default parts" in want.part_how)
     tiers = (
         [s for s, r in same if r.labels == want.labels and r.op == want.op],
         [s for s, r in same if r.labels == want.labels],
-        [s for s, r in same if r.op is None and "default parts" in r.part_how] if whole else [],
-        [s for s, _ in same] if whole and len(same) == 1 else [],
+        [s for s, r in same if r.whole] if want.whole else [],
+        [s for s, _ in same] if want.whole and len(same) == 1 else [],
     )
     for tier in tiers:
         if tier:

@@ -164,6 +164,7 @@ class Resolution:
             parts (whole object)").
         fallback: the part word named nothing known, so the whole object is used.
         fuzzy: the object or the part was matched fuzzily.
+        whole: the mapping is the object as a whole (its default labels, no operation).
     """
 
     part: PartRef
@@ -174,6 +175,7 @@ class Resolution:
     part_how: str
     fallback: bool = False
     fuzzy: bool = False
+    whole: bool = False
 
     @property
     def text(self) -> str:
@@ -188,7 +190,8 @@ class Resolution:
         """Plain data for run records."""
         return {"part": self.part.key, "object": self.object_name, "labels": list(self.labels),
                 "op": self.op, "object_how": self.object_how, "part_how": self.part_how,
-                "fallback": self.fallback, "fuzzy": self.fuzzy, "mapping": self.text}
+                "fallback": self.fallback, "fuzzy": self.fuzzy, "whole": self.whole,
+                "mapping": self.text}
 
 
 def _unique(objs: Iterable[SceneObject]) -> list[SceneObject]:
@@ -394,7 +397,8 @@ class LabelSelector:
         def done(labels: tuple[str, ...], op: str | None, how: str, *, fallback: bool = False,
                  fuzzy: bool = False) -> Resolution:
             op = None if op == "whole" else op
-            return Resolution(part, o.names[0], labels, op, m.how, how, fallback, m.fuzzy or fuzzy)
+            return Resolution(part, o.names[0], labels, op, m.how, how, fallback, m.fuzzy or fuzzy,
+                              whole=op is None and labels == o.default)
 
         found = self._part_labels(o, text, default, contained=False)
         if found is not None:
