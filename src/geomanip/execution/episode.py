@@ -255,7 +255,13 @@ def perceived_parts(program: TaskProgram) -> tuple[PartRef, ...]:
     """The parts an episode must perceive: grasp targets and every part a move stage's
     constraints name (the grasp stages' approach-direction references, e.g. the table, only
     shape the approach and are not perceived). The parts of a grasped object that later stages
-    read are among the latter; the executor carries those with the hand."""
+    read are among the latter; the executor carries those with the hand.
+
+    Each stage perceives only the parts it reads; a grasp also perceives, where it can, the
+    parts of its target's object that later stages name (they are hidden by the hand
+    afterwards). One of those that cannot be perceived is recorded as ``unresolved`` in that
+    perception's report and fails only the stage that reads it
+    (``StageExecutor._fresh_optional``)."""
     found: set[PartRef] = set()
     for st in program.stages:
         if st.grasp_target is not None:
