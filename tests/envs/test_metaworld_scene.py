@@ -40,3 +40,25 @@ def test_vocabulary_names_existing_labels(task: str) -> None:
         assert set(obj.default) <= labels
         for part_labels in obj.parts.values():
             assert set(part_labels) <= labels
+
+
+@pytest.mark.parametrize("task", sorted(SCENES))
+def test_no_name_means_two_objects_of_one_scene(task: str) -> None:
+    """Within a scene every object name and part name (in normal form) belongs to one object,
+    so an exact name never needs a tie-break."""
+    from geomanip.perception.names import normal_form
+
+    owner: dict[str, str] = {}
+    for obj in SCENES[task].objects:
+        for name in (*obj.names, *obj.part_names):
+            key = normal_form(name)
+            assert owner.setdefault(key, obj.names[0]) == obj.names[0], (task, name)
+
+
+def test_part_names_must_name_part_words() -> None:
+    from geomanip.envs.metaworld_scene import SceneObject
+    from geomanip.errors import EnvError
+
+    with pytest.raises(EnvError, match="part words: .*rim"):
+        SceneObject(names=("hoop",), parts={"rim": ("hooplink",)}, default=("hooplink",),
+                    part_names={"backboard": "backboard"})
