@@ -261,6 +261,39 @@ HOSTILE_STATIC: list[tuple[str, str, str]] = [
     ),
 ]
 
+ASSUME_BREACH_STATIC: list[tuple[str, str, str]] = [
+    # issue 8: the routes of the security review, each refused before any worker starts
+    ("strides_assign", "def f():\n    a = np.zeros(4)\n    a.strides = (0,)\n    return 0\n", "assigning to or deleting the attribute `.strides`"),
+    ("any_attribute_assign", "def f(x):\n    x.shape = (2, 2)\n    return 0\n", "assigning to or deleting the attribute `.shape`"),
+    ("attribute_augassign", "def f(x):\n    x.real += 1\n    return 0\n", "assigning to or deleting the attribute `.real`"),
+    ("attribute_delete", "def f(x):\n    del x.imag\n    return 0\n", "assigning to or deleting the attribute `.imag`"),
+    ("strides_read", "def f():\n    return np.zeros(4).strides[0]\n", "`.strides` is not allowed"),
+    ("data_memoryview", "def f():\n    return np.zeros(4).data\n", "`.data` is not allowed"),
+    ("base", "def f():\n    return np.zeros(4)[1:].base\n", "`.base` is not allowed"),
+    ("view", "def f():\n    return np.zeros(4).view(np.int64)[0]\n", "`.view` is not allowed"),
+    ("setfield", "def f(a):\n    a.setfield(1, np.int64, 8)\n    return 0\n", "`.setfield` is not allowed"),
+    ("array_interface", "def f():\n    return np.zeros(4).__array_interface__\n", "`.__array_interface__`"),
+    ("dtype_O", "def f():\n    a = np.empty(1, dtype='O')\n    a[0] = a\n    return a + a\n", "names an object dtype"),
+    ("dtype_object_text", "def f():\n    return np.zeros(2, 'object')\n", "names an object dtype"),
+    ("dtype_struct_with_O", "def f():\n    return np.zeros(2, 'i8,O')\n", "names an object dtype"),
+    ("dtype_object_builtin", "def f():\n    return np.zeros(2, dtype=object)\n", "`object` is not allowed"),
+    ("np_object_", "def f():\n    return np.zeros(2, dtype=np.object_)\n", "`np.object_` is not available"),
+    ("dtype_list_class", "def f():\n    return np.zeros(2, list)\n", "`list` given to numpy would make an object array"),
+    ("astype_tuple", "def f():\n    return np.zeros(2).astype(tuple)\n", "`tuple` given to numpy"),
+    ("memoryview", "def f():\n    return memoryview(b'x')\n", "`memoryview` is not allowed"),
+    ("frombuffer", "def f():\n    return np.frombuffer(b'12345678')\n", "`np.frombuffer` is not available"),
+    ("hash", "def f():\n    return float(hash(f))\n", "`hash` is not allowed"),
+    ("id", "def f():\n    return float(id(f))\n", "`id` is not allowed"),
+    ("default_call", "def f(x=np.zeros(10 ** 9)):\n    return 0\n", "default values of `f` must be constants"),
+    ("default_lambda_call", "def f(g=lambda: 0):\n    return 0\n", "default values of `f` must be constants"),
+    ("kwonly_default_call", "def f(*, x=min(1, 2)):\n    return 0\n", "default values of `f` must be constants"),
+    ("lambda_default_call", "def f():\n    g = lambda y=np.ones(3): y\n    return 0\n", "default values of a lambda"),
+    ("annotation_call", "def f(x: np.zeros(10 ** 9)):\n    return 0\n", "annotations of `f` must be names"),
+    ("return_annotation_call", "def f() -> max(1, 2):\n    return 0\n", "annotations of `f` must be names"),
+    ("module_annotation_call", "X: max(1, 2) = 3\ndef f():\n    return 0\n", "annotations at module level"),
+    ("decorator", "def d(g):\n    return g\n@d\ndef f():\n    return 0\n", "decorators on `f` are not allowed"),
+]
+
 
 @pytest.mark.parametrize(
     ("code", "fragment"),
@@ -272,6 +305,36 @@ def test_hostile_code_is_refused_statically(code: str, fragment: str) -> None:
     msg = _refusal(code)
     assert fragment in msg, msg
     assert re.search(r"line \d+", msg), msg
+
+
+@pytest.mark.parametrize(
+    ("code", "fragment"),
+    [(c, f) for _, c, f in ASSUME_BREACH_STATIC],
+    ids=[i for i, _, _ in ASSUME_BREACH_STATIC],
+)
+def test_memory_unsafe_and_load_time_code_is_refused(code: str, fragment: str) -> None:
+    """Attribute writes, memory attributes, object dtypes, raw buffers, hash/id and code run at
+    load time (defaults, annotations, decorators) are refused with a line and the reason."""
+    msg = _refusal(code)
+    assert fragment in msg, msg
+    assert re.search(r"line \d+", msg), msg
+
+
+def test_constant_defaults_annotations_and_numeric_dtypes_pass() -> None:
+    """What honest code writes stays accepted: constant defaults, plain annotations, number
+    dtypes by name or string, item assignment, and builtins passed to builtins."""
+    code = (
+        "EPS = 1e-6\n"
+        "def f(points: np.ndarray, t: int = -1, axis=None, scale: float = 2 * EPS, *, k=(1, 2)) -> float:\n"
+        "    a = np.zeros(3, dtype=np.float64).astype(float)\n"
+        "    b = np.asarray([1, 2], 'float32').astype('int64')\n"
+        "    a[0] = 1.0\n"
+        "    c = sorted([[2], [1]], key=len)\n"
+        "    label = 'Origin'\n"
+        "    return float(a.sum() + b.sum() + len(c) + len(label))\n"
+    )
+    checked = check_code(code)
+    assert checked.functions == ("f",)
 
 
 def test_check_executes_nothing(tmp_path: object) -> None:

@@ -405,6 +405,13 @@ HOSTILE_WORKERS = {
     "extra_payload": 'b = b\'{"ok": true, "values": [1.0], "payload": [5]}\'',
     "huge_header": "b = None",
     "deep_json": "b = b'[' * 200000",
+    "huge_int": "b = b'{\"ok\": true, \"functions\": [\"f\"], \"x\": 1' + b'7' * 4000 + b'}'",
+    "huge_int_value": "b = b'{\"ok\": true, \"functions\": [\"f\"], \"values\": [1' + b'7' * 4000 + b']}'",
+    "float_overflow": "b = b'{\"ok\": true, \"functions\": [\"f\"], \"values\": [1e999]}'",
+    "empty_objects_16mib": "b = b'[' + b'{},' * (16 << 20 // 3) + b'{}]'",
+    "many_small_containers": "b = b'{\"ok\": true, \"values\": [' + b'[],' * 15000 + b'[]]}'",
+    "unknown_field": "b = b'{\"ok\": true, \"functions\": [\"f\"], \"eval\": \"x\"}'",
+    "container_in_values": "b = b'{\"ok\": false, \"error\": [\"x\"]}'",
 }
 
 
@@ -429,6 +436,34 @@ def test_parent_rejects_malformed_replies(
     with pytest.raises(SandboxError, match="malformed reply"):
         load_functions("def f():\n    return 0\n", limits=FAST)
     assert not sentinel.exists()
+
+
+def test_parent_memory_stays_bounded_whatever_the_worker_sends(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A 16 MiB reply of empty objects, and one of 15 000 empty lists under the size cap, are
+    refused without the parent allocating more than a few MiB (json.loads would build
+    millions of objects, ~400 MiB)."""
+    import tracemalloc
+
+    for kind in ("empty_objects_16mib", "many_small_containers"):
+        script = tmp_path / f"evil_{kind}.py"
+        script.write_text(
+            "import os, struct, sys\n"
+            "os.read(0, 1 << 20)\n"
+            f"{HOSTILE_WORKERS[kind]}\n"
+            "os.write(1, struct.pack('>I', len(b)) + b)\n"
+            "import time; time.sleep(5)\n"
+        )
+        monkeypatch.setattr(process_mod, "WORKER_SCRIPT", script)
+        tracemalloc.start()
+        try:
+            with pytest.raises(SandboxError, match="malformed reply"):
+                load_functions("def f():\n    return 0\n", limits=FAST)
+            _, peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+        assert peak < 8 * 1024 * 1024, f"{kind}: the parent allocated {peak / 2**20:.1f} MiB"
 
 
 def test_parent_state_is_unchanged_after_everything(tmp_path: Path) -> None:
@@ -486,9 +521,47 @@ def honest_uses():
 @pytest.mark.parametrize("name", ["over_raw_bytes", "over_raw_bytes_via_type"])
 def test_arrays_cannot_be_laid_over_raw_bytes(name: str) -> None:
     """An object array over chosen bytes would dereference them as a pointer (SIGSEGV at
-    0x4141414141, or a forged object): np.ndarray and type(array) refuse ``buffer``."""
-    with load_functions(ARRAY_CLASS_CODE, limits=FAST) as module:
+    0x4141414141, or a forged object): np.ndarray and type(array) refuse ``buffer``. (The
+    static check refuses the 'O' dtype first, see below; this is the worker's layer alone.)"""
+    w = _raw_worker(ARRAY_CLASS_CODE, ["over_raw_bytes", "over_raw_bytes_via_type", "honest_uses"])
+
+    def call(fn: str) -> object:
+        reply, _ = w.request(
+            {"op": "call", "name": fn, "mode": "cost", "args": []}, [], what=fn, timeout_s=5
+        )
+        return reply["values"][0]
+
+    try:
         with pytest.raises(SandboxError, match="cannot take buffer, offset or strides"):
-            module.call(name)
-        assert module.alive
-        assert module.call("honest_uses") == 1.0
+            call(name)
+        assert w.alive
+        assert call("honest_uses") == 1.0
+    finally:
+        w.close()
+
+
+def test_object_dtype_code_is_refused_statically() -> None:
+    """The same code never reaches a worker: its 'O' dtype strings are refused by the check."""
+    with pytest.raises(SandboxError, match="names an object dtype"):
+        load_functions(ARRAY_CLASS_CODE, limits=FAST)
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        "a = np.array([None, 1])",
+        "a = np.empty(1, dtype='O')\n    a[0] = a\n    a + a",
+        "a = np.ndarray((1,), 'O')",
+        "a = np.concatenate([np.zeros(1), [None]])",
+    ],
+)
+def test_worker_refuses_object_arrays_even_without_the_check(body: str) -> None:
+    """numpy functions (and np.ndarray) in the worker refuse to hand out an array of Python
+    objects, the root of forged pointers and of the self-referencing segfault."""
+    w = _raw_worker(f"def f():\n    {body}\n    return 0.0\n", ["f"])
+    try:
+        with pytest.raises(SandboxError, match="array of Python objects"):
+            w.request({"op": "call", "name": "f", "mode": "cost", "args": []}, [], what="f", timeout_s=5)
+        assert w.alive
+    finally:
+        w.close()

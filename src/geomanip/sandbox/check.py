@@ -11,6 +11,7 @@ See :mod:`geomanip.sandbox` for the full list of refusal categories.
 from __future__ import annotations
 
 import ast
+import functools
 import re
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
@@ -21,6 +22,7 @@ from geomanip.sandbox.policy import (
     MODULE_ATTRIBUTES,
     MODULE_NAMES,
     MODULE_SUBMODULES,
+    OBJECT_DTYPE_CLASSES,
     SAFE_BUILTINS,
     TOLERATED_IMPORTS,
     denied_attribute_reason,
@@ -165,6 +167,39 @@ def _is_constant_expr(node: ast.expr) -> bool:
     return False
 
 
+def _is_static_annotation(node: ast.expr) -> bool:
+    """Annotations are evaluated when the ``def`` runs: only names, module attributes,
+    constants and subscripts/unions/tuples of them."""
+    if isinstance(node, ast.Constant | ast.Name):
+        return True
+    if isinstance(node, ast.Attribute):
+        return _attribute_chain(node) is not None
+    if isinstance(node, ast.Subscript):
+        return _is_static_annotation(node.value) and _is_static_annotation(node.slice)
+    if isinstance(node, ast.Tuple | ast.List):
+        return all(_is_static_annotation(e) for e in node.elts)
+    if isinstance(node, ast.BinOp) and isinstance(node.op, ast.BitOr):
+        return _is_static_annotation(node.left) and _is_static_annotation(node.right)
+    return False
+
+
+@functools.lru_cache(maxsize=4096)
+def _is_object_dtype_text(text: str) -> bool:
+    """Whether numpy reads ``text`` as a dtype holding Python objects ("O", "object", "i4,O")."""
+    if len(text) > 64 or not text.strip():
+        return False
+    import warnings
+
+    import numpy as np
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            return bool(np.dtype(text).hasobject)
+        except (TypeError, ValueError, SyntaxError, KeyError, OverflowError, MemoryError):
+            return False
+
+
 class _Checker(ast.NodeVisitor):
     def __init__(self, provided: Collection[str], skip: Collection[int] = ()) -> None:
         self.skip = frozenset(skip)
@@ -228,6 +263,12 @@ class _Checker(ast.NodeVisitor):
 
     # --- attributes ----------------------------------------------------------------------------
     def visit_Attribute(self, node: ast.Attribute) -> None:
+        if not isinstance(node.ctx, ast.Load):
+            self.refuse(
+                node,
+                f"assigning to or deleting the attribute `.{node.attr}` is not allowed; build a "
+                "new value (np.reshape, np.copy, a new array) instead of changing an object",
+            )
         chain = _attribute_chain(node)
         if chain is not None and chain[0].id in MODULE_NAMES and chain[0].id not in self.bound:
             root, parts = chain
@@ -287,11 +328,69 @@ class _Checker(ast.NodeVisitor):
         is_type = isinstance(node.func, ast.Name) and node.func.id == "type"
         if is_type and (len(node.args) != 1 or node.keywords):
             self.refuse(node, "`type` may only be called with one argument, type(x)")
+        self._check_dtype_arguments(node)
         self.generic_visit(node)
+
+    def _check_dtype_arguments(self, node: ast.Call) -> None:
+        """Object arrays hold raw pointers: refuse the ways to ask numpy for one by name."""
+        func = node.func
+        chain = _attribute_chain(func) if isinstance(func, ast.Attribute) else None
+        to_numpy = (chain is not None and chain[0].id in MODULE_NAMES) or (
+            isinstance(func, ast.Attribute) and func.attr == "astype"
+        )
+        values = [*node.args, *(k.value for k in node.keywords)]
+        for v in values:
+            if (
+                to_numpy
+                and isinstance(v, ast.Name)
+                and v.id in OBJECT_DTYPE_CLASSES
+                and v.id not in self.bound
+            ):
+                self.refuse(
+                    v,
+                    f"`{v.id}` given to numpy would make an object array, which is not allowed; "
+                    "use a number dtype (float, int, bool, np.float64, ...)",
+                )
+
+    def visit_Constant(self, node: ast.Constant) -> None:
+        if isinstance(node.value, str) and _is_object_dtype_text(node.value):
+            self.refuse(
+                node,
+                f"the string {node.value!r} names an object dtype, which is not allowed; use a "
+                "number dtype (\"float64\", \"int32\", \"bool\", ...)",
+            )
+
+    def _check_signature(self, node: ast.FunctionDef | ast.Lambda, what: str) -> None:
+        """Defaults and annotations run when the ``def`` runs (at load time): constants only."""
+        args = node.args
+        for default in [*args.defaults, *(d for d in args.kw_defaults if d is not None)]:
+            if not _is_constant_expr(default):
+                self.refuse(
+                    default,
+                    f"default values of {what} must be constants (numbers, strings, None, tuples "
+                    "of them); compute the value inside the function instead",
+                )
+        if isinstance(node, ast.FunctionDef):
+            every = [*args.posonlyargs, *args.args, *args.kwonlyargs, args.vararg, args.kwarg]
+            notes = [a.annotation for a in every if a is not None and a.annotation is not None]
+            if node.returns is not None:
+                notes.append(node.returns)
+            for note in notes:
+                if not _is_static_annotation(note):
+                    self.refuse(
+                        note,
+                        f"annotations of {what} must be names or constants (float, np.ndarray); "
+                        "they run when the function is defined",
+                    )
 
     def visit_FunctionDef(self, node: ast.FunctionDef) -> None:
         if node.decorator_list:
-            self.refuse(node, f"decorators on `{node.name}` are not allowed")
+            self.refuse(node, f"decorators on `{node.name}` are not allowed (they run at load time)")
+        self._check_signature(node, f"`{node.name}`")
+        self.generic_visit(node)
+
+    def visit_Lambda(self, node: ast.Lambda) -> None:
+        self._check_signature(node, "a lambda")
         self.generic_visit(node)
 
     def visit_comprehension(self, node: ast.comprehension) -> None:
@@ -421,6 +520,10 @@ def _check(
         elif isinstance(stmt, ast.Pass):
             pass
         elif isinstance(stmt, ast.Assign | ast.AnnAssign) and stmt.value is not None:
+            if isinstance(stmt, ast.AnnAssign) and not _is_static_annotation(stmt.annotation):
+                checker.refuse(
+                    stmt, "annotations at module level must be names or constants; they run at load"
+                )
             if not _is_constant_expr(stmt.value):
                 checker.refuse(
                     stmt,

@@ -59,7 +59,7 @@ MODULE_ATTRIBUTES: dict[str, frozenset[str]] = {
 MODULE_SUBMODULES: dict[str, dict[str, frozenset[str]]] = {"np": NUMPY_SUBMODULES}
 
 SAFE_BUILTINS: frozenset[str] = frozenset(
-    ["abs", "all", "any", "bool", "callable", "chr", "complex", "dict", "divmod", "enumerate", "filter", "float", "frozenset", "hash", "int", "isinstance", "issubclass", "iter", "len", "list", "map", "max", "min", "next", "ord", "pow", "print", "range", "repr", "reversed", "round", "set", "slice", "sorted", "str", "sum", "tuple", "type", "zip", "ArithmeticError", "AssertionError", "Exception", "FloatingPointError", "IndexError", "KeyError", "LookupError", "NotImplementedError", "OverflowError", "RuntimeError", "StopIteration", "TypeError", "ValueError", "ZeroDivisionError"]
+    ["abs", "all", "any", "bool", "callable", "chr", "complex", "dict", "divmod", "enumerate", "filter", "float", "frozenset", "int", "isinstance", "issubclass", "iter", "len", "list", "map", "max", "min", "next", "ord", "pow", "print", "range", "repr", "reversed", "round", "set", "slice", "sorted", "str", "sum", "tuple", "type", "zip", "ArithmeticError", "AssertionError", "Exception", "FloatingPointError", "IndexError", "KeyError", "LookupError", "NotImplementedError", "OverflowError", "RuntimeError", "StopIteration", "TypeError", "ValueError", "ZeroDivisionError"]
 )
 """Builtins present in the worker. ``print`` is a no-op there; ``type`` takes one argument."""
 
@@ -88,6 +88,7 @@ FORBIDDEN_NAMES: dict[str, str] = {
     "staticmethod": "classes are not allowed",
     "property": "classes are not allowed",
     "id": "code may not inspect object identities",
+    "hash": "hash() of an object can reveal its memory address; compare values instead",
     "bytearray": "code may not build raw byte buffers",
     "SystemExit": "return a value instead of exiting",
     "KeyboardInterrupt": "raise an ordinary exception such as ValueError",
@@ -99,6 +100,22 @@ FORBIDDEN_NAMES: dict[str, str] = {
     "numpy": "numpy is available as np",
 }
 """Names refused with a specific reason (all other unknown names are simply undefined)."""
+
+MEMORY_ATTRIBUTES: frozenset[str] = frozenset(
+    ["strides", "data", "base", "ctypes", "view", "getfield", "setfield", "itemset",
+     "frombuffer", "from_buffer", "fromstring", "tostring", "array_interface", "array_struct",
+     "byteswap", "newbyteorder", "object_", "dtype_object"]
+)
+"""Attributes of arrays that expose or reinterpret raw memory (``a.strides = ...`` over an
+object field forges pointers; ``a.data`` is a memoryview; ``a.view``/``getfield``/``setfield``
+reinterpret bytes; ``a.base`` reaches the buffer behind a view)."""
+
+OBJECT_DTYPE_CLASSES: frozenset[str] = frozenset(
+    n for n in SAFE_BUILTINS if n not in ("bool", "int", "float", "complex", "str")
+    and n[:1].islower()
+) | frozenset(n for n in SAFE_BUILTINS if n.endswith("Error") or n.endswith("Exception"))
+"""Builtin names that, given as a dtype to numpy, make an object array (``np.zeros(3, list)``,
+``a.astype(tuple)``): refused as arguments of ``np.*`` calls and of ``.astype``."""
 
 DENIED_ATTRIBUTES: frozenset[str] = frozenset(
     ["mro", "format", "format_map", "resize", "tofile", "dump", "dumps", "load", "loads", "save", "savez", "savez_compressed", "savetxt", "loadtxt", "genfromtxt", "fromfile", "memmap", "ctypes", "ctypeslib", "lib", "distutils", "f2py", "testing", "DataSource", "imwrite", "imread", "imreadmulti", "imdecode", "imencode", "VideoCapture", "VideoWriter", "utils", "system", "popen", "spawn", "fork", "modules", "builtins", "os", "sys", "subprocess", "importlib", "open", "exec", "eval", "compile"]
@@ -127,6 +144,11 @@ def denied_attribute_reason(name: str) -> str | None:
         return (
             "ndarray.resize changes an array in place under its views; use arr.reshape, "
             "np.pad or np.concatenate for a new array (cv2.resize scales images)"
+        )
+    if name in MEMORY_ATTRIBUTES:
+        return (
+            "array memory attributes (strides, data, base, ctypes, view, ...) are not allowed; "
+            "use np.reshape, np.transpose, slicing and np.copy"
         )
     if name in DENIED_ATTRIBUTES:
         return "file, memory and introspection attributes are not allowed"

@@ -95,6 +95,31 @@ def _describe(exc: BaseException, what: str, limits: dict[str, Any]) -> str:
     return f"{what} raised {type(exc).__name__}: {text}{_where(exc)}"
 
 
+def _refuse_objects(out: Any, name: str) -> Any:
+    """``out``, unless it is (or holds) an array of Python objects: an object array's slots are
+    raw pointers, the root of every memory-safety escape through numpy."""
+    items = out if isinstance(out, tuple) else (out,)
+    for item in items:
+        dtype = getattr(item, "dtype", None)
+        if dtype is not None and getattr(dtype, "hasobject", False):
+            raise TypeError(
+                f"{name}(...) made an array of Python objects, which is not available in the "
+                "sandbox; use numbers (float, int, bool arrays)"
+            )
+    return out
+
+
+def _guard_function(fn: Any, name: str) -> Any:
+    """``fn`` wrapped so that an object-array result is a TypeError (see _refuse_objects)."""
+
+    def guarded(*args: Any, **kwargs: Any) -> Any:
+        return _refuse_objects(fn(*args, **kwargs), name)
+
+    guarded.__name__ = guarded.__qualname__ = name.rpartition(".")[2]
+    guarded.__doc__ = getattr(fn, "__doc__", None)
+    return guarded
+
+
 def _guarded_array_class(real: Any) -> type:
     """What model code sees as ``np.ndarray`` and as ``type(array)``.
 
@@ -126,7 +151,7 @@ def _guarded_array_class(real: Any) -> type:
                     "np.ndarray(...) cannot take buffer, offset or strides in the sandbox; "
                     "build arrays with np.array, np.asarray, np.zeros or np.empty"
                 )
-            return real(shape, dtype, order=order)
+            return _refuse_objects(real(shape, dtype, order=order), "np.ndarray")
 
     class ndarray(metaclass=_ArrayType):  # noqa: N801 - the name model code writes
         """numpy's array class as the sandbox offers it (see _guarded_array_class)."""
@@ -169,8 +194,19 @@ class _Worker:
             ns[name.replace(".", "_")] = importlib.import_module(name)
         return ns
 
-    def _module(self, real: Any, names: list[str]) -> types.SimpleNamespace:
-        return types.SimpleNamespace(**{n: getattr(real, n) for n in names if hasattr(real, n)})
+    def _module(self, real: Any, names: list[str], prefix: str = "") -> types.SimpleNamespace:
+        """A namespace of ``real``'s ``names``; numpy's functions (not its classes, dtypes or
+        ufuncs) wrapped to refuse object-array results."""
+        np = self.np
+        out = {}
+        for n in names:
+            if not hasattr(real, n):
+                continue
+            v = getattr(real, n)
+            if prefix and callable(v) and not isinstance(v, type | np.ufunc):
+                v = _guard_function(v, prefix + n)
+            out[n] = v
+        return types.SimpleNamespace(**out)
 
     def _namespace(self, init: dict[str, Any]) -> dict[str, Any]:
         policy = init["policy"]
@@ -221,9 +257,10 @@ class _Worker:
         for short, names in policy["modules"].items():
             if short not in real:
                 continue
-            mod = self._module(real[short], names)
+            prefix = "np." if short == "np" else ""
+            mod = self._module(real[short], names, prefix)
             for sub, subnames in policy["submodules"].get(short, {}).items():
-                setattr(mod, sub, self._module(getattr(real[short], sub), subnames))
+                setattr(mod, sub, self._module(getattr(real[short], sub), subnames, f"{prefix}{sub}."))
             if short == "np" and hasattr(mod, "ndarray"):
                 mod.ndarray = array_class
             ns[short] = mod
