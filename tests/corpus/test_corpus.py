@@ -3,7 +3,10 @@ and known part names (see ``src/geomanip/bench/corpus/README.md``)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
+import re
 from collections import Counter
 
 import pytest
@@ -17,7 +20,7 @@ from geomanip.bench.corpus_runner import (
 )
 from geomanip.constraints.relations import parse_relation
 from geomanip.execution.flow import program_flows
-from geomanip.planning.llm_planner import check_relations, parse_text_answer
+from geomanip.planning.llm_planner import check_flows, check_program, parse_text_answer
 from geomanip.planning.planner import TASK_TEXT
 from geomanip.program.text import print_program
 from tests.corpus import build
@@ -77,7 +80,7 @@ def test_answer_parses_into_its_expected_program(entry: CorpusEntry) -> None:
     names compared except in the nameless cost-code layout; flows compared as typed flows)."""
     actual = parse_text_answer(entry.answer, entry.task_text)
     assert compare_programs(actual, expected_program(entry), names=entry.compare_names) == []
-    check_relations(actual)  # what the planner checks before accepting a program
+    check_program(actual)  # what the planner checks before accepting a typed-mode program
 
 
 @pytest.mark.parametrize("entry", ENTRIES, ids=IDS)
@@ -90,15 +93,17 @@ def test_every_constraint_maps_to_a_typed_relation(entry: CorpusEntry) -> None:
 
 @pytest.mark.parametrize("entry", ENTRIES, ids=IDS)
 def test_every_flow_parses(entry: CorpusEntry) -> None:
-    """The expected program's flows read into typed flows (one per stage)."""
+    """The expected program's flows read into typed flows (one per stage), and every condition
+    they ask is decided by the default predicates (no model needed)."""
     prog = expected_program(entry)
     assert len(program_flows(prog)) == len(prog.stages)
+    check_flows(prog)
 
 
 @pytest.mark.parametrize("entry", ENTRIES, ids=IDS)
 def test_every_part_name_maps_to_a_scene_part(entry: CorpusEntry) -> None:
     """Each part the program names (grasp targets and references, robot aside) maps to a part
-    of the task's scene."""
+    of the task's scene (the open-vocabulary resolver, ``LabelSelector.resolve_part``)."""
     for part in expected_program(entry).parts:
         if not part.is_robot:
             resolve_part(entry.task, part)
@@ -124,3 +129,52 @@ def test_entries_are_plain_json_rows() -> None:
         for row in json.loads(path.read_text("utf-8")):
             assert set(row) == fields
             assert row["split"] == path.parent.name and row["task"] == path.stem
+
+
+_WORDS = {w: i for i, w in enumerate(
+    ["zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "eleven", "twelve"])}
+_WORDS.update({"fifteen": 15, "twenty": 20, "thirty": 30, "forty-five": 45, "sixty": 60,
+               "ninety": 90, "hundred": 100})
+_NUM = r"(?:\d+(?:\.\d+)?|" + "|".join(sorted(_WORDS, key=len, reverse=True)) + ")"
+_QTY = re.compile(rf"\b(?P<a>{_NUM})(?:\s*(?:to|-)\s*(?P<b>{_NUM}))?\s*"
+                  r"(?P<unit>centimeters?|cm|millimeters?|mm|meters?|m|degrees?)\b")
+_SCALE = {"cm": 0.01, "centimeter": 0.01, "mm": 0.001, "millimeter": 0.001, "m": 1.0,
+          "meter": 1.0, "degree": math.pi / 180}
+
+
+def _value(text: str) -> float:
+    return float(text) if text[0].isdigit() else float(_WORDS[text])
+
+
+def _quantities(rel: object) -> list[tuple[float, float]]:
+    """Every (low, high) quantity a typed relation holds: bands, angles, clearances."""
+    found: list[tuple[float, float]] = []
+    for f in dataclasses.fields(rel):  # type: ignore[arg-type]
+        v = getattr(rel, f.name)
+        if dataclasses.is_dataclass(v) and hasattr(v, "low") and hasattr(v, "high"):
+            found.append((float(v.low), float(v.high)))
+        elif f.name in ("angle_rad", "clearance_m"):
+            found.append((abs(float(v)), abs(float(v))))
+        elif dataclasses.is_dataclass(v) and not isinstance(v, type) and f.name == "inner":
+            found += _quantities(v)
+    return found
+
+
+@pytest.mark.parametrize("entry", ENTRIES, ids=IDS)
+def test_written_quantities_are_the_relations_quantities(entry: CorpusEntry) -> None:
+    """A distance or angle the description writes ("by ten centimeters", "0.1 m", "100 mm",
+    "by 2 to 5 cm", "ninety degrees") is the quantity its typed relation holds — not dropped,
+    not replaced by a default."""
+    for st in expected_program(entry).stages:
+        for c in st.constraints:
+            m = _QTY.search(c.description)
+            if m is None:
+                continue
+            scale = _SCALE[m.group("unit").rstrip("s") if m.group("unit") != "ms" else "m"]
+            lo = _value(m.group("a")) * scale
+            hi = _value(m.group("b")) * scale if m.group("b") else lo
+            got = _quantities(parse_relation(c))
+            if lo == hi == 0.0 and not got:
+                continue  # "by 0 cm": a coincidence, which holds no quantity
+            assert any(math.isclose(a, lo, abs_tol=1e-9) and math.isclose(b, hi, abs_tol=1e-9)
+                       for a, b in got), (c.description, got)

@@ -174,7 +174,8 @@ class EntryCheck:
         detail: the first line of that failure.
         constraints: constraints in the expected program; ``typed``: how many map to a
             typed relation; ``untyped``: the descriptions that do not.
-        flows_ok: every flow of the expected program reads; ``parts_ok``: every part name
+        flows_ok: every flow of the expected program reads and its conditions are decided
+            by the default predicates (``check_flows``, as the planner accepts); ``parts_ok``: every part name
             maps to a part of the task's scene (``bad_parts`` lists the others).
     """
 
@@ -195,7 +196,7 @@ def resolve_part(task: str, part: Any) -> None:
     """Raise PerceptionError unless ``part`` (a PartRef) names a part of ``task``'s scene."""
     from geomanip.perception.selection import LabelSelector
 
-    LabelSelector.for_metaworld(task).resolve(part)
+    LabelSelector.for_metaworld(task).resolve_part(part)
 
 
 def _first_line(exc: BaseException) -> str:
@@ -207,7 +208,7 @@ def check_entry(entry: CorpusEntry) -> EntryCheck:
     """Run the static checks of one entry (see :class:`EntryCheck`)."""
     from geomanip.constraints.relations import parse_relation
     from geomanip.execution.flow import program_flows
-    from geomanip.planning.llm_planner import parse_text_answer
+    from geomanip.planning.llm_planner import check_flows, parse_text_answer
 
     expected = expected_program(entry)
     cause: str | None = None
@@ -237,10 +238,11 @@ def check_entry(entry: CorpusEntry) -> EntryCheck:
     flows_ok = True
     try:
         program_flows(expected)
+        check_flows(expected)
     except GeomanipError as exc:
         flows_ok = False
         if cause is None:
-            cause, detail = "flow: unreadable", _first_line(exc)
+            cause, detail = "flow: unreadable or undecidable", _first_line(exc)
     bad: list[str] = []
     for part in expected.parts:
         if part.is_robot:
@@ -349,7 +351,12 @@ def episode_cause(row: dict[str, Any], check: EntryCheck | None) -> str | None:
     if not row.get("planned", True):
         return "refused by the planner: " + (check.cause if check and check.cause else "other")
     if row.get("error"):
-        return f"episode error: {row.get('error_type') or 'exception'}"
+        kind = row.get("error_type")
+        if not kind:  # the episode recorded its own error: "<ErrorClass>: <message>"
+            last = str(row["error"]).strip().splitlines()[-1]
+            head = last.split(":", 1)[0].strip()
+            kind = head if head.isidentifier() else "exception"
+        return f"episode error: {kind}"
     return "ran, task not achieved"
 
 
