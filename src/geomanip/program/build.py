@@ -433,10 +433,7 @@ def build_markdown(items: list[Item]) -> list[Located]:
                 raise _outside(it)
             stage.add(it)
         elif role is not None:
-            if stage is not None:
-                assert prog is not None
-                prog.add(stage)
-                stage = None
+            stage = None
             if role == "task":
                 prog = _ProgAcc(it)  # type: ignore[arg-type]
                 progs.append(prog)
@@ -445,7 +442,5 @@ def build_markdown(items: list[Item]) -> list[Located]:
                     prog = _ProgAcc(None)
                     progs.append(prog)
                 stage = _StageAcc(it)  # type: ignore[arg-type]
-    if stage is not None:
-        assert prog is not None
-        prog.add(stage)
+                prog.add(stage)
     return [p.finish() for p in progs if p.stages or p.pending]

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 from geomanip.errors import ProgramError
 from geomanip.program.build import build_text
-from geomanip.program.ir import Constraint, StageKind, TaskProgram
+from geomanip.program.ir import Constraint, Stage, StageKind, TaskProgram
 from geomanip.program.lexer import escape, lex
 from geomanip.program.normalize import normalize_text
 from geomanip.program.validate import validate_program
@@ -110,17 +110,25 @@ def print_program(program: TaskProgram) -> str:
     for number, st in enumerate(program.stages, start=1):
         lines.append(f"{base}- {_q(st.name)} stage: (stage {number})")
         pre = f"{base}{INDENT}- "
-        if st.kind is StageKind.GRASP:
-            target = "" if st.grasp_target is None else st.grasp_target.key
-            lines.append(f'{pre}<"grasp", {_q(target)}>')
-        elif st.kind is StageKind.RELEASE:
-            lines.append(f'{pre}<"release">')
-        lines.extend(pre + _constraint_line("sub-goal constraints", c) for c in st.subgoals)
-        lines.extend(pre + _constraint_line("path constraints", c) for c in st.paths)
-        if st.flow is not None:
-            note = f" ({st.flow.note})" if st.flow.note else ""
-            lines.append(f'{pre}<"flow constraints", {_q(st.flow.condition)}>{note}')
+        lines.extend(pre + t for t in stage_tuple_lines(st))
     return "\n".join(lines) + "\n"
+
+
+def stage_tuple_lines(st: Stage, with_flow: bool = True) -> list[str]:
+    """The canonical tuple lines of one stage (no bullet, no indent), in printing order:
+    grasp/release, sub-goal constraints, path constraints, then the flow constraint."""
+    lines: list[str] = []
+    if st.kind is StageKind.GRASP:
+        target = "" if st.grasp_target is None else st.grasp_target.key
+        lines.append(f'<"grasp", {_q(target)}>')
+    elif st.kind is StageKind.RELEASE:
+        lines.append('<"release">')
+    lines.extend(_constraint_line("sub-goal constraints", c) for c in st.subgoals)
+    lines.extend(_constraint_line("path constraints", c) for c in st.paths)
+    if with_flow and st.flow is not None:
+        note = f" ({st.flow.note})" if st.flow.note else ""
+        lines.append(f'<"flow constraints", {_q(st.flow.condition)}>{note}')
+    return lines
 
 
 def print_programs(programs: list[TaskProgram]) -> str:
