@@ -144,6 +144,20 @@ TABLE_FORMS: list[tuple[str, tuple[GeometricRef, ...], object]] = [
      Colinear(G("vertical axis", "body", "table"), BALL_C, Band.exactly(0.1))),
     ("the center of the body of the cube rests on the top surface of the shelf", (),
      Contact(G("center", "body", "cube"), G("top surface", "body", "shelf"), True)),
+    ("the center of the gripper of the robot is at the center of the handle of the mug by 0 cm", (),
+     Coincide(GRIP, G("center", "handle", "mug"))),
+    ("the center of the gripper of the robot reaches the center of the handle of the mug within 2 cm", (),
+     Distance(GRIP, G("center", "handle", "mug"), Band.less_than(0.02))),
+    ("the center of the body of the ball is directly above the center of the rim of the hoop at a height of 10 cm", (),
+     Positional(BALL_C, G("center", "rim", "hoop"), Side.TOP, Band.exactly(0.1), True)),
+    ("the center of the gripper of the robot hovers 10 cm above the center of the body of the box", (),
+     Positional(GRIP, BOX_C, Side.TOP, Band.exactly(0.1))),
+    ("the center of the gripper of the robot keeps a safe distance from the body of the box", (),
+     Remains(Clearance(GRIP, BOX, 0.03))),
+    ("the center of the gripper of the robot is in the middle of the handle of the door", (),
+     Coincide(GRIP, G("center", "handle", "door"))),
+    ("the center of the gripper of the robot is pressing the center of the button of the box by 2 cm", (),
+     Press(GRIP, G("center", "button", "box"), Band.exactly(0.02))),
 ]  # fmt: skip
 
 

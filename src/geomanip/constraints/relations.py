@@ -410,6 +410,7 @@ _CLEAR = re.compile(
     r"|\b(?:doesn't|don't|never)\s+(?:touch|collide with|hit|contact|bump into|come into contact with)(?:es)?\b"
     r"|\b(?:is|are|be)\s+not\s+(?:touching|in contact with|colliding with)\b"
     r"|\b(?:clear of|without (?:touching|colliding with|hitting)|out of contact with)\b"
+    r"|\b(?:at\s+)?a\s+safe\s+distance\s+(?:away\s+)?from\b|\bsafely\s+away\s+from\b"
 )
 _PRESS = re.compile(r"\b(?:press(?:es|ed|ing)?|depress(?:es|ed|ing)?|push(?:es|ed|ing)?)\b")
 _PUSH = re.compile(r"\bpush(?:es|ed|ing)?\b")
@@ -438,6 +439,7 @@ _NEAR = re.compile(
     r"\b(?:is|are|be)\s+(?:(?:very|quite|really)\s+)?(?:near(?:\s+to)?|close(?:\s+to)?|next\s+to|beside|nearby|"
     r"adjacent\s+to|around|of)\b"
 )
+_IN_THE_MIDDLE = re.compile(r"\b(?:is|are|be)\s+(?:at|in)\s+the\s+(?:middle|center|centre)\s+of\b")
 _WITHIN_Q = re.compile(r"\bwithin\s+(?:about\s+|around\s+)?[-+]?\.?\d")
 _INSIDE = re.compile(
     r"\b(?:is|are|be|lies|lying|sits?|sitting|stays?|placed|located|positioned|put|goes|go|moves?|moved|"
@@ -459,6 +461,7 @@ _POS_VERBS = frozenset(
         "elevated", "lifted", "kept", "sits", "stays", "lies", "remains",
     }
 )  # fmt: skip
+_HEIGHT_ANYWHERE = re.compile(r"\s+(?:at\s+)?(?:a|the)\s+(?:height|elevation)(?:\s+of)?(?=\s|$)")
 _HEIGHT_PHRASE = re.compile(r"\s+(?:at\s+)?(?:a|the)\s+(?:height|elevation|distance|level)(?:\s+of)?\s*$")
 NEAR_DISTANCE_M = 0.05
 """The distance of "A is near / close to / next to B" without a quantity: at most 5 cm."""
@@ -510,8 +513,10 @@ def _family(text: str) -> str:
         bare = text
     if _DISTANCE_FROM.match(bare) and not _WITHIN_Q.search(text):
         return "distance"
-    if _WITHIN_Q.search(text) or _NEAR.search(bare):
+    if (_WITHIN_Q.search(text) and not _REACH.search(text)) or _NEAR.search(bare):
         return "near"
+    if _IN_THE_MIDDLE.search(text):
+        return "reach"
     if _INSIDE.search(bare):
         return "inside"
     if _INTERSECT.search(text):
@@ -730,7 +735,7 @@ def _parse_positional(text: str, rd: _Reader) -> Relation:
         directly = True
         before = _strip_position_fillers(before[: dm.start()])
     a = rd.ref(before)
-    other = _clean(after)
+    other = _clean(_HEIGHT_ANYWHERE.sub(" ", after))
     if not other or _INITIAL.match(other):
         return Positional(a, a, side, band, directly, b_initial=True)
     return Positional(a, rd.ref(other, a), side, band, directly)
@@ -894,11 +899,22 @@ def _parse_intersect(text: str, rd: _Reader) -> Relation:
 
 
 def _parse_reach(text: str, rd: _Reader) -> Relation:
-    m = _REACH.search(text) or re.search(r"\bat\b", text)
-    assert m is not None
-    before, after = _split(text, m)
+    body, band = _cut_quantity(text, Dimension.LENGTH)
+    mid = _IN_THE_MIDDLE.search(body)
+    if mid is not None:  # "A is in the middle of B": A at B's centre
+        before, after = _split(body, mid)
+        a = rd.ref(before)
+        b = rd.ref(after, a)
+        return Coincide(a, GeometricRef("center", b.part, b.obj))
+    m = _REACH.search(body) or re.search(r"\bat\b", body)
+    if m is None:
+        raise RelationError("no reach keyword (reaches, coincides with, is at)")
+    before, after = _split(body, m)
     a = rd.ref(before)
-    return Coincide(a, rd.ref(after, a))
+    b = rd.ref(after, a)
+    if band is None or _is_zero(band):
+        return Coincide(a, b)
+    return Distance(a, b, band)  # "A reaches B within 2 cm"
 
 
 _PARSERS = {
