@@ -67,7 +67,7 @@ PLANS: tuple[Plan, ...] = (
             "the center of the body of the ball", "the center of the ring of the hoop",
             "the center of the body of the ball is directly above the center of the ring of the hoop by 30 to 60 mm")),
         R("release"),
-    )),
+    ), layouts=("compact", "headings", "flows_end", "stage_lines", "fenced", "bold")),
     # ------------------------------------------------------------------ shelf-place
     Plan("shelf-place-01", "shelf-place", (
         G("grasp the blue cube", "the body of the blue cube", A_DOWN),
