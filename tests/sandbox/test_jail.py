@@ -267,3 +267,24 @@ def test_timeout_kills_a_jailed_worker_quickly() -> None:
             m.call("attempt")
         assert time.monotonic() - t < 3.0
         assert not m.alive
+
+
+def test_cli_flag_turns_the_jail_off_loudly(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """`--unsafe-no-jail` (planner flags of `geomanip run` / `bench metaworld`) makes every
+    later Limits() unjailed, in this process and its children, with a warning; without the
+    flag the jail stays on."""
+    import argparse
+
+    from geomanip.commands.planner_args import add_planner_arguments, planner_spec_from_args
+
+    monkeypatch.delenv(jail_mod.UNSAFE_ENV, raising=False)
+    parser = argparse.ArgumentParser()
+    add_planner_arguments(parser)
+    planner_spec_from_args(parser.parse_args([]))
+    assert Limits().jail is True
+    with caplog.at_level("WARNING"):
+        planner_spec_from_args(parser.parse_args(["--unsafe-no-jail"]))
+    assert os.environ[jail_mod.UNSAFE_ENV] == "1" and Limits().jail is False
+    assert "WITHOUT the kernel jail" in caplog.text

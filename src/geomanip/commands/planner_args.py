@@ -17,6 +17,10 @@ mode uses only the typed compiler (a program whose descriptions it cannot read g
 the model for repair); auto mode accepts such a program and asks the same endpoint for
 Python cost code for each constraint the typed compiler rejects; code mode asks for code for
 every constraint. auto and code need ``--planner llm``.
+
+``--unsafe-no-jail`` runs model-written code (cost code, mask code) without the sandbox's
+kernel jail (:mod:`geomanip.sandbox.jail`): for machines where bubblewrap or seccomp cannot be
+set up, by people who accept that code beating the static check can reach their files.
 """
 
 from __future__ import annotations
@@ -71,6 +75,11 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
         help="how constraints become costs: typed (the default) only the typed compiler; auto "
              "model-written cost code for each constraint the typed compiler cannot read; code "
              "cost code for every constraint (auto and code need --planner llm)",
+    )
+    parser.add_argument(
+        "--unsafe-no-jail", action="store_true", default=False,
+        help="UNSAFE: run model-written code without the sandbox's kernel jail (namespaces, "
+             "unprivileged uid, seccomp); only the static check and resource limits remain",
     )
 
 
@@ -141,6 +150,10 @@ def planner_spec_from_args(args: argparse.Namespace, run_dir: str | Path | None 
     if name not in PLANNER_NAMES:
         raise ConfigError(f"unknown planner {name!r}; valid planners: {', '.join(PLANNER_NAMES)}")
     cost_mode = cost_mode_from_args(args)
+    if getattr(args, "unsafe_no_jail", False):
+        from geomanip.sandbox.jail import allow_unjailed_workers
+
+        allow_unjailed_workers()
     if name == "library":
         given = _given_llm_flags(args)
         if given:
