@@ -97,6 +97,8 @@ TABLE_FORMS: list[tuple[str, tuple[GeometricRef, ...], object]] = [
     ("the center of the body of the ball is within the body of the box", (), Inside(BALL_C, BOX)),
     ("the center of the body of the ball is in the box", (), Inside(BALL_C, BOX)),
     ("the center of the body of the ball goes into the box", (), Inside(BALL_C, BOX)),
+    ("put the center of the body of the ball into the box", (), Inside(BALL_C, BOX)),
+    ("drop the center of the body of the ball inside the rim of the hoop", (), Inside(BALL_C, G("area", "rim", "hoop"))),
     ("the center of the body of the ball is aligned with the center of the rim of the hoop", (),
      Aligned(BALL_C, G("center", "rim", "hoop"))),
     ("the center of the body of the ball is aligned with the center of the rim of the hoop along the z axis", (),

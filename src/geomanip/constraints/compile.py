@@ -29,6 +29,21 @@ come from ``start_pose``.
 plane is a PLANE geometry word ("plane", "surface", "face") or the default geometry "area" of
 a surface-like part ("the surface of the table", "the front face of the drawer").
 
+**Signs of directions.** A perceived PCA direction's sign is only the sign rule; where a
+relation reads the sign — the offset along a line ("A is colinear with the normal of the
+surface of the box by 10 cm") or the free side of a plane (clearance, resting on) — a normal
+or plane word's normal points **out of its object**
+(:func:`~geomanip.geometry.features.orient_outward`): away from the centroid of all of the
+object's perceived clouds when that lies at least 5 mm off the surface's plane, else towards
+the gripper's stage-start position (free space), else the sign rule. A side surface's normal
+points to its side ("top surface": up), a world direction is the world's ("the vertical axis
+of the table": +z, no cloud needed for its direction). Rotation axes keep the sign rule (the
+paper's convention for the sense of "rotate by θ").
+
+**Regions** (contact, resting on, inside, clearance): a part's robust axis-aligned box, or
+the disk of a part named opening / ring / rim / hoop / hole (see
+:mod:`~geomanip.constraints.region`); the robot's parts are points.
+
 **Points of directions.** Where a relation needs a point of a direction or plane reference
 (a distance to "the axis of the hinge"), it uses the feature's anchor, the part's centre.
 
@@ -41,8 +56,14 @@ with the gripper compiles to a constant cost (logged as a warning).
 **Grasp stages** get one extra sub-goal term first: the gripper centre reaches the centre of
 the grasp target's cloud (``grasp_reach=False`` leaves it out). Release stages have no terms.
 
+**Return and press.** "A returns to its initial position" is A's stage-start point, for the
+robot the ``home`` pose when ``compile_stage`` is given one (the episode's first pose);
+"A presses B by d" moves A from its stage-start point a₀ along ``u = (b₀ − a₀)/‖b₀ − a₀‖``
+by ``‖b₀ − a₀‖ + d`` (along the gripper's approach axis when a₀ = b₀).
+
 Cost formulas: :mod:`~geomanip.constraints.angle`, :mod:`~geomanip.constraints.position`,
-:mod:`~geomanip.constraints.motion`; smoothing: :mod:`~geomanip.constraints.smooth`.
+:mod:`~geomanip.constraints.motion`, :mod:`~geomanip.constraints.region`; smoothing:
+:mod:`~geomanip.constraints.smooth`.
 """
 
 from __future__ import annotations

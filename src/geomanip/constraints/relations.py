@@ -5,12 +5,22 @@ The parser reads one description in four steps:
 1. **normalise**: lower case, single spaces, no trailing full stop; "remains / stays / keeps"
    become "is" and mark the relation as a path form (:class:`Remains`).
 2. **family**: the first matching keyword family, in this order — distance ("the distance
-   between"), rotate, orbit, move (towards / away / backwards / up / down …), colinear,
-   parallel / perpendicular / vertical / horizontal, positional (above, below, to the left /
-   right of, in front of, behind), intersect, reach (reaches, coincides with, touches, is at).
+   between"), return ("returns to its initial position", "moves back to where it started",
+   "is at its initial position"), clearance ("avoids collision with", "does not touch", "is
+   clear of", "a safe distance from"), rotate, orbit, press ("presses / pushes B by d", "B is
+   pressed by d"), approach ("approaches B" = moves towards B), put-into ("put A into B"),
+   move (towards / away / backwards / up / down …, and raised / lifted / lowered = up /
+   down), level ("level with", "flush with", "at the same height as"), centred ("centered
+   on"), colinear (also "aligned with", "points toward", "faces"), parallel / perpendicular /
+   vertical / horizontal, contact ("in contact with", "touches", "rests on", "is on"),
+   positional (above, below, over, under, higher / lower than, to the left / right of, in
+   front of, behind; "at a height of d above"), "A is d from B", near ("near", "close to",
+   "next to", "around", "within d of"), inside ("inside", "within", "in", "into",
+   "enters"), intersect, reach (reaches, coincides with, is at, "in the middle of").
 3. **quantity**: the first number with a unit is cut out of the text
    (:mod:`geomanip.constraints.units`): a length for positional, distance, colinear and move
-   relations, an angle for rotate and orbit.
+   relations, an angle for rotate and orbit. A zero length ("around B by 0 cm", "is at B by
+   0 cm") makes a near / reach relation a :class:`Coincide`.
 4. **references**: the text around the keyword is split into the subject and the other
    reference(s), each read with :func:`geomanip.program.refs.parse_ref` ("its hinge" is "the
    hinge of" the subject's object; "its initial position" is the subject at the stage start).
@@ -26,6 +36,22 @@ button" → "the center of the body of the red button"; "the red button" → "th
 the button"), unless the two name different colours. An unmatched reference is kept as
 written. A missing subject ("orbit the center of B by 30 degrees") is the
 first tuple reference the words do not name, else the gripper centre.
+
+**Definitions** of the wider forms (costs in :mod:`geomanip.constraints.region`,
+:mod:`geomanip.constraints.position`, :mod:`geomanip.constraints.compile`):
+
+* contact: A's point within 2 cm of B's surface (B's robust axis-aligned box; a plane B: A on
+  the plane, as "reaches"); resting on: A over B's top face, 0–3 cm above it (a plane B:
+  0–3 cm above the plane, on its free side);
+* inside: A's point in B's disk when B names an opening / ring / rim / hoop / hole (within
+  the rim, within 3 cm of its plane), else at least 1 cm deep in B's box;
+* clearance: A's point at least d (default 3 cm) outside B's box, or above B's plane;
+* two aligned points: the line through them along the named axis (x, y, z), by default the
+  vertical — A directly above or below B; "horizontally aligned" and "level with": the same
+  height;
+* press B by d: move from the stage start towards B's point and d past it;
+* near / close to / next to: within 5 cm (:data:`NEAR_DISTANCE_M`); "within d of": within d;
+* return: back to A's stage-start point (the robot: the episode's home pose when given).
 
 A description that maps to no relation raises :class:`~geomanip.errors.RelationError` listing
 the supported forms (:data:`SUPPORTED_FORMS`), so a repair loop can feed it back to a model.
@@ -448,6 +474,10 @@ _INSIDE = re.compile(
     r"(?!\s+(?:front|contact|line|a line|the direction|the middle of|the center of|the centre of)\b))\b"
     r"|\b(?:enters?|entered|entering)\b"
 )
+_PUT_INTO = re.compile(
+    r"^(?:put|place|insert|drop|lower|dunk|sink|throw|toss|slide|set)\s+(?P<a>.+?)\s+"
+    r"(?:inside(?:\s+of)?|into|in)\s+(?P<b>.+)$"
+)
 _ALIGN_WORD = re.compile(r"\b(?:aligned|aligns?|in line|in a line|lined up)\b")
 _ALIGN_AXIS = re.compile(
     r"\s*\b(?:along|on|in)\s+(?:the\s+)?(?:world\s+)?(?P<ax>x|y|z|vertical|gravity|horizontal)"
@@ -490,6 +520,8 @@ def _family(text: str) -> str:
         return "press"
     if _APPROACH.search(text):
         return "approach"
+    if _PUT_INTO.match(text) and not sided:
+        return "inside"
     if (
         _MOVE.search(text)
         and (_MOVE_HOW.search(text) or (_MOVE_DIR.search(text) and not sided))
@@ -883,6 +915,10 @@ def _parse_near(text: str, rd: _Reader) -> Relation:
 
 def _parse_inside(text: str, rd: _Reader) -> Relation:
     body, band = _cut_quantity(text, Dimension.LENGTH)
+    put = _PUT_INTO.match(body)
+    if put is not None:  # "put the ball into the hoop"
+        a = rd.ref(put.group("a"))
+        return Inside(a, rd.ref(put.group("b"), a))
     m = _INSIDE.search(body)
     assert m is not None
     before, after = _split(body, m)
