@@ -184,7 +184,8 @@ def test_transition_label_line_and_bullet_with_branch_note() -> None:
 @pytest.mark.parametrize(
     "prefix",
     ["Stage 2 Flow Constraint: ", "**Flow (stage 2):** ", "After stage 2: ", "- Stage 2: ",
-     "Stage 2 – flow: ", "Transition from stage 2 to stage 3: "],
+     "Stage 2 – flow: ", "Transition from stage 2 to stage 3: ", "| Stage 2 | ",
+     "Stage 2 ➝ Stage 3: "],
 )  # fmt: skip
 def test_every_inline_form_names_stage_two(prefix: str) -> None:
     answer = (

@@ -4,7 +4,9 @@
   ``GeometricRef``).
 * :mod:`~geomanip.program.text` — the paper's text form: :func:`parse_program`,
   :func:`parse_programs`, :func:`print_program`.
-* :mod:`~geomanip.program.markdown` — :func:`extract_program` for Markdown-wrapped answers.
+* :mod:`~geomanip.program.markdown` — :func:`extract_program` / :func:`read_answer` for model
+  answers in any layout (text, Markdown, flows at the end, cost code, JSON); :func:`layout_of`.
+* :mod:`~geomanip.program.codeform` — programs recovered from the paper's cost-code form.
 * :mod:`~geomanip.program.refs` — :func:`parse_ref`, :func:`parse_part`.
 * :mod:`~geomanip.program.jsonform` — JSON form and its published JSON Schema.
 * :mod:`~geomanip.program.normalize`, :mod:`~geomanip.program.validate` — normalisation and
@@ -32,7 +34,14 @@ from geomanip.program.jsonform import (
     program_to_json,
     to_json_text,
 )
-from geomanip.program.markdown import extract_program, extract_programs
+from geomanip.program.markdown import (
+    LAYOUTS,
+    Reading,
+    extract_program,
+    extract_programs,
+    layout_of,
+    read_answer,
+)
 from geomanip.program.normalize import normalize_program, normalize_segment, normalize_text
 from geomanip.program.refs import (
     GEOMETRY_WORDS,
@@ -50,6 +59,7 @@ __all__ = [
     "DEFAULT_GEOMETRY",
     "DEFAULT_PART",
     "GEOMETRY_WORDS",
+    "LAYOUTS",
     "ROBOT_OBJECT",
     "TUPLE_TYPES",
     "Constraint",
@@ -57,6 +67,7 @@ __all__ = [
     "FlowConstraint",
     "GeometricRef",
     "PartRef",
+    "Reading",
     "Stage",
     "StageKind",
     "TaskProgram",
@@ -68,6 +79,7 @@ __all__ = [
     "is_canonical_part",
     "is_canonical_ref",
     "is_geometry_word",
+    "layout_of",
     "normalize_program",
     "normalize_segment",
     "normalize_text",
@@ -79,6 +91,7 @@ __all__ = [
     "program_from_json",
     "program_schema",
     "program_to_json",
+    "read_answer",
     "print_programs",
     "resolve_tuple_type",
     "to_json_text",

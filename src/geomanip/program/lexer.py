@@ -24,8 +24,20 @@ item, except a tuple, which may continue over several lines between its elements
   ``- "hang the knife above the cucumber"``, ``- "pouring liquid …":``. The name runs to the
   last quote that is followed by such a suffix.
 * **Markdown header** (Markdown mode only) — a ``#`` heading, a line that is only bold text, a
-  list item, or a line starting "Stage N:" / "Step N:"; "Task: …" lines are task headers.
+  list item, or a line starting "Stage N:" / "Step N:" / "Stage N —" (any Unicode dash); a
+  heading, bold line or list item with "(stage N)" is marked too ("1. **Grasp** (stage 1)"),
+  and a marked header records its number N; "Task: …" lines are task headers.
   Section labels whose text is a tuple type ("**Sub-goal constraints:**") are prose.
+* **stage reference** (Markdown mode only) — words that name a stage by number
+  (:func:`geomanip.program.stageref.read_stage_ref`: "Stage 1 to Stage 2", "- Stage 3",
+  "**Flow (stage 2):**", "After stage 3", "Stage 2 path constraints", "| Stage 1 |").
+  *Before a tuple on its line* they are the tuple's :attr:`TupleItem.stage_ref`. *Alone on a
+  line* they are a label, read as prose, whose stage every following tuple names until the
+  next header or label — when the label names a transition ("Stage 1 → Stage 2") or a stage
+  number already seen on a stage header that owned a tuple (or, when no header carries a
+  number, a position up to the number of such headers); otherwise the line is read as a
+  header as before, so "Stage 4: Flow control" above stage 4's tuples stays a stage header.
+  A tuple after a label whose own prefix names another stage follows its prefix.
 * **prose** — anything else. In text mode a line starting with ``#`` is a comment, unless it
   carries a stage marker ("## Stage 2: …"), which is an error: Markdown belongs to
   :func:`~geomanip.program.markdown.extract_program`.
@@ -142,7 +154,7 @@ _MAX_SUFFIX = len("stage : ( stage 1000 ) :") + 8
 _MISSING_OPEN = re.compile(r"\s*[\"'“‘]([^\"'”’]*)[\"'”’]\s*[,>]")
 _HEADING = re.compile(r"(#{1,6})\s+(.*)")
 _BOLD_ONLY = re.compile(r"(\*\*|__)(.+?)\1\s*:?\s*")
-_MARK_AT_START = re.compile(r"(?:stage|step)\s*#?\s*\d+\s*(?:[:.)\-–—]|$)", re.IGNORECASE)
+_MARK_AT_START = re.compile(rf"(?:stage|step)\s*#?\s*\d+\s*(?:[:.)\-{DASHES}]|$)", re.IGNORECASE)
 _MARK_ANY = re.compile(
     r"\b(?:stage|step)\s*#?\s*\d+\b|\bstage\s*:|\(\s*stage\s*\d+\s*\)", re.IGNORECASE
 )
@@ -150,13 +162,12 @@ _TASK = re.compile(r"task\b\s*\d*\s*[:\-–—]\s*(.*)", re.IGNORECASE)
 _MD_NOISE = re.compile(r"\*\*|__|`")
 _NOTE_LEFT_MD = re.compile(r"^[\s*_`,;:|\-–—]+")
 _NOTE_RIGHT_MD = re.compile(r"[\s*_`.,;|]+$")
-_STAGE_PREFIX = re.compile(r"^(?:stage|step)\s*#?\s*\d+\s*[:.)\-–—]*\s*", re.IGNORECASE)
+_STAGE_PREFIX = re.compile(rf"^(?:stage|step)\s*#?\s*\d+\s*[:.)\-{DASHES}]*\s*", re.IGNORECASE)
 _STAGE_PAREN = re.compile(r"\([^()]*\bstage\b[^()]*\)", re.IGNORECASE)
 _STAGE_COLON = re.compile(r"\bstage\s*:?\s*$", re.IGNORECASE)
 _QUOTED_NAME = re.compile(r"[\"“]([^\"”]+)[\"”]")
 _MARK_PAREN = re.compile(r"\(\s*(?:stage|step)\s*#?\s*\d+\s*\)", re.IGNORECASE)
 _MARK_NUMBER = re.compile(r"\b(?:stage|step)\s*#?\s*(\d+)", re.IGNORECASE)
-_DASH_TABLE = {ord(c): "-" for c in DASHES}
 
 
 def unescape(text: str) -> str:
@@ -436,7 +447,7 @@ def markdown_header(line: str, li: int, col0: int) -> HeaderItem | None:
             rank = RANK_BOLD
         elif b:
             rank = RANK_LIST
-    clean = _MD_NOISE.sub("", body).translate(_DASH_TABLE).strip()
+    clean = _MD_NOISE.sub("", body).strip()
     inner_bullet = _BULLET.match(clean)
     clean = clean[inner_bullet.end() :] if inner_bullet else clean
     pos = Pos(li + 1, col0 + 1)

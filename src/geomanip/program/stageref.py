@@ -52,7 +52,7 @@ FILLER: frozenset[str] = frozenset(
 
 _NOISE = re.compile(r"\*\*|__|`|^\s*[*_]|[*_]\s*$")
 _BULLET = re.compile(r"^\s*(?:[-+•*]\s+|\d+[.)]\s+)")
-_ARROWS = re.compile(r"->|=>|-+>|[→⇒⟶➔➜⇨]")
+_ARROWS = re.compile(r"->|=>|-+>|[→⇒⟶⟹➔➜➝⇨↦]")
 _PAREN = re.compile(r"\(([^()]*)\)")
 _MENTION = re.compile(r"\b(?:stage|step)\s*#?\s*(\d+)\b", re.IGNORECASE)
 _PAIR = re.compile(
@@ -123,7 +123,7 @@ def read_stage_ref(text: str) -> StageMention | None:
     words = _WORD.findall(rest)
     if any(not (w in FILLER or w.isdigit()) for w in words):
         return None
-    if re.search(r"[^\s\w:;,.()\-'’#]", rest.replace("'s", "")):
+    if re.search(r"[^\s\w:;,.()\-'’#|]", rest.replace("'s", "")):
         return None
     bare = not words and target is None
     return StageMention(number, target, bare, first.start())
