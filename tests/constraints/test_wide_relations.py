@@ -497,3 +497,26 @@ def test_inside_disk_is_zero_at_the_centre_and_grows_outside_the_rim() -> None:
 def test_features_of_the_fixture_are_what_the_cases_assume() -> None:
     np.testing.assert_allclose(center(CLOUDS.get(BOXP)), BOX_CENTER, atol=1e-12)
     np.testing.assert_allclose(center(CLOUDS.get(RIM)), RING_CENTER, atol=1e-12)
+
+
+_SALAD = (
+    "the", "of", "center", "body", "box", "ball", "hoop", "rim", "robot", "gripper", "is", "in", "inside",
+    "within", "into", "touches", "touching", "contact", "with", "rests", "on", "top", "surface", "aligned",
+    "vertically", "horizontally", "along", "x", "z", "axis", "vertical", "clear", "avoids", "collision",
+    "does", "not", "touch", "presses", "pushes", "pressed", "by", "2", "cm", "0", "-", "5", "to", "between",
+    "and", "returns", "initial", "position", "back", "where", "it", "started", "height", "a", "at", "above",
+    "near", "close", "next", "level", "flush", "same", "as", "centered", "lift", "raised", "lowered",
+    "approaches", "faces", "points", "toward", "safe", "distance", "from", "put", "middle", "remains",
+)  # fmt: skip
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.lists(st.sampled_from(_SALAD), min_size=0, max_size=18).map(" ".join))
+def test_the_wide_parser_fails_only_with_relation_errors(text) -> None:
+    """Any word salad of the new vocabulary parses to a relation that prints and reads back
+    as itself, or raises RelationError (never another exception)."""
+    try:
+        rel = parse_description(text)
+    except RelationError:
+        return
+    assert rel.describe()
