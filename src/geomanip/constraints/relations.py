@@ -89,7 +89,7 @@ from geomanip.constraints.relation_types import (
     Return,
     Rotate,
 )
-from geomanip.constraints.units import Band, BandKind, Dimension, find_quantity
+from geomanip.constraints.units import Band, BandKind, Dimension, find_quantity, words_to_digits
 from geomanip.errors import GeometryError, ProgramError, RelationError
 from geomanip.geometry.features import FeatureKind, Side, geometry_kind, is_geometry_word
 from geomanip.program.ir import DEFAULT_GEOMETRY, ROBOT_OBJECT, Constraint, GeometricRef
@@ -298,6 +298,7 @@ def normalize_description(description: str) -> _Text:
     text = text.strip(" .;:!\"'")
     text = re.sub(r"\bco-?llinear\b|\bco-linear\b", "colinear", text)
     text = re.sub(r"\s*°", "°", text)
+    text = words_to_digits(text)
     # Scientific notation ("9.13e-05 rad") → positional digits, so the exponent's sign is not
     # read as a range ("9.13 e - 05") and every number below is plain decimal.
     text = _SCIENTIFIC.sub(lambda m: np.format_float_positional(float(m.group(0)), trim="-"), text)
@@ -613,6 +614,10 @@ def _parse_distance(text: str, rd: _Reader) -> Relation:
         a = rd.ref(m2.group("a"))
         b = rd.ref(m2.group("b"), a)
         rest = ""
+        if band is not None and band.kind is BandKind.MORE_THAN and b.geometry == DEFAULT_GEOMETRY:
+            # "at least 5 cm away from the backboard of the hoop": a part, not a point of it,
+            # so a clearance from its region (a named point keeps the point distance)
+            return Clearance(a, b, band.low)
     if band is None and not _UNCHANGED.search(rest) and rest.strip():
         raise RelationError("a distance needs a quantity ('around 20 cm') or 'unchanged'")
     return Distance(a, b, band)

@@ -22,6 +22,9 @@ was written (``kind``) so that it can be printed back:
 * more than ``d`` ("more than / at least / over / farther than") → ``[d, ∞)``;
 * less than ``d`` ("less than / at most / within / no more than / under") → ``[0, d]``;
 * between ``d1`` and ``d2`` ("between 10 and 20 cm", "10 cm to 20 cm", "10-20 cm").
+
+Number words before a unit ("by ten centimeters", "ninety degrees") are read as digits
+(:func:`words_to_digits`, applied when a description is normalised).
 """
 
 from __future__ import annotations
@@ -259,6 +262,41 @@ def _quantity_from_match(
         "exact": Band.exactly,
     }[name](value, dim)
     return Quantity(band, m.start(), end)
+
+
+_SMALL = {
+    "zero": 0, "one": 1, "two": 2, "three": 3, "four": 4, "five": 5, "six": 6, "seven": 7,
+    "eight": 8, "nine": 9, "ten": 10, "eleven": 11, "twelve": 12, "thirteen": 13,
+    "fourteen": 14, "fifteen": 15, "sixteen": 16, "seventeen": 17, "eighteen": 18,
+    "nineteen": 19, "twenty": 20, "thirty": 30, "forty": 40, "fifty": 50, "sixty": 60,
+    "seventy": 70, "eighty": 80, "ninety": 90,
+}  # fmt: skip
+_NUMBER_WORD = r"(?:zero|one|two|three|four|five|six|seven|eight|nine|ten|eleven|twelve|thirteen|fourteen|" \
+    r"fifteen|sixteen|seventeen|eighteen|nineteen|twenty|thirty|forty|fifty|sixty|seventy|eighty|" \
+    r"ninety|hundred)"
+_WORDED = re.compile(
+    rf"\b(?P<num>(?:a\s+)?{_NUMBER_WORD}(?:(?:\s+and)?[\s-]+{_NUMBER_WORD})*)"
+    r"(?P<tail>\s+(?:centimet|centim|cm\b|millimet|mm\b|met|m\b|deg|°|rad))"
+)
+
+
+def _worded_value(words: str) -> int:
+    total = 0
+    for w in re.split(r"[\s-]+", words):
+        if w in ("a", "and", ""):
+            continue
+        if w == "hundred":
+            total = (total or 1) * 100
+        else:
+            total += _SMALL[w]
+    return total
+
+
+def words_to_digits(text: str) -> str:
+    """Number words before a unit written as digits: "by ten centimeters" → "by 10
+    centimeters", "ninety degrees" → "90 degrees", "twenty-five cm" → "25 cm" (0 … 999).
+    Number words not followed by a unit ("one of the handles") are left alone."""
+    return _WORDED.sub(lambda m: f"{_worded_value(m.group('num'))}{m.group('tail')}", text)
 
 
 def parse_band(text: str, expected: Dimension | None = None) -> Band:
