@@ -109,3 +109,37 @@ def test_a_number_in_scientific_notation_is_read_whole() -> None:
         "teapot by 9.129969051440359e-05 rad"
     )
     assert abs(rel.angle_rad - 9.129969051440359e-05) < 1e-15  # type: ignore[attr-defined]
+
+
+_ONES = (
+    "zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "eleven",
+    "twelve", "thirteen", "fourteen", "fifteen", "sixteen", "seventeen", "eighteen", "nineteen",
+)  # fmt: skip
+_TENS = {2: "twenty", 3: "thirty", 4: "forty", 5: "fifty", 6: "sixty", 7: "seventy", 8: "eighty", 9: "ninety"}
+
+
+def _english(n: int, sep: str) -> str:
+    if n < 20:
+        return _ONES[n]
+    if n < 100:
+        t, o = divmod(n, 10)
+        return _TENS[t] + (f"{sep}{_ONES[o]}" if o else "")
+    h, rest = divmod(n, 100)
+    return f"{_ONES[h]} hundred" + (f" and {_english(rest, sep)}" if rest else "")
+
+
+from hypothesis import given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from geomanip.constraints.units import words_to_digits  # noqa: E402
+
+
+@given(st.integers(0, 999), st.sampled_from([" ", "-"]), st.sampled_from(["cm", "centimeters", "mm", "degrees"]))
+def test_number_words_before_a_unit_are_read_as_digits(n: int, sep: str, unit: str) -> None:
+    """ "by <n in words> <unit>" reads as "by <n> <unit>" for every n in 0 … 999."""
+    assert words_to_digits(f"by {_english(n, sep)} {unit}") == f"by {n} {unit}"
+
+
+def test_number_words_without_a_unit_are_left_alone() -> None:
+    text = "one of the two handles of the door"
+    assert words_to_digits(text) == text
