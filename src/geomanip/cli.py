@@ -27,6 +27,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "geomanip.commands.run",
     "geomanip.commands.bench_metaworld",
     "geomanip.commands.bench_corpus",
+    "geomanip.commands.bench_sandbox",
 )
 """Modules with a ``register(subparsers, bench_subparsers)`` function, in help order."""
 

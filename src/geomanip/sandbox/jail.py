@@ -64,25 +64,27 @@ INSTALL_HINT = (
 
 ALLOWED_SYSCALLS: tuple[str, ...] = (
     # I/O on the descriptors the worker already holds (fd 0 requests, fd 3 replies, /dev/null)
-    "read", "write", "readv", "writev", "pread64", "pwrite64", "lseek", "close", "fstat",
-    "fcntl", "ioctl", "dup",
-    # memory
-    "mmap", "munmap", "mprotect", "mremap", "brk", "madvise", "mbind", "get_mempolicy",
-    # waiting, time
-    "futex", "sched_yield", "sched_getaffinity", "clock_gettime", "clock_getres",
-    "gettimeofday", "nanosleep", "clock_nanosleep", "time", "getrusage", "times",
-    # signals delivered to the worker itself (SIGXCPU, SIGSEGV) and their return
-    "rt_sigreturn", "rt_sigaction", "rt_sigprocmask", "sigaltstack",
-    # identity look-ups
-    "getpid", "gettid", "getppid", "getuid", "geteuid", "getgid", "getegid", "getresuid",
-    "getresgid", "getgroups", "getrandom", "uname", "getcwd",
+    "read", "write", "close",
+    # memory (mbind: OpenBLAS places its buffers)
+    "mmap", "munmap", "mprotect", "mremap", "brk", "madvise", "mbind",
+    # the per-request CPU limit reads the worker's own usage (prlimit64: see SELF_ONLY_SYSCALLS)
+    "getrusage",
+    # locks, time
+    "futex", "clock_gettime", "nanosleep", "clock_nanosleep",
+    # signals delivered to the worker itself and their return
+    "rt_sigreturn", "rt_sigaction", "rt_sigprocmask",
+    # identity look-ups of the worker itself
+    "getpid", "gettid", "getuid", "geteuid", "getgid", "getegid", "getresuid", "getresgid",
     # ending
     "exit", "exit_group",
 )
-"""System calls the jailed worker may make, with any arguments: found by tracing the worker
-(strace) through the sandbox test suite and the benchmark. None of them opens, creates,
-deletes, connects, spawns, forks, execs, signals another process or changes any process's
-limits (``close``/``dup``/``fcntl``/``ioctl`` act only on descriptors already held)."""
+"""System calls the jailed worker may make, with any arguments. Traced with strace through the
+sandbox, cost-code, mask, code-term and VLM-mask tests and ``geomanip bench sandbox``: after
+the jail the worker made only read, write, close, brk, mmap, munmap, madvise, mbind,
+getrusage, prlimit64 (own), rt_sigaction, exit_group, and openat/newfstatat (refused, EPERM);
+the rest are the glibc/CPython calls of the same families (mprotect/mremap for realloc,
+futex, clocks, signal return, identity). None of them opens, creates, deletes, connects,
+spawns, forks, execs, signals another process or changes any process's limits."""
 
 EPERM_SYSCALLS: tuple[str, ...] = (
     "open", "openat", "openat2", "creat", "stat", "lstat", "newfstatat", "statx", "access",

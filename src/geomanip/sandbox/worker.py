@@ -440,6 +440,11 @@ def _build_filter(spec: dict[str, Any]) -> Any:
     flt = pyseccomp.SyscallFilter(pyseccomp.KILL_PROCESS)
     flt.set_attr(pyseccomp.Attr.CTL_NNP, 1)
     flt.set_attr(pyseccomp.Attr.CTL_TSYNC, 1)
+    # SECCOMP_FILTER_FLAG_SPEC_ALLOW: without it the kernel forces the speculative-store-bypass
+    # mitigation on the worker, which halves numpy's speed; it guards a process's secrets from
+    # code running in that same process, and the worker holds none the code may not read.
+    with contextlib.suppress(OSError, AttributeError):
+        flt.set_attr(pyseccomp.Attr.CTL_SSB, 1)
 
     def add(action: int, name: str, *args: Any) -> None:
         # OSError: not a system call of this architecture (open/stat on aarch64)
