@@ -16,7 +16,7 @@ Refusal categories of the static check (:func:`check_code`), each reported with 
 4. **Dangerous builtins** — ``open``, ``exec``, ``eval``, ``compile``, ``globals``, ``locals``,
    ``vars``, ``dir``, ``getattr``/``setattr``/``delattr``/``hasattr`` (refused entirely:
    attributes must be written literally), ``input``, ``breakpoint``, ``help``, ``memoryview``,
-   ``bytearray``, ``id``, ``exit``/``quit``, ``object``, ``super``, ``classmethod``,
+   ``bytearray``, ``id``, ``hash``, ``exit``/``quit``, ``object``, ``super``, ``classmethod``,
    ``staticmethod``, ``property``, ``SystemExit``/``KeyboardInterrupt``/``BaseException``,
    and ``type`` with anything but one argument. Any other name that is neither defined in the
    code, nor a safe builtin, nor ``np``/``cv2``/``math``/a provided function, is refused as
@@ -36,14 +36,20 @@ Refusal categories of the static check (:func:`check_code`), each reported with 
    A module may only appear as ``np.<name>`` — never as a value (``m = np``, ``f(np)``), and
    its attributes can never be assigned or deleted; ``np``, ``cv2``, ``math`` and the provided
    functions cannot be rebound.
-8. **Statements** — ``class``, ``global``, ``nonlocal``, ``async``/``await``, generators
+8. **Memory and load time** — assigning to or deleting any attribute (``a.strides = …``);
+   the memory attributes ``strides``, ``data``, ``base``, ``view``, ``getfield``/``setfield``,
+   ``frombuffer`` …; object dtypes (a string numpy reads as holding objects, ``"O"``,
+   ``"object"``, ``"i8,O"``, and builtin classes such as ``list`` given to ``np.*`` or
+   ``.astype``); non-constant default values and annotations (they run when the ``def``
+   runs).
+9. **Statements** — ``class``, ``global``, ``nonlocal``, ``async``/``await``, generators
    (``yield``; generator *expressions* are fine), ``with``, ``match``, ``except*``,
    decorators. Lambdas, comprehensions, loops, ``try``/``except``, f-strings, nested helper
    functions are all allowed.
-9. **Module level** — only function definitions, docstrings/literals, ``pass`` and
+10. **Module level** — only function definitions, docstrings/literals, ``pass`` and
    assignments of constants (literals, containers and arithmetic of them, ``np.pi``); any other
    statement must move into a function. A function defined twice is refused.
-10. **Required functions** — names the caller requires but the code does not define.
+11. **Required functions** — names the caller requires but the code does not define.
 
 Refusals and failures at run time (each a :class:`~geomanip.errors.SandboxError`, the worker
 killed where noted, the parent untouched):
@@ -55,18 +61,30 @@ killed where noted, the parent untouched):
   (process group killed), memory beyond RLIMIT_AS (MemoryError, or killed), too-deep
   recursion, a crash, or a malformed reply (killed).
 
-Isolation (see :mod:`geomanip.sandbox.process`): a fresh ``python -I -B`` worker in its own
-session with a minimal environment and an empty read-only temporary cwd; restricted builtins
-(``print`` is a no-op) and ``np``/``cv2``/``math`` bound to namespaces holding only the
-allowed attributes; ``np.ndarray`` and ``type(array)`` are a stand-in class that refuses
-``buffer``/``offset``/``strides`` (an object array over raw bytes dereferences any pointer); RLIMIT_AS, RLIMIT_CPU, RLIMIT_NOFILE = 4, RLIMIT_FSIZE = 0,
-RLIMIT_NPROC = 0 (not enforced for root), RLIMIT_CORE = 0; a fresh network namespace when
-``unshare -rn`` works. There is no seccomp filter and no file-system namespace: a worker that
-escaped the Python-level checks could still read world-readable files, but could not open
-them (RLIMIT_NOFILE) or write any (RLIMIT_FSIZE).
+Isolation (see :mod:`geomanip.sandbox.jail` and :mod:`geomanip.sandbox.process`). The worker
+is designed as if model code ran as arbitrary native code in it (numpy hands out
+memory-unsafe operations, so the checks above are only the first wall):
 
-The boundary: inputs are sent as raw bytes (copies); replies are JSON (NaN/inf refused) and
-raw bytes whose length the parent chose. The parent never imports, unpickles or evaluates
+* **the kernel jail**, on by default: bubblewrap's PID, mount, network, IPC and UTS namespaces
+  (the worker dies with its parent, and every process of its namespace with it); after the
+  imports and before the first line of model code, ``chroot`` into an empty directory, an
+  unprivileged uid/gid (65534 under a root parent; ``setgroups([])``; no capabilities),
+  ``no_new_privs`` and a seccomp allow-list (read/write/close on held descriptors, memory,
+  futex, clocks, signal return, its own CPU limit, exit): open/stat and friends fail with
+  EPERM, anything else — create, delete, rename, socket, connect, fork, clone, exec, kill,
+  ptrace, prlimit of another process, setuid, mount, unshare — kills the worker (SIGSYS, a
+  :class:`~geomanip.errors.SandboxError`). Where the jail cannot be set up no model code runs;
+  ``Limits(jail=False)`` / ``--unsafe-no-jail`` is the loud opt-out;
+* a fresh ``python -I -B`` worker in its own session with a minimal environment; restricted
+  builtins (``print`` is a no-op) and ``np``/``cv2``/``math`` bound to namespaces holding only
+  the allowed attributes, numpy's functions refusing object-array results; ``np.ndarray`` and
+  ``type(array)`` a stand-in class that refuses ``buffer``/``offset``/``strides``;
+* RLIMIT_AS, RLIMIT_CPU, RLIMIT_NOFILE = 4, RLIMIT_FSIZE = 0, RLIMIT_NPROC = 0,
+  RLIMIT_CORE = 0.
+
+The boundary: inputs are sent as raw bytes (copies); replies are JSON parsed with hard limits
+(:mod:`geomanip.sandbox.reply`: size per request, at most 8 containers, depth 3, integers of
+at most 20 digits, finite floats, typed fields) and raw bytes whose length the parent chose. The parent never imports, unpickles or evaluates
 anything from the worker, and re-validates every cost.
 
 Public API:
