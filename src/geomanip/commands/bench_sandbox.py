@@ -35,8 +35,15 @@ def run(args: argparse.Namespace) -> int:
 
     if args.repeats < 1 or args.batches < 1:
         raise ConfigError(f"--repeats and --batches must be >= 1, got {args.repeats}, {args.batches}")
-    logging.getLogger("geomanip.sandbox.process").setLevel(logging.ERROR)
-    results = run_benchmark(args.repeats, args.batches)
+    log.warning("the unjailed half of this benchmark starts workers without the jail "
+                "(trusted benchmark code only); their per-start warnings are muted")
+    quiet = logging.getLogger("geomanip.sandbox.process")
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)
+    try:
+        results = run_benchmark(args.repeats, args.batches)
+    finally:
+        quiet.setLevel(level)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2) + "\n")
