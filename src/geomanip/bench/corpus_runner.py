@@ -485,8 +485,8 @@ def markdown_table(summary: dict[str, Any], checks: Iterable[EntryCheck]) -> str
     m = summary["protocol"].get("machine", {})
     lines += ["", f"Episode errors: {summary['errors']}. Median episode wall time (planning "
               f"included): {summary['median_episode_wall_s']} s. Machine: {m.get('platform')}, "
-              f"{m.get('cpu_count')} CPUs, {m.get('workers')} workers; wall time of the run "
-              f"{p.get('wall_s')} s.", ""]
+              f"{m.get('cpu_count')} CPUs, {m.get('workers')} workers; wall time {p.get('wall_s')} s "
+              "(summed over the invocations of a resumed run).", ""]
     return "\n".join(lines)
 
 
@@ -561,6 +561,9 @@ def run_corpus_benchmark(
     out.parent.mkdir(parents=True, exist_ok=True)
     checks = {e.id: check_entry(e) for e in entries}
     done = _load_rows(out)
+    prev_wall = 0.0  # a resumed run adds its wall time to the earlier invocations'
+    if done and out.exists():
+        prev_wall = float(json.loads(out.read_text())["summary"]["protocol"].get("wall_s") or 0.0)
     if retry_errors:
         done = {k: r for k, r in done.items() if not r.get("error")}
     tasks = sorted({e.task for e in entries})
@@ -605,7 +608,7 @@ def run_corpus_benchmark(
             rows = sorted(done.values(), key=lambda r: (r["kind"], r["task"], r.get("entry") or "",
                                                        int(r["seed"])))
             protocol["machine"] = machine_info(workers)
-            protocol["wall_s"] = round(time.perf_counter() - t_start, 1)
+            protocol["wall_s"] = round(prev_wall + time.perf_counter() - t_start, 1)
             summary = summarize(rows, entries, checks, protocol)
             write_json_atomic(out, {"summary": summary,
                                     "checks": [asdict(checks[e.id]) for e in entries],
