@@ -234,6 +234,9 @@ def nobody_results() -> Iterator[dict[str, str]]:
         pytest.skip("this parent is already unprivileged: the tests above cover it")
     if shutil.which("unshare") is None or shutil.which("setpriv") is None:
         pytest.fail("util-linux's unshare and setpriv are needed to drop the parent to nobody")
+    for f in (REPO / "tests/sandbox/jail_attempts.py", REPO / "src/geomanip/sandbox/worker.py"):
+        if not f.stat().st_mode & 0o004:
+            pytest.skip(f"{f} is not world-readable (umask), so uid {JAIL_UID} cannot run it")
     base = tempfile.mkdtemp(prefix="geomanip-jail-nobody-")
     os.chown(base, JAIL_UID, JAIL_UID)
     try:
