@@ -252,13 +252,24 @@ def test_transition_note_keeps_a_note_that_names_a_stage() -> None:
     assert transition_note(2, "go to stage 3 if not") == "go to stage 3 if not"
 
 
-def test_stage_name_words_are_not_a_reference() -> None:
-    # "Stage 3 – Release the ball: <…>" names a stage *and* something else: not a reference,
-    # so the tuple stays under the header above it.
-    answer = (
-        STAGES + '\nStage 3 – Release the ball: <"flow constraints", "the ball is in the hoop">\n'
+def test_a_named_stage_already_written_is_a_reference_and_a_new_one_a_header() -> None:
+    answer = STAGES + '\nStage 1 – Grasp the ball: <"flow constraints", "the ball is held">\n'
+    assert extract_program(answer).stages[0].flow == FlowConstraint("the ball is held")
+    compact = (
+        'Stage 1 (grasp the ball): <"grasp", "the body of the ball">; <"sub-goal constraints", "up">\n'
+        'Stage 2 (release): <"release">\n\nStage 1 Flow Constraint: <"flow constraints", "held">\n'
     )
-    assert extract_program(answer).stages[2].flow == FlowConstraint("the ball is in the hoop")
+    p = extract_program(compact)
+    assert [(s.name, s.kind) for s in p.stages] == [("grasp the ball", G), ("release", R)]
+    assert p.stages[0].flow == FlowConstraint("held") and len(p.stages[0].subgoals) == 1
+
+
+def test_bold_release_without_colon_is_a_stage_name() -> None:
+    answer = (
+        '1. **Grasp the ball**\n   - <"grasp", "the body of the ball">\n'
+        '2. **Release**\n   - <"release">\n'
+    )
+    assert [s.kind for s in extract_program(answer).stages] == [G, R]
 
 
 def test_plan_of_marked_names_does_not_turn_a_later_stage_header_into_a_label() -> None:

@@ -424,12 +424,17 @@ def _header_name(clean: str) -> str:
     return normalize_text(whole.group(1) if whole else n)
 
 
-def _is_label(name: str) -> bool:
+def _is_label(name: str, colon: bool = True) -> bool:
+    """A section label, not a stage: empty, ending in "constraint(s)", or a tuple type word
+    ("Grasp:"); a bare "Release" / "Grasp" without a colon is a stage name."""
     text = name.rstrip(":").strip()
     if not text:
         return True
     words = text.split(" ")
-    return resolve_tuple_type(text) is not None or words[-1] in ("constraint", "constraints")
+    if words[-1] in ("constraint", "constraints"):
+        return True
+    ttype = resolve_tuple_type(text)
+    return ttype is not None and (colon or ttype not in (TupleType.GRASP, TupleType.RELEASE))
 
 
 def markdown_header(line: str, li: int, col0: int) -> HeaderItem | None:
@@ -465,7 +470,7 @@ def markdown_header(line: str, li: int, col0: int) -> HeaderItem | None:
     if rank is None:
         return None
     name = _header_name(clean)
-    if rank < RANK_MARKED and _is_label(name):
+    if rank < RANK_MARKED and _is_label(name, colon=clean.endswith(":")):
         return None
     number = _MARK_NUMBER.search(clean) if marked else None
     return HeaderItem(
@@ -488,14 +493,24 @@ class _Labels:
         self.headers = 0
         self.current: StageRef | None = None
         self.last: HeaderItem | None = None
+        self.written: set[int] = set()
 
     def saw_header(self, hdr: HeaderItem) -> None:
         self.current = None
         self.last = hdr
         if hdr.task_marker:
             self.numbers.clear()
+            self.written.clear()
             self.headers = 0
             self.last = None
+        elif hdr.number is not None:
+            self.written.add(hdr.number)
+
+    def is_next(self, number: int) -> bool:
+        """Would ``number`` be a new stage right after those seen so far?"""
+        if self.written:
+            return number == max(self.written) + 1
+        return number == self.headers + 1 and self.last is None
 
     def saw_tuple(self) -> None:
         """The last header owns a tuple: it is (very likely) a stage."""
@@ -511,13 +526,23 @@ class _Labels:
             return number in self.numbers
         return 1 <= number <= self.headers
 
-    def inline(self, prefix: str, li: int) -> StageRef | None:
+    def inline(self, prefix: str, li: int, col0: int) -> StageRef | HeaderItem | None:
+        """What the words before a tuple say: the stage the tuple names, or a stage header
+        written on the tuple's line ("Stage 2 (lift the cup): <…>"; a bare "Stage N: <…>"
+        for the next new stage N), or nothing (``None``: the open label's stage, if any)."""
         m = read_stage_ref(prefix)
-        if m is None:
-            if self.current is None:
-                self.saw_tuple()
-            return self.current
-        return StageRef(m.number, m.target, Pos(li + 1, m.column + 1))
+        if m is not None and not (m.bare and self.is_next(m.number)):
+            return StageRef(m.number, m.target, Pos(li + 1, m.column + 1))
+        hdr = _inline_header(prefix, li, col0) if m is None or m.bare else None
+        if hdr is not None and hdr.number in self.written:
+            return StageRef(hdr.number or 0, None, hdr.pos)
+        if hdr is not None:
+            self.saw_header(hdr)
+            self.saw_tuple()
+            return hdr
+        if self.current is None:
+            self.saw_tuple()
+        return self.current
 
     def label(self, line: str, li: int) -> bool:
         """Is ``line`` a label naming a stage already seen (or a transition)? Remember it."""
@@ -526,6 +551,24 @@ class _Labels:
             return False
         self.current = StageRef(m.number, m.target, Pos(li + 1, m.column + 1))
         return True
+
+
+_INLINE_STAGE = re.compile(r"(?:stage|step)\s*#?\s*(\d+)\b", re.IGNORECASE)
+
+
+def _inline_header(prefix: str, li: int, col0: int) -> HeaderItem | None:
+    """A stage header written before the first tuple of its line: "Stage N", then optionally
+    a name (after ``:``, a dash, or in parentheses) — "Stage 1 (grasp the ring): <…>"."""
+    clean = _MD_NOISE.sub("", prefix).strip()
+    b = _BULLET.match(clean)
+    clean = clean[b.end() :] if b else clean
+    m = _INLINE_STAGE.match(clean)
+    if m is None:
+        return None
+    name = _header_name(clean.rstrip(" :;,-"))
+    return HeaderItem(
+        Pos(li + 1, col0 + 1), _indent(prefix), name, RANK_MARKED, True, number=int(m.group(1))
+    )
 
 
 def lex(text: str, markdown: bool) -> list[Item]:
@@ -559,8 +602,11 @@ def lex(text: str, markdown: bool) -> list[Item]:
             continue
         m = _TUPLE_START.search(line)
         if m:
-            ref = labels.inline(line[: m.start()], li) if markdown else None
-            li = _lex_tuples(lines, li, m.start(), _indent(line), items, markdown, ref)
+            said = labels.inline(line[: m.start()], li, col0) if markdown else None
+            if isinstance(said, HeaderItem):
+                items.append(said)
+                said = None
+            li = _lex_tuples(lines, li, m.start(), _indent(line), items, markdown, said)
             continue
         if _attach_note(items, s, li, markdown):
             li += 1
