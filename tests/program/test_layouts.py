@@ -160,7 +160,7 @@ def test_stage_n_to_stage_m_is_stage_n_flow_with_target_in_note() -> None:
         + '\n### Flow constraints\nStage 1 to Stage 2: <"flow constraints", "the ball is grasped">\n'
     )
     p = extract_program(answer)
-    assert p.stages[0].flow == FlowConstraint("the ball is grasped", "go to stage 2 if satisfied")
+    assert p.stages[0].flow == FlowConstraint("the ball is grasped", "go to stage 2")
     assert p.stages[2].flow is None
     assert layout_of(answer) == "trailing-flows"
 
@@ -174,7 +174,7 @@ def test_transition_label_line_and_bullet_with_branch_note() -> None:
     )
     p = extract_program(answer)
     assert p.stages[1].flow == FlowConstraint(
-        "the ball is above the hoop", "go to stage 3 if satisfied"
+        "the ball is above the hoop", "go to stage 3"
     )
     assert p.stages[2].flow == FlowConstraint(
         "the ball is grasped", "go to stage 4 if satisfied; go to stage 1 if not"
@@ -247,8 +247,8 @@ def test_a_stage_that_does_not_exist_is_an_error_naming_the_valid_ones() -> None
 
 
 def test_transition_note_keeps_a_note_that_names_a_stage() -> None:
-    assert transition_note(2, None) == "go to stage 2 if satisfied"
-    assert transition_note(2, "checked visually") == "go to stage 2 if satisfied; checked visually"
+    assert transition_note(2, None) == "go to stage 2"
+    assert transition_note(2, "checked visually") == "go to stage 2"
     assert transition_note(2, "go to stage 3 if not") == "go to stage 3 if not"
 
 

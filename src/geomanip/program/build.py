@@ -253,11 +253,19 @@ class _ProgAcc:
 
 def transition_note(target: int, note: str | None) -> str:
     """The note of a flow written "Stage N to Stage ``target``": the note as written when it
-    names a stage, else ``"go to stage <target> if satisfied"`` followed by ``"; <note>"``."""
+    names a stage, else ``"go to stage <target>"``.
+
+    A plain "go to stage K" beside a condition is what the model means by "Stage N to Stage K:
+    <condition>": wait for the condition in stage N, then go to K (forward), or go back to K
+    when it holds (backward) -- see :mod:`geomanip.execution.flow`. "go to stage K if
+    satisfied" would leave the not-satisfied branch to the next stage, i.e. K again when K is
+    the next stage, so the condition could change nothing. A remark that names no stage is a
+    comment of the model's and is not kept (the flow reader could not read it beside the
+    transition).
+    """
     if note is not None and re.search(r"\bstage\b", note):
         return note
-    head = f"go to stage {target} if satisfied"
-    return f"{head}; {note}" if note else head
+    return f"go to stage {target}"
 
 
 def _with_transition(t: TupleItem) -> TupleItem:

@@ -43,7 +43,7 @@ The Markdown reader keeps the tuples and the headers that own them and ignores t
 * a tuple that names its stage ("Stage 2: <…>", or under a label line "Stage 1 → Stage 2")
   goes to that stage — the stage whose header carries that number when every stage header is
   numbered, else the stage at that position; "Stage N to Stage M" on a flow keeps the target
-  in the note (``go to stage M if satisfied``) unless the note already names a stage; a
+  in the note (``go to stage M``) unless the note already names a stage; a
   tuple that names no stage goes to the stage whose header precedes it; a stage still has at
   most one flow constraint;
 * "Task: …" lines (and paper-style quoted task headers) name the task.
