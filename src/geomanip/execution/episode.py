@@ -86,6 +86,8 @@ class EpisodeResult:
             a flow that cannot be read or decided, a runaway loop, a perception or solver
             error. ``success`` is still the environment's flag.
         flow: one entry per stage execution: stage, iteration, where control went and why.
+        object_names: the program's object names rewritten so that one scene object has one
+            name (written → kept; :mod:`geomanip.perception.object_names`).
         frames: display frames when ``config.video`` (not serialised).
     """
 
@@ -106,6 +108,7 @@ class EpisodeResult:
     trace_message: str = ""
     error: str = ""
     flow: list[dict[str, Any]] = field(default_factory=list)
+    object_names: dict[str, str] = field(default_factory=dict)
     frames: list[np.ndarray] = field(default_factory=list, repr=False)
 
     def to_json(self) -> dict[str, Any]:
@@ -123,7 +126,8 @@ class EpisodeResult:
                 "max_steps": self.config.max_steps,
                 "image_size": list(self.config.image_size),
             },
-            "program": {"source": self.program_source, "text": self.program_text},
+            "program": {"source": self.program_source, "text": self.program_text,
+                        "object_names": self.object_names},
             "stages": self.stages,
             "perception": {
                 "gt_mask_parts": self.gt_mask_parts,
@@ -340,6 +344,8 @@ def run_metaworld_episode(
     )
     from geomanip.execution.predicates import DefaultPredicates
     from geomanip.execution.stage_machine import MachineTrace, RunawayFlowError, run_program
+    from geomanip.perception.object_names import unify_object_names
+    from geomanip.perception.selection import LabelSelector
     from geomanip.planning.library import load_program
 
     if program is None:
@@ -353,6 +359,8 @@ def run_metaworld_episode(
     if config.camera not in env.cameras:
         raise ConfigError(f"unknown camera {config.camera!r}; valid cameras: "
                           + ", ".join(env.cameras))
+    unified = unify_object_names(program, LabelSelector.for_metaworld(config.task))
+    program = unified.program
     predicates = DefaultPredicates.for_program(program)
     registry = PredicateRegistry(sources=(predicates,))
     condition = AskWhenUndecided(registry, YesNoQuestion(ask) if ask is not None else None)
@@ -413,6 +421,7 @@ def run_metaworld_episode(
         error=error,
         flow=[{"stage": v.stage, "iteration": v.iteration, "next": v.next_stage,
                "reason": v.reason} for v in (trace.visits if trace is not None else ())],
+        object_names=unified.renames,
         frames=list(env.frames) if config.video else [],
     )
     if config.video:
