@@ -59,9 +59,54 @@ def metaworld_section(results: dict[str, Any]) -> str:
     return f"Command: `{cmd}`\n\n" + _demote(markdown_table(s))
 
 
+def _drop_section(md: str, heading: str) -> str:
+    """``md`` without the ``#### heading`` section (up to the next ``####``)."""
+    return re.sub(rf"\n#### {re.escape(heading)}.*?(?=\n#### |\Z)", "", md, flags=re.S)
+
+
+def corpus_section(results: dict[str, Any]) -> str:
+    """The corpus benchmark: per split and per task beside the built-in programs, and why
+    episodes failed (the per-layout rows and per-entry failures stay in ``corpus.md``)."""
+    from geomanip.bench.corpus_runner import markdown_table
+
+    md = _demote(markdown_table(results["summary"], []))
+    md = _drop_section(md, "Per layout (both splits)")
+    return md.replace("Command:", "Results: `benchmarks/results/corpus.json` (per-layout rows "
+                      "and per-entry failures in `corpus.md`). Command:", 1)
+
+
+def sandbox_section(results: dict[str, Any]) -> str:
+    """Worker start and one batched evaluation, jailed and not, from the same run."""
+    j, u, r = results["jailed"], results["unjailed"], results["ratio_jailed_over_unjailed"]
+    m = results["machine"]
+    b = results.get("before", {})
+    rows = [
+        "| | start median (ms) | start p95 (ms) | batch of "
+        f"{results['batch_poses']} poses, median (ms) | batch p95 (ms) |",
+        "|---|---|---|---|---|",
+        f"| jailed | {j['start']['median_ms']:.1f} | {j['start']['p95_ms']:.1f} | "
+        f"{j['batch']['median_ms']:.2f} | {j['batch']['p95_ms']:.2f} |",
+        f"| unjailed (`--unsafe-no-jail`) | {u['start']['median_ms']:.1f} | "
+        f"{u['start']['p95_ms']:.1f} | {u['batch']['median_ms']:.2f} | "
+        f"{u['batch']['p95_ms']:.2f} |",
+    ]
+    before = (f" Before the jail (the issue's figures): start ~{b['start_ms']:.0f} ms, batch "
+              f"~{b['batch_ms']:.0f} ms." if b else "")
+    cmd = f"geomanip bench sandbox --repeats {j['starts']} --batches {j['batches'] // j['starts']}"
+    return (
+        f"Command: `{cmd}` (results: `benchmarks/results/sandbox.json`).\n\n"
+        + "\n".join(rows)
+        + f"\n\nJailed / unjailed, same run (ratio of medians): start {r['start']:.2f}×, batch "
+        f"{r['batch']:.2f}×.{before} Machine: {m.get('platform')}, {m.get('cpus')} CPUs, "
+        f"euid {m.get('euid')}; {j['starts']} starts and {j['batches']} batches per column."
+    )
+
+
 SECTIONS: dict[str, Callable[[dict[str, Any]], str]] = {
     "solver": solver_section,
     "metaworld": metaworld_section,
+    "corpus": corpus_section,
+    "sandbox": sandbox_section,
 }
 """README section name → renderer of ``benchmarks/results/<name>.json``."""
 
