@@ -260,3 +260,53 @@ def test_success_ends_the_episode_before_an_undecidable_condition_is_asked():
                                    program=program, ask=never)
     assert result.success and not result.error, result.error
     assert "task success observed" in result.trace_message
+
+
+# --------------------------------------------------------------------------- one set of thresholds
+
+
+def test_predicate_thresholds_are_the_relations_constants():
+    """'inside', 'on' and 'touching' use the relations' margins (one number each, imported)."""
+    from geomanip.constraints import region
+    from geomanip.execution import predicates
+
+    assert predicates.INSIDE_MARGIN_M == region.INSIDE_MARGIN_M
+    assert predicates.ON_BAND_M == region.REST_HEIGHT_M
+    assert predicates.TOUCH_M == region.CONTACT_TOLERANCE_M
+
+
+@pytest.mark.parametrize("words,container", [
+    ("the basketball is inside the rim of the hoop", "ring"),
+    ("the basketball is inside the handle", "box"),
+    ("the basketball is in contact with the handle", "box"),
+    ("the basketball is resting on the handle", "box"),
+])
+def test_a_satisfied_sub_goal_makes_the_flow_of_the_same_words_hold(words, container):
+    """Wherever the typed sub-goal of the words is within its tolerance, the flow condition of
+    the same words holds (random points around a ring and a box, both sides of the boundary)."""
+    from geomanip.constraints.compile import compile_stage
+    from geomanip.geometry.clouds import PartClouds
+    from geomanip.program.text import parse_program
+
+    y = RIM if container == "ring" else HANDLE
+    cloud = ring((0.0, 0.8, 0.25)) if container == "ring" else slab((0.0, 0.8, 0.25), (0.05, 0.03, 0.04))
+    stage = parse_program(
+        '- "t":\n  - "s" stage: (stage 1)\n'
+        f'    - <"sub-goal constraints", "the center of the body of the basketball", '
+        f'"the area of the {y.part} of the {y.obj}", "{words}">\n').stages[0]
+    rng = np.random.default_rng(7)
+    satisfied = unsatisfied = 0
+    for _ in range(60):
+        c = np.array([0.0, 0.8, 0.25]) + rng.uniform(-0.12, 0.12, size=3)
+        clouds = {BALL: sphere(c, r=0.01, n=80), y: cloud}
+        compiled = compile_stage(stage, PartClouds(current=clouds, initial=clouds),
+                                 Pose(np.eye(3), np.array([0.0, 0.5, 0.4])), None)
+        term = compiled.subgoal[0]
+        ok = float(term.value(compiled.x0.copy())) <= term.tolerance
+        holds = ask(words, scene(clouds))
+        if ok:
+            satisfied += 1
+            assert holds, (words, c)
+        else:
+            unsatisfied += 1
+    assert satisfied > 0 and unsatisfied > 0, "the sample must straddle the boundary"

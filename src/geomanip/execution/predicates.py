@@ -74,6 +74,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from geomanip.constraints import region as _region
 from geomanip.errors import FlowError, GeomanipError, ProgramError
 from geomanip.execution.conditions import ConditionContext, Predicate
 from geomanip.execution.flow import STAGE_SUCCEEDED
@@ -93,14 +94,19 @@ GRASP_MARGIN = 0.05
 """A closed gripper whose opening (0 closed … 1 open) exceeds the empty-closed opening by this
 much is closed on something (MetaWorld: 5 mm of extra pad distance)."""
 
-INSIDE_MARGIN_M = 0.01
-"""Slack of "inside": the container's box is widened by this much, metres."""
+INSIDE_MARGIN_M = _region.INSIDE_MARGIN_M
+"""Slack of "inside": the container's box is widened by this much, metres — the relations'
+:data:`geomanip.constraints.region.INSIDE_MARGIN_M`, so a flow "until X is inside Y" and a
+sub-goal "X is inside Y" use one number."""
 
-ON_BAND_M = 0.03
-"""Slack of "on": the lower object's bottom is within this of the upper's top, metres."""
+ON_BAND_M = _region.REST_HEIGHT_M
+"""Slack of "on": the lower object's bottom is within this of the upper's top, metres — the
+relations' :data:`geomanip.constraints.region.REST_HEIGHT_M` ("A rests on B")."""
 
-TOUCH_M = 0.015
-"""Two clouds closer than this touch, metres (about the clouds' noise and sampling)."""
+TOUCH_M = _region.CONTACT_TOLERANCE_M
+"""Two clouds closer than this touch, metres — the relations'
+:data:`geomanip.constraints.region.CONTACT_TOLERANCE_M` ("A is in contact with B")."""
+
 
 TOUCH_HAND_M = 0.05
 """A cloud within this of the gripper centre touches the gripper (the pads reach ±4.5 cm)."""
@@ -262,6 +268,20 @@ def _same_object(a: PartRef, b: PartRef) -> bool:
     return a.obj == b.obj
 
 
+def _centre_ref(p: PartRef) -> GeometricRef:
+    """The centre of ``p`` as a relation's point (the robot: the gripper centre)."""
+    if p.is_robot:
+        return GeometricRef("center", "gripper", ROBOT_OBJECT)
+    return GeometricRef("center", p.part, p.obj)
+
+
+def _region_ref(p: PartRef) -> GeometricRef:
+    """``p`` as a relation's region (its box, or an opening's disk)."""
+    if p.is_robot:
+        return GeometricRef("center", "gripper", ROBOT_OBJECT)
+    return GeometricRef("area", p.part, p.obj)
+
+
 # --------------------------------------------------------------------------- readings
 
 
@@ -400,9 +420,12 @@ def _centre(points: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def _box(points: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    lo = np.percentile(points, 2, axis=0)
-    hi = np.percentile(points, 98, axis=0)
-    return lo, hi
+    """The low and high corners of the relations' robust box of a cloud
+    (:func:`~geomanip.geometry.features.region_box`, the box "inside" / "rests on" use)."""
+    from geomanip.geometry.features import region_box
+
+    b = region_box(np.asarray(points, dtype=np.float64))
+    return b.center - b.half, b.center + b.half
 
 
 def inside(point: NDArray[np.float64], container: NDArray[np.float64]) -> bool:
@@ -631,24 +654,58 @@ class DefaultPredicates:
         return _centre(s.cloud(p))
 
     def _inside(self, s: Scene, x: PartRef, y: PartRef) -> bool:
+        """X's centre in Y's widened box, or the typed "X is inside Y" (an opening's disk, a
+        box) within its tolerance: whenever that sub-goal is satisfied, this flow holds."""
         if y.is_robot:
             return self._grasped(x)(s)
-        return inside(self._point(s, x), s.cloud(y))
+        if inside(self._point(s, x), s.cloud(y)):
+            return True
+        from geomanip.constraints.relation_types import Inside
+
+        return self._typed_holds(s, Inside(_centre_ref(x), _region_ref(y)))
 
     def _on(self, s: Scene, x: PartRef, y: PartRef) -> bool:
+        """X rests on Y (:func:`on_top`), or the typed "X rests on Y" within its tolerance."""
         if x.is_robot or y.is_robot:
             return self._touching(s, x, y)
-        return on_top(s.cloud(x), s.cloud(y))
+        if on_top(s.cloud(x), s.cloud(y)):
+            return True
+        from geomanip.constraints.relation_types import Contact
+
+        return self._typed_holds(s, Contact(_centre_ref(x), _region_ref(y), on_top=True))
 
     def _touching(self, s: Scene, x: PartRef, y: PartRef) -> bool:
+        """The clouds within :data:`TOUCH_M` (the gripper: within :data:`TOUCH_HAND_M` of its
+        centre), or the typed "X is in contact with Y" within its tolerance."""
         if x.is_robot and y.is_robot:
             return True
         if x.is_robot or y.is_robot:
             other = y if x.is_robot else x
             hand = np.asarray(s.robot.ee_pose.translation, dtype=np.float64)
             d = float(np.min(np.linalg.norm(s.cloud(other) - hand, axis=1)))
-            return d <= TOUCH_HAND_M
-        return cloud_distance(s.cloud(x), s.cloud(y)) <= TOUCH_M
+            if d <= TOUCH_HAND_M:
+                return True
+        elif cloud_distance(s.cloud(x), s.cloud(y)) <= TOUCH_M:
+            return True
+        if y.is_robot:
+            x, y = y, x
+        from geomanip.constraints.relation_types import Contact
+
+        return self._typed_holds(s, Contact(_centre_ref(x), _region_ref(y)))
+
+    def _typed_holds(self, s: Scene, rel: Any, text: str = "") -> bool:
+        """Whether the typed relation ``rel`` (references already the program's parts) has
+        cost within its tolerance at the current gripper pose and clouds."""
+        from geomanip.constraints.compile import compile_relation
+        from geomanip.geometry.clouds import PartClouds
+
+        clouds = PartClouds(current=dict(s.clouds), initial=dict(s.stage_start))
+        term = compile_relation(rel, clouds, s.robot.ee_pose, s.robot.holding)
+        x0 = np.concatenate([np.asarray(s.robot.ee_pose.translation), np.zeros(3)])
+        cost = float(term.value(x0))
+        if not np.isfinite(cost):
+            raise FlowError(f"the cost of '{text or rel.describe()}' is not finite ({cost})")
+        return cost <= term.tolerance
 
     def _state(self, x: PartRef, state: str, how: str, amount: str | None, text: str) -> Reading:
         d = _amount(amount)
@@ -696,16 +753,7 @@ class DefaultPredicates:
         rel, used = _remap(rel, self.parts)
 
         def test(s: Scene) -> bool:
-            from geomanip.constraints.compile import compile_relation
-            from geomanip.geometry.clouds import PartClouds
-
-            clouds = PartClouds(current=dict(s.clouds), initial=dict(s.stage_start))
-            term = compile_relation(rel, clouds, s.robot.ee_pose, s.robot.holding)
-            x0 = np.concatenate([np.asarray(s.robot.ee_pose.translation), np.zeros(3)])
-            cost = float(term.value(x0))
-            if not np.isfinite(cost):
-                raise FlowError(f"the cost of '{text}' is not finite ({cost})")
-            return cost <= term.tolerance
+            return self._typed_holds(s, rel, text)
 
         return Reading("relation", used, False, test, f"{text} ({type(rel).__name__})")
 
