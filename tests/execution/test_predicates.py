@@ -310,3 +310,123 @@ def test_a_satisfied_sub_goal_makes_the_flow_of_the_same_words_hold(words, conta
         else:
             unsatisfied += 1
     assert satisfied > 0 and unsatisfied > 0, "the sample must straddle the boundary"
+
+
+# --------------------------------------------------------------------------- scene objects in conditions
+
+NAIL = PartRef("head", "nail")
+HAMMER = PartRef("head", "hammer")
+
+
+def _hammer_predicates(parts=(HAMMER, NAIL)):
+    from geomanip.perception.selection import LabelSelector
+
+    return DefaultPredicates(parts, scene=LabelSelector.for_metaworld("hammer"))
+
+
+def test_conditions_may_name_scene_objects_the_program_does_not_use():
+    """With the scene's vocabulary, words naming no program part but a scene object become a
+    condition part of that object (listed, perceived); without it they are a FlowError. Names of
+    a program object's synonyms stay the program's part; names of nothing stay errors."""
+    from geomanip.perception.selection import LabelSelector
+
+    text = "the nail is hammered into the block"
+    with pytest.raises(FlowError, match="the block"):
+        DefaultPredicates((HAMMER, NAIL)).reading(text)
+    d = _hammer_predicates()
+    reading = d.reading(text)
+    assert reading is not None and reading.parts == (NAIL, PartRef("body", "block"))
+    assert d.condition_parts == (PartRef("body", "block"),)
+    assert "block" in d.condition_mappings["the body of the block"]
+    ball, rim = PartRef("body", "basketball"), PartRef("rim", "hoop")
+    b = DefaultPredicates((ball, rim), scene=LabelSelector.for_metaworld("basketball"))
+    basket = b.reading("the ball is in the basket")
+    assert basket is not None and basket.form == "inside"
+    assert basket.parts[0] == ball, "'the ball' is the program's basketball, not a new part"
+    assert basket.parts[1].obj == "hoop", "'the basket' is the hoop, spelled as the program does"
+    assert b.reading("the basketball is grasped").parts == (ball,)
+    with pytest.raises(FlowError, match=r"names 'the moon'.*nor an object of the scene"):
+        b.reading("the moon is grasped")
+
+
+@pytest.mark.parametrize("text,verb_form", [
+    ("the nail is hammered into the block", "moved into"),
+    ("the nail is pushed into the block", "moved into"),
+    ("the nail has been driven into the wooden box", "moved into"),
+    ("the nail is inserted into the block", "moved into"),
+    ("the hammer drives the nail into the block", "moved into"),
+    ("the robot pressed the nail into the block", "moved into"),
+    ("the nail is put into the block", "inside"),
+])
+def test_verbs_of_motion_into_a_place_read_generally(text, verb_form):
+    """'X is <verb>ed into Y' (passive or active) is one reading: X inside Y, or — for verbs
+    that drive X in — X moved toward Y since the first observation; 'put into' is inside only."""
+    reading = _hammer_predicates().reading(text)
+    assert reading is not None and reading.form == verb_form, text
+    assert reading.parts[0] == NAIL and reading.parts[1].obj in ("block", "wooden box")
+
+
+def test_moved_into_holds_once_x_moved_toward_y_or_is_inside_it():
+    """The nail 1.5 cm nearer the block (along the line between them) is 'hammered into' it,
+    not 'fully hammered into' it (2 cm); a sideways move of 3 cm is neither; inside always is."""
+    block = PartRef("body", "block")
+    d = _hammer_predicates()
+    box = slab((0.0, 0.85, 0.2), (0.1, 0.05, 0.1))
+    first = {NAIL: sphere((0.0, 0.70, 0.2), r=0.01), block: box}
+
+    def holds(text, nail_at):
+        now = {NAIL: sphere(nail_at, r=0.01), block: box}
+        r = d.reading(text)
+        assert r is not None
+        return r(ConditionContext(1, 1, state={"scene": scene(now, first=first, start=now)}))
+
+    assert holds("the nail is hammered into the block", (0.0, 0.715, 0.2))
+    assert not holds("the nail is fully hammered into the block", (0.0, 0.715, 0.2))
+    assert holds("the nail is fully hammered into the block", (0.0, 0.725, 0.2))
+    assert not holds("the nail is hammered into the block", (0.03, 0.70, 0.2))
+    assert not holds("the nail is hammered into the block", (0.0, 0.69, 0.2)), "away from it"
+    assert holds("the nail is pushed into the block by 1 cm", (0.0, 0.711, 0.2))
+    assert not holds("the nail is pushed into the block by 3 cm", (0.0, 0.72, 0.2))
+    assert holds("the nail is put into the block", (0.0, 0.85, 0.2))
+    assert not holds("the nail is put into the block", (0.0, 0.725, 0.2)), "placing: inside only"
+    assert not holds("the nail is not hammered into the block", (0.0, 0.725, 0.2))
+
+
+def test_check_flows_with_the_scene_accepts_conditions_on_scene_objects():
+    """The planner's flow check decides a condition on a scene object when given the scene,
+    and refuses it (naming the words) without."""
+    from geomanip.perception.selection import LabelSelector
+    from geomanip.planning.library import load_program
+    from geomanip.planning.llm_planner import check_flows, check_program
+    from geomanip.program.text import parse_program
+
+    text = load_program("metaworld", "hammer").text.replace(
+        "by 2 cm\">\n", "by 2 cm\">\n    - <\"flow constraints\", \"the nail is hammered into the "
+        "block\"> (go to stage 4 if satisfied)\n", 1)
+    program = parse_program(text)
+    assert program.stages[1].flow is not None
+    with pytest.raises(FlowError, match="the block"):
+        check_flows(program)
+    check_flows(program, scene=LabelSelector.for_metaworld("hammer"))
+    check_program(program, scene=LabelSelector.for_metaworld("hammer"))
+
+
+def test_a_real_episode_perceives_the_object_only_a_condition_names():
+    """In a real hammer episode a flow on 'the block' (no stage names it) is decided from the
+    block's perceived cloud: false after the lift (the nail has not moved), so the flow goes on
+    to stage 3, and the task still succeeds; the condition part is in the record."""
+    from geomanip.execution.episode import EpisodeConfig, run_metaworld_episode
+    from geomanip.planning.library import load_program
+    from geomanip.program.text import parse_program
+
+    text = load_program("metaworld", "hammer").text.replace(
+        "by 2 cm\">\n", "by 2 cm\">\n    - <\"flow constraints\", \"the nail is hammered into the "
+        "block\"> (go to stage 4 if satisfied)\n", 1)
+    result = run_metaworld_episode(EpisodeConfig("hammer", 0, image_size=(240, 180)),
+                                   program=parse_program(text))
+    assert not result.error, result.error
+    assert result.success
+    assert "the body of the block" in result.condition_parts
+    visit = next(v for v in result.flow if v["stage"] == 2)
+    assert visit["next"] == 3, visit
+    assert result.to_json()["program"]["condition_parts"] == result.condition_parts

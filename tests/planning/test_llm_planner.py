@@ -402,3 +402,32 @@ def test_code_modes_check_flows_too() -> None:
         with pytest.raises(FlowError, match="the crowd cheers loudly"):
             check(program)
     check_for_cost_mode("typed")(parse_program(DECIDABLE_FLOW.split("```")[1]))  # type: ignore[misc]
+
+
+HAMMER_TASK = "hammer the nail into the block with the hammer"
+HAMMER_WITH_BLOCK_FLOW = """```
+- "grasp the hammer" stage: (stage 1)
+  - <"grasp", "the handle of the hammer">
+- "lift the hammer" stage: (stage 2)
+  - <"sub-goal constraints", "the center of the head of the hammer", "the center of the head of the nail", "the center of the head of the hammer is above the center of the head of the nail by 2 cm">
+- "strike the nail" stage: (stage 3)
+  - <"sub-goal constraints", "the center of the head of the hammer", "the center of the head of the nail", "the center of the head of the hammer is directly in front of the center of the head of the nail by 2 cm">
+  - <"flow constraints", "the nail is hammered into the block"> (go to stage 3 if not satisfied)
+```
+"""
+
+
+def test_plan_with_the_scene_accepts_a_condition_on_a_scene_object(
+    llm_server: ScriptedServer, llm_config: LLMConfig
+) -> None:
+    """Given the scene's vocabulary, a flow condition on an object no stage names ('the block')
+    is accepted on the first answer; without it the same answer goes back to the model."""
+    from geomanip.perception.selection import LabelSelector
+
+    llm_server.push(HAMMER_WITH_BLOCK_FLOW)
+    result = _planner(llm_config).plan(HAMMER_TASK, scene=LabelSelector.for_metaworld("hammer"))
+    assert len(result.attempts) == 1 and result.dropped == ()
+    assert result.program.stages[2].flow is not None
+    llm_server.push(*[HAMMER_WITH_BLOCK_FLOW] * llm_config.repair_attempts)
+    with pytest.raises(LLMError, match="names 'the block'"):
+        _planner(llm_config, strict=True).plan(HAMMER_TASK + " ")  # no scene

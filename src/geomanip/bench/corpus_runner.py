@@ -208,6 +208,7 @@ def check_entry(entry: CorpusEntry) -> EntryCheck:
     """Run the static checks of one entry (see :class:`EntryCheck`)."""
     from geomanip.constraints.relations import parse_relation
     from geomanip.execution.flow import program_flows
+    from geomanip.perception.selection import LabelSelector
     from geomanip.planning.llm_planner import check_flows, parse_text_answer
 
     expected = expected_program(entry)
@@ -238,7 +239,7 @@ def check_entry(entry: CorpusEntry) -> EntryCheck:
     flows_ok = True
     try:
         program_flows(expected)
-        check_flows(expected)
+        check_flows(expected, scene=LabelSelector.for_metaworld(entry.task))
     except GeomanipError as exc:
         flows_ok = False
         if cause is None:

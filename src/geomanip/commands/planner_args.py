@@ -10,7 +10,12 @@ model once per episode with the task text and the camera image. The endpoint fla
 of :func:`geomanip.llm.config.add_llm_arguments` (``--llm-config FILE``, ``--endpoint``,
 ``--model``, ``--api-key-env``, ``--llm-timeout``, ``--temperature``, ``--max-tokens``,
 ``--llm-retries``, ``--structured-output``, ``--repair-attempts``, ``--cache-dir``,
-``--replay``, ``--reuse-cache``); a value in the ``--llm-config`` file counts as given.
+``--replay``, ``--reuse-cache``, ``--strict-program``); a value in the ``--llm-config`` file
+counts as given.
+
+``--strict-program``: when the last allowed answer still has a constraint the typed compiler
+cannot read or a flow no predicate decides, refuse it (the run records the error) instead of
+running it with those left out (``program.dropped`` in result.json).
 
 ``--cost-mode {typed,auto,code}`` (default typed) says how constraints become costs: typed
 mode uses only the typed compiler (a program whose descriptions it cannot read goes back to
@@ -57,6 +62,7 @@ _LLM_FLAG_DESTS: dict[str, str] = {
     "cache_dir": "--cache-dir",
     "replay": "--replay",
     "reuse_cache": "--reuse-cache",
+    "strict_program": "--strict-program",
 }
 """argparse destination → flag, for every endpoint flag (to name them in messages)."""
 

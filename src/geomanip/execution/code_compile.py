@@ -50,7 +50,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import logging
-from collections.abc import MutableMapping
+from collections.abc import Mapping, MutableMapping, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import TYPE_CHECKING, Any, cast
@@ -397,6 +397,7 @@ def run_code_mode_episode(
     program_text: str | None = None,
     program_source: str | None = None,
     env: Any | None = None,
+    program_dropped: Sequence[Mapping[str, Any]] = (),
 ) -> CodeEpisodeResult:
     """Run one MetaWorld episode of ``program`` with a :class:`CodeFallbackCompiler`.
 
@@ -414,7 +415,7 @@ def run_code_mode_episode(
     try:
         result = run_metaworld_episode(
             config, program=program, program_text=program_text, program_source=program_source,
-            env=env, compile_fn=compiler,
+            env=env, compile_fn=compiler, program_dropped=program_dropped,
         )
     finally:
         compiler.close()

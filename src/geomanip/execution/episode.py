@@ -88,6 +88,10 @@ class EpisodeResult:
         flow: one entry per stage execution: stage, iteration, where control went and why.
         object_names: the program's object names rewritten so that one scene object has one
             name (written → kept; :mod:`geomanip.perception.object_names`).
+        program_dropped: what the planner left out of the model's program to accept it
+            (``{stage, kind, text, error}`` each; empty when nothing was).
+        condition_parts: parts of scene objects that only flow conditions name, with the
+            selector's mapping (part key → mapping), perceived for the conditions.
         frames: display frames when ``config.video`` (not serialised).
     """
 
@@ -109,6 +113,8 @@ class EpisodeResult:
     error: str = ""
     flow: list[dict[str, Any]] = field(default_factory=list)
     object_names: dict[str, str] = field(default_factory=dict)
+    program_dropped: list[dict[str, Any]] = field(default_factory=list)
+    condition_parts: dict[str, str] = field(default_factory=dict)
     frames: list[np.ndarray] = field(default_factory=list, repr=False)
 
     def to_json(self) -> dict[str, Any]:
@@ -127,7 +133,8 @@ class EpisodeResult:
                 "image_size": list(self.config.image_size),
             },
             "program": {"source": self.program_source, "text": self.program_text,
-                        "object_names": self.object_names},
+                        "object_names": self.object_names, "dropped": self.program_dropped,
+                        "condition_parts": self.condition_parts},
             "stages": self.stages,
             "perception": {
                 "gt_mask_parts": self.gt_mask_parts,
@@ -310,6 +317,8 @@ def run_metaworld_episode(
     env: Any | None = None,
     compile_fn: Any | None = None,
     ask: Callable[[str, Observation], str] | None = None,
+    scene: Any | None = None,
+    program_dropped: Sequence[Mapping[str, Any]] = (),
 ) -> EpisodeResult:
     """Run one episode and return its record.
 
@@ -332,6 +341,12 @@ def run_metaworld_episode(
         ask: a vision-language model's yes/no answer, ``ask(question, observation) -> text``,
             for flow conditions no predicate decides (None: such a condition is refused
             before the episode starts).
+        scene: the vocabulary flow conditions' words are matched against
+            (:class:`~geomanip.perception.selection.LabelSelector`; default: the task's), so a
+            condition may name a scene object no stage names ("the nail is hammered into the
+            block"); such a part is perceived for the condition like the program's.
+        program_dropped: what the planner left out of the program (recorded as
+            ``program.dropped``).
 
     Raises:
         ConfigError: unknown task or camera, or no library program for the task.
@@ -359,9 +374,10 @@ def run_metaworld_episode(
     if config.camera not in env.cameras:
         raise ConfigError(f"unknown camera {config.camera!r}; valid cameras: "
                           + ", ".join(env.cameras))
-    unified = unify_object_names(program, LabelSelector.for_metaworld(config.task))
+    selector = scene if scene is not None else LabelSelector.for_metaworld(config.task)
+    unified = unify_object_names(program, selector)
     program = unified.program
-    predicates = DefaultPredicates.for_program(program)
+    predicates = DefaultPredicates.for_program(program, selector)
     registry = PredicateRegistry(sources=(predicates,))
     condition = AskWhenUndecided(registry, YesNoQuestion(ask) if ask is not None else None)
     error = ""
@@ -422,6 +438,8 @@ def run_metaworld_episode(
         flow=[{"stage": v.stage, "iteration": v.iteration, "next": v.next_stage,
                "reason": v.reason} for v in (trace.visits if trace is not None else ())],
         object_names=unified.renames,
+        program_dropped=[dict(d) for d in program_dropped],
+        condition_parts=predicates.condition_mappings,
         frames=list(env.frames) if config.video else [],
     )
     if config.video:

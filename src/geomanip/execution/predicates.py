@@ -11,7 +11,12 @@ first success, so a flow condition is only ever asked while the task has *not* s
 What is decided (``X``, ``Y`` are parts or objects named in words — "the basketball", "the
 rim of the hoop", "the red handle" — resolved to the program's parts by :func:`resolve_part`;
 "the gripper" / "the robot" / "the hand" is the robot; ``not`` / ``no longer`` / ``isn't``
-negate any form):
+negate any form). Given the scene's vocabulary (``scene=``, a
+:class:`~geomanip.perception.selection.LabelSelector`), words are first matched to a scene
+object: a program part of that object when the words name one, else a *condition part* of that
+object that no stage names ("the block" of "the nail is hammered into the block", "the
+basket" of "the ball is in the basket"), which the episode perceives for the condition
+(:attr:`DefaultPredicates.condition_parts`).
 
 =================================  ===========================================================
 condition                          holds when
@@ -29,7 +34,13 @@ X is inside / in / into / within   X's centre lies in Y's box: Y's 2–98th perc
 / through Y ("in the hoop")        x and y widened by :data:`INSIDE_MARGIN_M`; in height within
                                    half of Y's height or of Y's smaller horizontal extent (a
                                    flat ring holds what passes through it), whichever is more,
-                                   plus the margin, around Y's centre
+                                   plus the margin, around Y's centre — or the typed "X is
+                                   inside Y" (an opening's disk, a box) within its tolerance
+X is pushed / driven / hammered /  X is inside Y (as above), or X's centre moved toward Y (along
+inserted / pressed / ... into Y;   the line between their first centres) at least the amount
+the hammer drives X into Y         said, else :data:`STATE_CHANGE_M` ("fully":
+                                   :data:`FULL_STATE_CHANGE_M`), since the episode's first
+                                   observation; "put / placed / dropped into Y": inside only
 X is on / on top of / onto Y       X's centre is over Y's horizontal extent (widened by the
                                    margin) and X's lowest point is within
                                    :data:`ON_BAND_M` of Y's top
@@ -69,13 +80,13 @@ import logging
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from geomanip.constraints import region as _region
-from geomanip.errors import FlowError, GeomanipError, ProgramError
+from geomanip.errors import FlowError, GeomanipError, PerceptionError, ProgramError
 from geomanip.execution.conditions import ConditionContext, Predicate
 from geomanip.execution.flow import STAGE_SUCCEEDED
 from geomanip.geometry.pose import Pose
@@ -87,6 +98,9 @@ from geomanip.program.ir import (
     StageKind,
     TaskProgram,
 )
+
+if TYPE_CHECKING:
+    from geomanip.perception.selection import LabelSelector
 
 log = logging.getLogger(__name__)
 
@@ -127,6 +141,11 @@ _ROBOT_WORDS = re.compile(
     r"^(?:the )?(?:robot(?:'s)? )?(?:gripper|robot|hand|end[- ]effector|fingers?|claw|arm"
     r"|robot arm|robot hand|gripper fingers|gripper's fingers)$"
 )
+
+
+class UnknownConditionPartError(FlowError):
+    """A flow condition names something that is none of the program's parts, no object of the
+    scene and not the gripper (a name error, unlike a condition no predicate decides)."""
 
 
 @dataclass(frozen=True)
@@ -410,6 +429,39 @@ _RE_TASK_DONE = re.compile(
     r" (?:is |has |has been |was )?(?:complete|completed|done|achieved|accomplished|finished|"
     r"successful|succeeded|solved)(?: successfully)?$"
 )
+_DRIVE = (
+    r"(?:pushed|driven|hammered|inserted|pressed|forced|plugged|knocked|tapped|sunk|screwed|"
+    r"nailed|jammed|stuck|slid|shoved|poked|punched|struck|hit|pounded|banged|fitted|seated|"
+    r"threaded|slotted|moved|put|placed|dropped|thrown|shot|tossed|lowered)"
+)
+_DRIVES = (
+    r"(?:pushes|pushed|pushing|drives|drove|driven|driving|hammers|hammered|hammering|inserts|"
+    r"inserted|inserting|presses|pressed|pressing|forces|forced|forcing|knocks|knocked|taps|"
+    r"tapped|pounds|pounded|strikes|struck|hits|moves|moved|puts|places|placed|drops|dropped|"
+    r"slides|slid|shoves|shoved|fits|fitted|plugs|plugged|sinks|sank)"
+)
+_INTO = r"(?:into|in to|inside of|inside|within|through|in)"
+_MOTION_TAIL = (
+    r"(?: (?:by|for|at least|more than|over) (?P<d>[^()]+?))?"
+    r"(?: (?:from|since) (?:its|the) (?:initial|original|start(?:ing)?) (?:position|state|pose))?$"
+)
+_RE_MOVED_INTO = re.compile(
+    rf"^(?P<x>.+?) {_BE} {_ADV}(?P<how>(?:(?:fully|completely|all the way|partially|further|"
+    rf"deeper|deep|successfully|sufficiently|properly|now|already|enough|been) )*)"
+    rf"(?P<verb>{_DRIVE})(?: (?:all the way|fully|completely|deep|deeply|further|firmly|"
+    rf"securely|down|in))* {_INTO} (?!by\b|for\b|at least\b|more than\b)(?P<y>.+?)"
+    + _MOTION_TAIL
+)
+"""A passive verb of motion into a place: "X is hammered / pushed / inserted into Y"."""
+_RE_DRIVES_INTO = re.compile(
+    rf"^(?P<r>.+?) (?:has |is |have |are )?(?:been )?(?P<verb>{_DRIVES}) (?P<x>.+?)(?: (?:all the way|"
+    rf"fully|completely|deep|deeply|further|firmly|securely|down|in))* {_INTO} "
+    rf"(?!by\b|for\b|at least\b|more than\b)(?P<y>.+?)" + _MOTION_TAIL
+)
+"""The active form: "the hammer drives X into Y", "the robot has pushed X into Y"."""
+_PLACING = {"put", "placed", "dropped", "thrown", "shot", "tossed", "lowered", "puts", "places",
+            "drops"}
+"""Verbs that carry X to Y without driving it in: the reading is "X inside Y" only."""
 _MOVE_WORDS = {"moved", "displaced", "lifted", "raised", "lowered", "slid"}
 _UP_WORDS = {"lifted", "raised"}
 _DOWN_WORDS = {"lowered", "pressed down", "pushed down", "hammered in", "driven in"}
@@ -481,8 +533,9 @@ def _amount(text: str | None) -> float | None:
     return float(band.nominal if band.kind is BandKind.LESS_THAN else band.low)
 
 
-def _remap(rel: Any, parts: Sequence[PartRef]) -> tuple[Any, tuple[PartRef, ...]]:
-    """``rel`` with every reference resolved to a program part (geometry word kept)."""
+def _remap(rel: Any, resolve: Callable[[str], PartRef | None]) -> tuple[Any, tuple[PartRef, ...]]:
+    """``rel`` with every reference resolved by ``resolve`` (words → a program part, or a
+    scene object's part; None when nothing is meant), geometry word kept."""
     used: list[PartRef] = []
 
     def fix(value: Any) -> Any:
@@ -491,10 +544,11 @@ def _remap(rel: Any, parts: Sequence[PartRef]) -> tuple[Any, tuple[PartRef, ...]
                 used.append(value.part_ref)
                 return value
             words = value.obj if value.part in ("body", "area") else f"{value.part} of {value.obj}"
-            part = resolve_part(words, parts) or resolve_part(value.obj, parts)
+            part = resolve(words) or resolve(value.obj)
             if part is None:
-                raise FlowError(f"'{value.text if hasattr(value, 'text') else words}' names no "
-                                "part of the program")
+                raise UnknownConditionPartError(
+                    f"'{value.text if hasattr(value, 'text') else words}' names no "
+                    "part of the program nor an object of the scene")
             used.append(part)
             if part.is_robot:
                 return GeometricRef("center", "gripper", ROBOT_OBJECT)
@@ -507,12 +561,30 @@ def _remap(rel: Any, parts: Sequence[PartRef]) -> tuple[Any, tuple[PartRef, ...]
     return fix(rel), tuple(used)
 
 
+class _NotANoun(Exception):
+    """Internal: a form's name slot holds a verb phrase ("the ball is not"), so the form
+    misread the text (the negation is read next)."""
+
+
+_RE_VERBISH = re.compile(r"\b(?:is|are|was|were|been|being|has|have|had|not|isn't|aren't|"
+                         r"does|did|doesn't|didn't)\b")
+"""Words that never occur in a part's name: a name holding one was cut wrongly."""
+
+
 class DefaultPredicates:
     """The default predicate set for the parts of one program (see the module docstring).
 
     Args:
         parts: the program's parts (``TaskProgram.parts``), which condition words resolve to.
         program: the program (for "the stage succeeded"), optional.
+        scene: the scene's vocabulary (:class:`~geomanip.perception.selection.LabelSelector`),
+            optional. With it, words are first matched to a scene object
+            (:meth:`~geomanip.perception.selection.LabelSelector.match_object`): a program part
+            of that object when the words name one, else a new *condition part* of it
+            (spelled with the program's name of the object when the program names it), which
+            the episode perceives for the condition (:attr:`condition_parts`). Without it
+            (or for words no scene object answers to) words resolve to the program's parts
+            only (:func:`resolve_part`).
     """
 
     FORMS: tuple[str, ...] = (
@@ -521,6 +593,8 @@ class DefaultPredicates:
         "X is released / dropped; the gripper released X",
         "the gripper is open / closed / empty",
         "X is inside / in / into / within / through Y (e.g. 'the ball is in the hoop')",
+        "X is pushed / driven / hammered / inserted / pressed into Y (X inside Y, or moved "
+        "toward it since the start)",
         "X is on / on top of / onto Y",
         "X is touching / in contact with / touches Y",
         "X is opened / closed / pressed / pushed / turned / activated / moved / lifted / "
@@ -533,24 +607,103 @@ class DefaultPredicates:
     )
     """The forms, for error messages."""
 
-    def __init__(self, parts: Sequence[PartRef] = (), program: TaskProgram | None = None) -> None:
+    def __init__(self, parts: Sequence[PartRef] = (), program: TaskProgram | None = None,
+                 scene: LabelSelector | None = None) -> None:
         if program is not None and not parts:
             parts = program.parts
         self.parts = tuple(p for p in parts if not p.is_robot)
         self.program = program
+        self.scene = scene
+        self._objects: dict[str, Any] = {}
+        self._condition_parts: dict[PartRef, str] = {}
 
     @classmethod
-    def for_program(cls, program: TaskProgram) -> DefaultPredicates:
-        return cls(program.parts, program)
+    def for_program(cls, program: TaskProgram, scene: LabelSelector | None = None) -> DefaultPredicates:
+        """The predicates of ``program``'s parts (and, with ``scene``, the scene's objects)."""
+        return cls(program.parts, program, scene)
+
+    @property
+    def condition_parts(self) -> tuple[PartRef, ...]:
+        """Parts of scene objects that conditions read so far and the program names nowhere
+        (in the order first read)."""
+        return tuple(self._condition_parts)
+
+    @property
+    def condition_mappings(self) -> dict[str, str]:
+        """Each condition part's key → the selector's mapping of it, for run records."""
+        return {p.key: how for p, how in self._condition_parts.items()}
 
     # -------------------------------------------------------------- reading the words
+    def _scene_object(self, name: str) -> Any:
+        """The scene object ``name`` means (None: no scene, or no object answers to it)."""
+        if self.scene is None:
+            return None
+        if name not in self._objects:
+            try:
+                self._objects[name] = self.scene.match_object(name)
+            except PerceptionError:
+                self._objects[name] = None
+        return self._objects[name]
+
+    def _scene_part(self, words: str) -> PartRef | None:
+        """``words`` as a part of a scene object: a program part of that object when the words
+        name one, else a condition part (see the class docstring); None when no object of the
+        scene answers to the words."""
+        from geomanip.program.refs import parse_ref
+
+        try:
+            ref = parse_ref(" ".join(words.split()).strip(" ,.;:'\""))
+        except GeomanipError:
+            return None
+        if ref is None or ref.obj == ROBOT_OBJECT:
+            return None
+        match = self._scene_object(ref.obj)
+        if match is None:
+            return None
+        exact = [p for p in self.parts if p.part == ref.part and p.obj == ref.obj]
+        if exact:
+            return exact[0]
+        owner = ref.obj
+        if match.part_word is None:  # a name of the whole object (not "the backboard")
+            same = [p for p in self.parts
+                    if (m := self._scene_object(p.obj)) is not None and m.obj is match.obj]
+            if same:
+                found = resolve_part(words, same)
+                if found is not None:
+                    return found
+                owner = same[0].obj
+        part = PartRef(ref.part, owner)
+        if part in self.parts:
+            return part
+        assert self.scene is not None
+        try:
+            resolution = self.scene.resolve_part(part)
+        except PerceptionError:
+            return None
+        if part not in self._condition_parts:
+            self._condition_parts[part] = resolution.text
+            log.info("condition words %r name the scene's %s (not a part of the program): %s",
+                     words, part.key, resolution.text)
+        return part
+
+    def _resolve(self, words: str) -> PartRef | None:
+        """The part ``words`` name: the robot; with a scene, a part of the scene object they
+        name; else a program part by :func:`resolve_part`."""
+        if resolve_part(words, ()) == ROBOT:
+            return ROBOT
+        found = self._scene_part(words) if self.scene is not None else None
+        return found if found is not None else resolve_part(words, self.parts)
+
     def _part(self, words: str, condition: str) -> PartRef:
-        part = resolve_part(words, self.parts)
+        if _RE_VERBISH.search(words):
+            raise _NotANoun(words)
+        part = self._resolve(words)
         if part is None:
             known = ", ".join(p.key for p in self.parts) or "(none)"
-            raise FlowError(
+            objects = f", nor an object of the scene ({self.scene.valid_names()})" if self.scene else ""
+            raise UnknownConditionPartError(
                 f"the condition '{condition}' names '{words}', which is none of the program's "
-                f"parts ({known}) nor the gripper"
+                f"parts ({known}){objects}, nor the gripper"
             )
         return part
 
@@ -568,7 +721,10 @@ class DefaultPredicates:
             return Reading("stage succeeded", (), False, self._stage_ok, text)
         base, negated = _negation(text)
         for candidate, neg in ((text, False), (base, negated)) if negated else ((text, False),):
-            found = self._read(candidate, condition_text)
+            try:
+                found = self._read(candidate, condition_text)
+            except _NotANoun:  # a form swallowed a verb into a name: not this reading
+                found = None
             if found is not None:
                 return dataclasses.replace(found, negated=neg)
         return None
@@ -609,6 +765,11 @@ class DefaultPredicates:
         if m:
             x = self._part(m.group("x"), original)
             return Reading("released", (x,), False, self._released(x), text)
+        m = _RE_MOVED_INTO.match(text) or _RE_DRIVES_INTO.match(text)
+        if m and resolve_part(m.group("x"), ()) != ROBOT:
+            x, y = self._part(m.group("x"), original), self._part(m.group("y"), original)
+            return self._moved_into(x, y, m.groupdict().get("how") or "", m.group("d"), text,
+                                    toward=m.group("verb") not in _PLACING)
         m = _RE_STATE.match(text)
         if m and not (m.group("state") in ("open", "opened", "closed", "shut")
                       and resolve_part(m.group("x"), ()) == ROBOT):
@@ -725,6 +886,37 @@ class DefaultPredicates:
         return Reading(f"{state}", (x,), False, test,
                        f"{text} (moved ≥ {need * 100:.1f} cm since the {since} observation)")
 
+    def _moved_into(self, x: PartRef, y: PartRef, how: str, amount: str | None, text: str,
+                    *, toward: bool) -> Reading:
+        """"X is pushed / driven / inserted into Y": X is inside Y (:meth:`_inside`), or —
+        a verb that drives X in (``toward``) — X's centre has moved toward Y at least the
+        amount said (else :data:`STATE_CHANGE_M`; "fully": :data:`FULL_STATE_CHANGE_M`) since
+        the episode's first observation, measured along the line from X's first centre to Y's
+        first centre: ``(c_X − c_X⁰) · (c_Y⁰ − c_X⁰) / ‖c_Y⁰ − c_X⁰‖ ≥ d − MOVE_SLACK_M``.
+        (A nail hammered into a block goes in and stops at the surface; a peg inserted into a
+        hole, a ball put into a basket, ends inside.)"""
+        d = _amount(amount)
+        full = bool(re.search(r"\b(?:fully|completely|all the way|sufficiently|enough|deep)\b",
+                              f"{how} {text}"))
+        need = d if d is not None else (FULL_STATE_CHANGE_M if full else STATE_CHANGE_M)
+
+        def test(s: Scene) -> bool:
+            if self._inside(s, x, y):
+                return True
+            if not toward or x.is_robot or y.is_robot:
+                return False
+            c0 = _centre(s.cloud(x, "first"))
+            line = _centre(s.cloud(y, "first")) - c0
+            n = float(np.linalg.norm(line))
+            if n < 1e-9:
+                return False
+            moved = float((_centre(s.cloud(x)) - c0) @ (line / n))
+            return moved >= need - MOVE_SLACK_M
+
+        detail = (f"{text} (inside, or moved ≥ {need * 100:.1f} cm toward it since the first "
+                  "observation)" if toward else f"{text} (inside)")
+        return Reading("moved into" if toward else "inside", (x, y), False, test, detail)
+
     def _stage_ok(self, s: Scene) -> bool:
         stage = s.stage
         if stage is None:
@@ -750,7 +942,7 @@ class DefaultPredicates:
             rel = parse_description(text, ())
         except GeomanipError:
             return None
-        rel, used = _remap(rel, self.parts)
+        rel, used = _remap(rel, self._resolve)
 
         def test(s: Scene) -> bool:
             return self._typed_holds(s, rel, text)
@@ -768,6 +960,6 @@ class DefaultPredicates:
         return self.FORMS
 
 
-def default_predicates(program: TaskProgram) -> DefaultPredicates:
-    """The default predicates for ``program``'s parts."""
-    return DefaultPredicates.for_program(program)
+def default_predicates(program: TaskProgram, scene: LabelSelector | None = None) -> DefaultPredicates:
+    """The default predicates for ``program``'s parts (and ``scene``'s objects)."""
+    return DefaultPredicates.for_program(program, scene)

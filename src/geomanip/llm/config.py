@@ -61,6 +61,9 @@ class LLMConfig:
         replay: answer only from the cache, never contacting the endpoint; a request that
             is not cached is an error.
         reuse_cache: outside replay, serve a cached answer instead of asking again.
+        strict_program: refuse a program whose last allowed answer still has a constraint
+            the typed compiler cannot read or a flow no predicate decides, instead of
+            accepting it with those left out (``geomanip.planning.llm_planner``).
     """
 
     base_url: str = "https://api.openai.com/v1"
@@ -78,6 +81,7 @@ class LLMConfig:
     cache_dir: Path | None = None
     replay: bool = False
     reuse_cache: bool = False
+    strict_program: bool = False
 
     def __post_init__(self) -> None:
         _check_type(self)
@@ -175,6 +179,7 @@ _FLAG_FIELDS: dict[str, str] = {
     "cache_dir": "cache_dir",
     "replay": "replay",
     "reuse_cache": "reuse_cache",
+    "strict_program": "strict_program",
 }
 
 
@@ -237,6 +242,7 @@ def _check_type(config: LLMConfig) -> None:
         "cache_dir": (Path, type(None)),
         "replay": (bool,),
         "reuse_cache": (bool,),
+        "strict_program": (bool,),
     }
     for f in dataclasses.fields(config):
         value = getattr(config, f.name)
@@ -296,3 +302,7 @@ def add_llm_arguments(
                    help="answer from the cache only, offline")
     g.add_argument("--reuse-cache", action="store_true", default=None,
                    help="serve cached answers instead of asking the endpoint again")
+    g.add_argument("--strict-program", action="store_true", default=None,
+                   help="refuse a program whose last allowed answer still has a constraint the "
+                        "typed compiler cannot read or an undecidable flow (default: accept it "
+                        "with those left out, recorded as program.dropped)")

@@ -22,12 +22,12 @@ import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from geomanip.errors import ProgramError, RelationError
+from geomanip.errors import GeomanipError, ProgramError, RelationError
 from geomanip.llm.answers import (
     ExtractedCode,
     MaskChoice,
@@ -43,6 +43,9 @@ from geomanip.program.ir import TaskProgram
 from geomanip.sandbox.check import check_code
 from geomanip.sandbox.module import CLOUD_API
 
+if TYPE_CHECKING:
+    from geomanip.perception.selection import LabelSelector
+
 log = logging.getLogger(__name__)
 
 COST_FUNCTION_PATTERN = r"stage_\d+_(subgoal|path)_constraint\d+"
@@ -53,6 +56,27 @@ COST_CODE_PROVIDED: tuple[str, ...] = CLOUD_API
 
 
 @dataclass(frozen=True)
+class Dropped:
+    """A part of the model's answer left out when the program was accepted degraded.
+
+    Attributes:
+        stage: 1-based stage number.
+        kind: ``"sub-goal constraint"``, ``"path constraint"`` or ``"flow"``.
+        text: the constraint's description, or the flow's condition (and note).
+        error: why it could not be used (the RelationError / FlowError message).
+    """
+
+    stage: int
+    kind: str
+    text: str
+    error: str
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain data for result.json (``program.dropped``)."""
+        return {"stage": self.stage, "kind": self.kind, "text": self.text, "error": self.error}
+
+
+@dataclass(frozen=True)
 class PlanResult:
     """A program and how it was obtained.
 
@@ -60,11 +84,14 @@ class PlanResult:
         program: the accepted program.
         source: where it came from (``"llm"`` here).
         attempts: every question and answer of the repair loop, in order.
+        dropped: what the last attempt's program lost to be accepted (empty unless the repair
+            budget ran out on constraints / flows only; see the module docstring).
     """
 
     program: TaskProgram
     source: str
     attempts: tuple[Attempt, ...]
+    dropped: tuple[Dropped, ...] = ()
 
     @property
     def answer(self) -> str:
@@ -154,22 +181,104 @@ def check_relations(program: TaskProgram) -> None:
                 raise RelationError(f"stage {number} ({stage.name!r}): {exc}") from exc
 
 
-def check_flows(program: TaskProgram, *, ask_model: bool = False) -> None:
+def check_flows(
+    program: TaskProgram, *, ask_model: bool = False, scene: LabelSelector | None = None
+) -> None:
     """Every flow reads, and every condition a flow asks is decided by the default predicates
     (:mod:`geomanip.execution.predicates`) — or, with ``ask_model``, may be asked of a
     vision-language model. Else FlowError naming the stage, the condition and the supported
-    predicates, which the repair loop sends back to the model."""
-    from geomanip.execution.conditions import PredicateRegistry, check_flow_conditions
+    predicates, which the repair loop sends back to the model.
+
+    ``scene``: the scene's vocabulary; a condition may then name scene objects the program's
+    stages do not ("the nail is hammered into the block"), as the episode perceives them."""
+    from geomanip.execution.conditions import check_flow_conditions
+
+    check_flow_conditions(program, _flow_registry(program, scene), ask_model=ask_model)
+
+
+def _flow_registry(program: TaskProgram, scene: LabelSelector | None) -> Any:
+    from geomanip.execution.conditions import PredicateRegistry
     from geomanip.execution.predicates import DefaultPredicates
 
-    registry = PredicateRegistry(sources=(DefaultPredicates.for_program(program),))
-    check_flow_conditions(program, registry, ask_model=ask_model)
+    return PredicateRegistry(sources=(DefaultPredicates.for_program(program, scene),))
 
 
-def check_program(program: TaskProgram) -> None:
+def check_program(program: TaskProgram, *, scene: LabelSelector | None = None) -> None:
     """:func:`check_relations` and :func:`check_flows`: what a typed-mode episode can run."""
     check_relations(program)
-    check_flows(program)
+    check_flows(program, scene=scene)
+
+
+def degrade_program(
+    program: TaskProgram,
+    *,
+    relations: bool = True,
+    scene: LabelSelector | None = None,
+) -> tuple[TaskProgram, tuple[Dropped, ...]]:
+    """``program`` without what a typed-mode episode cannot run, and what was left out.
+
+    With ``relations``, every constraint whose description maps to no typed relation
+    (RelationError) is dropped; then every flow that cannot be read, or whose condition no
+    default predicate decides, becomes "go to the next stage" (no flow). A condition naming
+    something that is no part and no scene object
+    (:class:`~geomanip.execution.predicates.UnknownConditionPartError`) is a name error, not
+    dropped.
+
+    Raises:
+        ProgramError: a move stage would lose its last sub-goal constraint (nothing would say
+            where it goes).
+        FlowError: a condition names an unknown part or object.
+    """
+    from geomanip.constraints.relations import parse_relation
+    from geomanip.execution.flow import flow_condition, parse_flow
+    from geomanip.execution.predicates import UnknownConditionPartError
+    from geomanip.program.ir import StageKind
+
+    dropped: list[Dropped] = []
+    stages = []
+    for number, st in enumerate(program.stages, start=1):
+        if relations:
+            keep: dict[str, list[Any]] = {"subgoals": [], "paths": []}
+            for field_name, kind in (("subgoals", "sub-goal constraint"), ("paths", "path constraint")):
+                for c in getattr(st, field_name):
+                    try:
+                        parse_relation(c)
+                    except RelationError as exc:
+                        dropped.append(Dropped(number, kind, c.description, str(exc)))
+                    else:
+                        keep[field_name].append(c)
+            if st.kind is StageKind.MOVE and st.subgoals and not keep["subgoals"]:
+                raise ProgramError(
+                    f"stage {number} ({st.name!r}): none of its sub-goal constraints maps to a "
+                    "supported relation, so the stage has no goal; the first error was: "
+                    + next(d.error for d in dropped if d.stage == number and d.kind.startswith("sub"))
+                )
+            st = dataclasses.replace(st, subgoals=tuple(keep["subgoals"]), paths=tuple(keep["paths"]))
+        stages.append(st)
+    kept = dataclasses.replace(program, stages=tuple(stages))
+    registry = _flow_registry(kept, scene)
+    names = tuple(st.name for st in kept.stages)
+    n = len(kept.stages)
+    from geomanip.errors import FlowError
+
+    for number, st in enumerate(kept.stages, start=1):
+        if st.flow is None:
+            continue
+        error = ""
+        try:
+            flow = parse_flow(st.flow, stage=number, stage_count=n, stage_names=names)
+            condition = flow_condition(flow)
+            if condition is not None and not registry.can_decide(condition):
+                error = registry.unknown_message(number, condition)
+        except UnknownConditionPartError:
+            raise
+        except FlowError as exc:
+            error = str(exc)
+        if error:
+            text = st.flow.condition + (f" ({st.flow.note})" if st.flow.note else "")
+            dropped.append(Dropped(number, "flow", text, error))
+            stages[number - 1] = dataclasses.replace(st, flow=None)
+    return dataclasses.replace(program, stages=tuple(stages)), tuple(dropped)
 
 
 def check_for_cost_mode(cost_mode: str) -> Callable[[TaskProgram], None] | None:
@@ -203,6 +312,9 @@ class LLMPlanner:
             back to the model; by default :func:`check_program` (every description maps
             to a supported relation and every flow condition is decidable); None checks
             nothing beyond parsing.
+        strict: refuse a program whose last allowed answer still has an unreadable
+            constraint or an undecidable flow (no degraded acceptance, see the module
+            docstring); None: ``config.strict_program``.
     """
 
     def __init__(
@@ -211,12 +323,44 @@ class LLMPlanner:
         config: LLMConfig | None = None,
         run_dir: str | Path | None = None,
         check: Callable[[TaskProgram], None] | None = check_program,
+        strict: bool | None = None,
     ) -> None:
         self.client = client
         self.config = config or client.config
         self.run_dir = Path(run_dir) if run_dir is not None else None
         self.check = check
+        self.strict = bool(self.config.strict_program) if strict is None else bool(strict)
         self._counter: dict[str, int] = {}
+
+    def _check(self, program: TaskProgram, scene: LabelSelector | None) -> None:
+        if self.check is None:
+            return
+        if self.check in (check_program, check_flows):
+            self.check(program, scene=scene)
+        else:
+            self.check(program)
+
+    def _degrade(
+        self, program: TaskProgram, error: GeomanipError, scene: LabelSelector | None
+    ) -> tuple[TaskProgram, tuple[Dropped, ...]] | None:
+        """The program with the unusable constraints / flows left out, when ``error`` is
+        only of those kinds and the rest passes the check; else None (refuse)."""
+        from geomanip.errors import FlowError
+        from geomanip.execution.predicates import UnknownConditionPartError
+
+        if self.strict or self.check not in (check_program, check_flows):
+            return None
+        if not isinstance(error, (RelationError, FlowError)) or isinstance(
+                error.__cause__, UnknownConditionPartError):
+            return None
+        try:
+            degraded, dropped = degrade_program(
+                program, relations=self.check is check_program, scene=scene)
+            self._check(degraded, scene)
+        except GeomanipError as exc:
+            log.info("the program cannot be accepted degraded: %s", exc)
+            return None
+        return (degraded, dropped) if dropped else None
 
     def _dir(self, kind: str) -> Path | None:
         if self.run_dir is None:
@@ -231,8 +375,16 @@ class LLMPlanner:
         image: NDArray[Any] | None = None,
         *,
         video: Any = None,
+        scene: LabelSelector | None = None,
     ) -> PlanResult:
         """Ask for the program of ``task`` given the current image (and/or a video).
+
+        ``scene``: the scene's vocabulary, so flow conditions may name scene objects that
+        no stage names (:class:`~geomanip.execution.predicates.DefaultPredicates`).
+
+        When the last allowed answer fails only on constraints no typed relation reads or
+        flows no predicate decides, it is accepted with those left out (``dropped`` of the
+        result; not with ``strict``).
 
         Raises:
             LLMError: the endpoint failed, or no answer was usable after the repair attempts.
@@ -245,20 +397,37 @@ class LLMPlanner:
         )
         parse = parse_json_answer if structured else parse_text_answer
 
+        allowed = self.config.repair_attempts
+        asked = 0
+        dropped: list[tuple[Dropped, ...]] = []
+
         def validate(answer: str) -> TaskProgram:
+            nonlocal asked
+            asked += 1
             program = parse(answer, task.strip())
             if not program.stages:
                 raise ProgramError("the program has no stages; write at least one stage")
-            if self.check is not None:
-                self.check(program)
+            try:
+                self._check(program, scene)
+            except GeomanipError as exc:
+                degraded = self._degrade(program, exc, scene) if asked >= allowed else None
+                if degraded is None:
+                    raise
+                program, lost = degraded
+                dropped.append(lost)
+                log.warning(
+                    "plan: the last allowed answer (%d of %d) still failed (%s); accepted "
+                    "without %d part(s) it could not use: %s", asked, allowed, exc, len(lost),
+                    "; ".join(f"stage {d.stage} {d.kind} '{d.text}'" for d in lost))
             return program
 
         result = ask_until_valid(
             self.client, messages, validate,
-            max_attempts=self.config.repair_attempts, run_dir=self._dir("plan"), label="plan",
+            max_attempts=allowed, run_dir=self._dir("plan"), label="plan",
             response_format=structured_response_format(schema) if schema is not None else None,
         )
-        return PlanResult(program=result.value, source="llm", attempts=result.attempts)
+        return PlanResult(program=result.value, source="llm", attempts=result.attempts,
+                          dropped=dropped[-1] if dropped else ())
 
     def cost_code(
         self, task: str, program_text: str, image: NDArray[Any] | None = None

@@ -127,6 +127,8 @@ class PlannedProgram:
         attempts: answers asked for (1 for the library: one file read; for the model, the
             repair loop's attempts, the last one accepted).
         answer: the model's raw accepted answer ("" for the library).
+        dropped: what the model's program lost to be accepted after the repair budget
+            (``{stage, kind, text, error}`` each; see :mod:`geomanip.planning.llm_planner`).
     """
 
     program: TaskProgram
@@ -134,6 +136,7 @@ class PlannedProgram:
     text: str
     attempts: int
     answer: str = ""
+    dropped: tuple[dict[str, Any], ...] = ()
 
 
 @runtime_checkable
@@ -232,8 +235,11 @@ class LLMTaskPlanner:
         return LLMCodeSource(self.planner.client, task=task_text, image=image,
                              max_attempts=self.config.repair_attempts, run_dir=self.run_dir)
 
-    def plan(self, task_text: str, observation: Observation | None) -> PlannedProgram:
-        """Ask the model for the program of ``task_text`` given the observation's image.
+    def plan(self, task_text: str, observation: Observation | None, *,
+             scene: Any = None) -> PlannedProgram:
+        """Ask the model for the program of ``task_text`` given the observation's image;
+        ``scene`` (a :class:`~geomanip.perception.selection.LabelSelector`) lets flow
+        conditions name scene objects no stage names.
 
         Raises:
             LLMError: the endpoint failed, or no answer was usable after the repair attempts
@@ -242,12 +248,13 @@ class LLMTaskPlanner:
         from geomanip.program.text import print_program
 
         image = display_image(observation) if observation is not None else None
-        result = self.planner.plan(task_text, image)
+        result = self.planner.plan(task_text, image, scene=scene)
         log.info("planned %r with %s in %d attempt(s)", task_text, self.config.model,
                  len(result.attempts))
         return PlannedProgram(
             program=result.program, source="llm", text=print_program(result.program),
             attempts=len(result.attempts), answer=result.answer,
+            dropped=tuple(d.to_json() for d in result.dropped),
         )
 
 
@@ -347,10 +354,23 @@ def first_observation(config: EpisodeConfig, env: Any | None = None) -> Observat
 
 def plan_episode(planner: Planner, config: EpisodeConfig, env: Any | None = None) -> PlannedProgram:
     """Plan ``config``'s episode once: the task's words and the episode's first observation
-    (the library planner needs no observation and takes none)."""
+    (the library planner needs no observation and takes none); a model planner is also given
+    the task's scene vocabulary (:func:`scene_vocabulary`), which its flow check uses."""
     text = task_text(config.task)
-    observation = None if isinstance(planner, LibraryPlanner) else first_observation(config, env)
+    if isinstance(planner, LibraryPlanner):
+        return planner.plan(text, None)
+    observation = first_observation(config, env)
+    if isinstance(planner, LLMTaskPlanner):
+        return planner.plan(text, observation, scene=scene_vocabulary(config.task))
     return planner.plan(text, observation)
+
+
+def scene_vocabulary(task: str) -> Any:
+    """The MetaWorld task's :class:`~geomanip.perception.selection.LabelSelector` (its objects'
+    names), the vocabulary flow conditions may name objects from."""
+    from geomanip.perception.selection import LabelSelector
+
+    return LabelSelector.for_metaworld(task)
 
 
 def run_planned_episode(
@@ -376,13 +396,14 @@ def run_planned_episode(
 
         text = task_text(config.task)
         observation = first_observation(config, env)
-        planned = planner.plan(text, observation)
+        planned = planner.plan(text, observation, scene=scene_vocabulary(config.task))
         return run_code_mode_episode(
             config, program=planned.program, code_source=planner.code_source(text, observation),
             mode=cost_mode, program_text=planned.text, program_source=planned.source, env=env,
+            program_dropped=planned.dropped,
         )
     planned = plan_episode(planner, config, env)
     return run_metaworld_episode(
         config, program=planned.program, program_text=planned.text,
-        program_source=planned.source, env=env,
+        program_source=planned.source, env=env, program_dropped=planned.dropped,
     )
