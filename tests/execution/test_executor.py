@@ -225,3 +225,35 @@ def test_the_result_lists_every_part_that_used_the_ground_truth_mask() -> None:
                       if p["gt_mask_fallback"]})
     assert flagged == res.gt_mask_parts == ["the hinge of the door"]
     assert res.bench_row()["gt_mask_parts"] == res.gt_mask_parts
+
+
+HOME_PROGRAM = """- "go away and come back":
+  - "move forward" stage: (stage 1)
+    - <"sub-goal constraints", "the center of the gripper of the robot", "the center of the gripper of the robot moves forward by 10 cm">
+  - "move up" stage: (stage 2)
+    - <"sub-goal constraints", "the center of the gripper of the robot", "the center of the gripper of the robot moves up by 8 cm">
+  - "return" stage: (stage 3)
+    - <"sub-goal constraints", "the center of the gripper of the robot", "the center of the gripper of the robot returns to its initial position">
+"""
+
+
+@pytest.mark.parametrize("mode", ["typed", "auto"])
+def test_the_gripper_returns_to_the_episodes_start_pose(mode: str) -> None:
+    """After moving away over two stages, 'the center of the gripper of the robot returns to its
+    initial position' ends within 1 cm of the pose of the episode's first observation (not the
+    stage start, 13 cm away), in a real MetaWorld episode — typed and code-mode compilers."""
+    from geomanip.execution.code_compile import CodeFallbackCompiler
+    from geomanip.execution.episode import EpisodeConfig, cached_env, run_metaworld_episode
+    from geomanip.program.text import parse_program
+
+    program = parse_program(HOME_PROGRAM)
+    config = EpisodeConfig("basketball", 0, image_size=(240, 180))
+    env = cached_env(config)
+    compile_fn = None if mode == "typed" else CodeFallbackCompiler(program, None, mode)
+    result = run_metaworld_episode(config, program=program, env=env, compile_fn=compile_fn)
+    assert not result.error and all(s["ok"] for s in result.stages), result.stages
+    home = np.asarray(result.stages[0]["solves"][0]["start_m"])
+    stage_start = np.asarray(result.stages[2]["solves"][0]["start_m"])
+    end = np.asarray(env.ee_pose().translation)
+    assert np.linalg.norm(stage_start - home) > 0.1, "the stage must start away from home"
+    assert np.linalg.norm(end - home) < 0.01, (end, home)

@@ -390,6 +390,7 @@ def compile_stage_with_fallback(
     stage_number: int = 1,
     code_tolerance: float = CODE_TOLERANCE,
     grasp_reach: bool = True,
+    home: Pose | None = None,
 ) -> FallbackStage:
     """Compile a stage to typed terms, with model-written code where asked or needed.
 
@@ -404,6 +405,8 @@ def compile_stage_with_fallback(
         stage_number: the stage's 1-based number in its program (names the functions).
         code_tolerance: tolerance of every code term.
         grasp_reach: keep the grasp stage's typed reach term (see ``compile_stage``).
+        home: the gripper pose at the episode start, for "returns to its initial position"
+            (see ``compile_stage``).
 
     Raises:
         ConfigError: an unknown mode, or code is needed and ``code_source`` is None (the
@@ -417,7 +420,8 @@ def compile_stage_with_fallback(
     if stage_number < 1:
         raise ConfigError(f"stage_number must be >= 1, got {stage_number}")
     if mode == "typed":
-        typed = compile_stage(stage, clouds, start_pose, grasped, grasp_reach=grasp_reach)
+        typed = compile_stage(stage, clouds, start_pose, grasped, grasp_reach=grasp_reach,
+                              home=home)
         return FallbackStage(stage, typed.subgoal, typed.path, typed, (), (), mode)
 
     to_code: dict[int, CodeFunction] = {}  # _slot(kind, K) → function
@@ -440,7 +444,7 @@ def compile_stage_with_fallback(
         subgoals=tuple(c for k, c in enumerate(stage.subgoals, 1) if _slot(ConstraintKind.SUBGOAL, k) not in to_code),
         paths=tuple(c for k, c in enumerate(stage.paths, 1) if _slot(ConstraintKind.PATH, k) not in to_code),
     )
-    typed = compile_stage(kept, clouds, start_pose, grasped, grasp_reach=grasp_reach)
+    typed = compile_stage(kept, clouds, start_pose, grasped, grasp_reach=grasp_reach, home=home)
     if not to_code:
         return FallbackStage(stage, typed.subgoal, typed.path, typed, (), (), mode)
     if code_source is None:

@@ -254,10 +254,12 @@ class CodeFallbackCompiler:
 
     # ------------------------------------------------------------------ compiling
     def __call__(
-        self, stage: Stage, clouds: PartClouds, start_pose: Pose, grasped: PartRef | None
+        self, stage: Stage, clouds: PartClouds, start_pose: Pose, grasped: PartRef | None,
+        home: Pose | None = None,
     ) -> FallbackStage:
         """Compile ``stage`` (the executor's ``compile_fn``); closes the previous stage's
-        worker first.
+        worker first. ``home``: the gripper pose at the episode start (where "the gripper
+        returns to its initial position" goes; default the stage start).
 
         Raises:
             RelationError, GeometryError: from the typed compiler (RelationError only in
@@ -274,6 +276,7 @@ class CodeFallbackCompiler:
         compiled = compile_stage_with_fallback(
             stage, clouds, start_pose, grasped, code_source=source, mode=self.mode,
             stage_number=number, code_tolerance=self.code_tolerance, grasp_reach=self.grasp_reach,
+            home=home,
         )
         self.compiles += 1
         self._current = compiled

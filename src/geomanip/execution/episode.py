@@ -531,7 +531,7 @@ class _FlowStages:
         current = dict(clouds.current) if clouds is not None else {}
         start = dict(clouds.initial) if clouds is not None else {}
         return Scene(robot=robot, clouds=current, stage_start=start, first=self.first or {},
-                     stage=stage)
+                     stage=stage, home=ex.home)
 
 
 def write_video(frames: Sequence[np.ndarray], path: Path, fps: int = 40) -> None:

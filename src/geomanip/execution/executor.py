@@ -274,7 +274,8 @@ class StageExecutor:
         perceive: observation + parts → part clouds.
         config: executor settings (camera, replans, heights).
         compile_fn: the constraint compiler (default
-            :func:`geomanip.constraints.compile.compile_stage`).
+            :func:`geomanip.constraints.compile.compile_stage`); given ``home=`` (the
+            gripper pose of the episode's first observation, :meth:`begin`) when it takes it.
         parts: the parts to perceive (default: every non-robot part the program names).
     """
 
@@ -314,6 +315,8 @@ class StageExecutor:
         self._execute_params: set[str] | None = None
         self._observe_takes_rgb: bool | None = None
         self._closed = False
+        self._compile_takes_home: bool | None = None
+        self.home: Pose | None = None
 
     # ----------------------------------------------------------------- properties
     @property
@@ -709,7 +712,7 @@ class StageExecutor:
         self._stage_start_clouds = {k: np.asarray(v).copy() for k, v in clouds.current.items()}
         clouds = clouds.with_initial(self._stage_start_clouds)
         t0 = time.perf_counter()
-        compiled = self.compile_fn(stage, clouds, start, self.holding)
+        compiled = self._compile(stage, clouds, start)
         t1 = time.perf_counter()
         from geomanip.solver.path import solve_path
         from geomanip.solver.subgoal import solve_subgoal
@@ -751,6 +754,22 @@ class StageExecutor:
                 "; ".join(rep.notes[-2:]) or "blocked") + ")"
         return True, "sub-goal reached" + ("" if res.satisfied else " (solve not satisfied)")
 
+    def _compile(self, stage: Stage, clouds: PartClouds, start: Pose) -> Any:
+        """``compile_fn`` of the stage, given the episode's :attr:`home` pose when it takes
+        ``home`` (``compile_stage`` and the code-mode compiler do)."""
+        if self._compile_takes_home is None:
+            import inspect
+
+            try:
+                params = inspect.signature(self.compile_fn).parameters
+            except (TypeError, ValueError):
+                params = {}  # type: ignore[assignment]
+            self._compile_takes_home = "home" in params or any(
+                p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+        if self._compile_takes_home and self.home is not None:
+            return self.compile_fn(stage, clouds, start, self.holding, home=self.home)
+        return self.compile_fn(stage, clouds, start, self.holding)
+
     def _dropped(self) -> bool:
         """The hand no longer holds its object, by proprioception: the environment's
         ``holding()`` (opening / pad touch) when it has one, else a (nearly) fully closed
@@ -764,5 +783,8 @@ class StageExecutor:
     # ----------------------------------------------------------------- bookkeeping
     def begin(self) -> None:
         """Perceive the initial scene (call once after ``env.reset``): render it; the first
-        stage parses the parts it needs from this render."""
-        self._perceive(())
+        stage parses the parts it needs from this render. The gripper pose of this first
+        observation is the episode's :attr:`home`, where "the gripper returns to its initial
+        position" goes."""
+        obs = self._perceive(())
+        self.home = obs.ee_pose

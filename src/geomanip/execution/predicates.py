@@ -188,6 +188,8 @@ class Scene:
         stage_start: part → points at the start of the stage that asks.
         first: part → points at the episode's first observation.
         stage: the stage that asks (for "the stage succeeded").
+        home: the gripper pose at the episode's first observation (where "the gripper returns
+            to its initial position" goes), if known.
     """
 
     robot: RobotState
@@ -195,6 +197,7 @@ class Scene:
     stage_start: Mapping[PartRef, NDArray[np.float64]] = field(default_factory=dict)
     first: Mapping[PartRef, NDArray[np.float64]] = field(default_factory=dict)
     stage: Stage | None = None
+    home: Pose | None = None
 
     def cloud(self, part: PartRef, when: str = "now") -> NDArray[np.float64]:
         """The cloud of ``part`` now, at the stage start or at the first observation."""
@@ -861,7 +864,7 @@ class DefaultPredicates:
         from geomanip.geometry.clouds import PartClouds
 
         clouds = PartClouds(current=dict(s.clouds), initial=dict(s.stage_start))
-        term = compile_relation(rel, clouds, s.robot.ee_pose, s.robot.holding)
+        term = compile_relation(rel, clouds, s.robot.ee_pose, s.robot.holding, home=s.home)
         x0 = np.concatenate([np.asarray(s.robot.ee_pose.translation), np.zeros(3)])
         cost = float(term.value(x0))
         if not np.isfinite(cost):
@@ -931,7 +934,7 @@ class DefaultPredicates:
         from geomanip.geometry.clouds import PartClouds
 
         clouds = PartClouds(current=dict(s.clouds), initial=dict(s.stage_start))
-        compiled = compile_stage(stage, clouds, s.robot.ee_pose, s.robot.holding)
+        compiled = compile_stage(stage, clouds, s.robot.ee_pose, s.robot.holding, home=s.home)
         x0 = compiled.x0
         return all(float(t.value(x0.copy())) <= t.tolerance for t in compiled.subgoal)
 
