@@ -45,6 +45,9 @@ log = logging.getLogger(__name__)
 
 SPLITS: tuple[str, ...] = ("dev", "heldout")
 """The corpus's splits: dev (readable while developing) and heldout (never tuned against)."""
+EXTRA_SPLITS: tuple[str, ...] = ("firstsight",)
+"""Splits loaded only when named: firstsight (hand-written answers, measured once; see the
+corpus README)."""
 
 DEFAULT_CAMERA = "corner"
 DEFAULT_SEEDS: tuple[int, ...] = (0, 1, 2)
@@ -83,9 +86,10 @@ def load_corpus(
         ConfigError: an unknown split or task (the valid ones listed).
     """
     root = resources.files("geomanip.bench").joinpath("corpus")
-    bad = [s for s in splits if s not in SPLITS]
+    bad = [s for s in splits if s not in SPLITS + EXTRA_SPLITS]
     if bad:
-        raise ConfigError(f"unknown corpus split(s) {', '.join(bad)}; splits: {', '.join(SPLITS)}")
+        raise ConfigError(f"unknown corpus split(s) {', '.join(bad)}; splits: "
+                          f"{', '.join(SPLITS + EXTRA_SPLITS)}")
     out: list[CorpusEntry] = []
     known: set[str] = set()
     for split in splits:
@@ -401,7 +405,7 @@ def summarize(
 
     per_split = {s: _group([r for r in corpus if by_id[r["entry"]].split == s], checks,
                            [e for e in entries if e.split == s])
-                 for s in SPLITS if any(e.split == s for e in entries)}
+                 for s in SPLITS + EXTRA_SPLITS if any(e.split == s for e in entries)}
     per_task = {t: {**_group([r for r in corpus if r["task"] == t], checks,
                              [e for e in entries if e.task == t]), "library": lib(t)}
                 for t in tasks}

@@ -29,15 +29,15 @@ DEFAULT_OUT = "benchmarks/results/corpus.json"
 
 def register(subparsers: Any, bench_subparsers: Any) -> None:
     """Add ``bench corpus``."""
-    from geomanip.bench.corpus_runner import SPLITS
+    from geomanip.bench.corpus_runner import EXTRA_SPLITS, SPLITS
 
     p = bench_subparsers.add_parser(
         "corpus", help="the answer corpus through the LLM planner, run as MetaWorld episodes",
         description="Parse, check and run every corpus answer (resumable); write JSON and "
                     "Markdown results beside the built-in programs' success rate.",
     )
-    p.add_argument("--splits", nargs="+", default=list(SPLITS), choices=SPLITS,
-                   help="corpus splits (default: dev heldout)")
+    p.add_argument("--splits", nargs="+", default=list(SPLITS), choices=SPLITS + EXTRA_SPLITS,
+                   help="corpus splits (default: dev heldout; firstsight only when named)")
     p.add_argument("--tasks", nargs="+", default=None, metavar="TASK",
                    help="only these tasks (default: all)")
     p.add_argument("--entries", nargs="+", default=None, metavar="ID",
