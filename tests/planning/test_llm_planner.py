@@ -431,3 +431,82 @@ def test_plan_with_the_scene_accepts_a_condition_on_a_scene_object(
     llm_server.push(*[HAMMER_WITH_BLOCK_FLOW] * llm_config.repair_attempts)
     with pytest.raises(LLMError, match="names 'the block'"):
         _planner(llm_config, strict=True).plan(HAMMER_TASK + " ")  # no scene
+
+
+# --------------------------------------------------------------------------- degraded acceptance
+
+DEGRADABLE = """```
+- "grasp the basketball" stage: (stage 1)
+  - <"grasp", "the body of the basketball">
+  - <"flow constraints", "the crowd cheers loudly"> (go to stage 1 if not satisfied)
+- "lift the ball" stage: (stage 2)
+  - <"sub-goal constraints", "the center of the body of the basketball", "the area of the surface of the table", "the center of the body of the basketball is above the area of the surface of the table by 20 centimeters">
+  - <"sub-goal constraints", "the center of the body of the basketball", "the center of the rim of the hoop", "the center of the body of the basketball dances happily near the center of the rim of the hoop">
+- "move over the hoop" stage: (stage 3)
+  - <"sub-goal constraints", "the center of the body of the basketball", "the center of the rim of the hoop", "the center of the body of the basketball is directly above the center of the rim of the hoop by 10 centimeters">
+- "drop the ball" stage: (stage 4)
+  - <"release">
+```
+"""
+
+
+def test_last_answer_is_accepted_without_what_cannot_run(
+    llm_server: ScriptedServer, llm_config: LLMConfig
+) -> None:
+    """A repeated answer with one unreadable constraint and one undecidable flow is refused on
+    the first attempts and accepted on the last with exactly those left out (recorded with
+    stage, kind, text and error); everything else is the model's program."""
+    n = llm_config.repair_attempts
+    llm_server.push(*[DEGRADABLE] * n)
+    result = _planner(llm_config).plan(TASK)
+    assert len(result.attempts) == n
+    assert all(a.error for a in result.attempts[:-1]) and result.attempts[-1].error is None
+    dropped = {(d.stage, d.kind, d.text) for d in result.dropped}
+    assert dropped == {
+        (2, "sub-goal constraint", "the center of the body of the basketball dances happily "
+                                   "near the center of the rim of the hoop"),
+        (1, "flow", "the crowd cheers loudly (go to stage 1 if not satisfied)"),
+    }
+    assert all(d.error for d in result.dropped)
+    prog = result.program
+    assert prog.stages[0].flow is None, "the undecidable flow became 'go to the next stage'"
+    assert [len(s.subgoals) for s in prog.stages] == [0, 1, 1, 0]
+    assert "by 20 centimeters" in prog.stages[1].subgoals[0].description
+    assert [d.to_json()["kind"] for d in result.dropped] == [d.kind for d in result.dropped]
+
+
+def test_strict_planner_refuses_what_the_lenient_one_degrades(
+    llm_server: ScriptedServer, llm_config: LLMConfig
+) -> None:
+    """strict=True (and LLMConfig.strict_program) keeps refusing the repeated answer."""
+    n = llm_config.repair_attempts
+    llm_server.push(*[DEGRADABLE] * n)
+    with pytest.raises(LLMError, match="no usable plan"):
+        _planner(llm_config, strict=True).plan(TASK)
+    llm_server.push(*[DEGRADABLE] * n)
+    with pytest.raises(LLMError, match="no usable plan"):
+        _planner(llm_config.replace(strict_program=True)).plan(TASK + ".")
+
+
+@pytest.mark.parametrize("answer,why", [
+    (UNSUPPORTED_RELATION, "no goal"),
+    (DEGRADABLE.replace("the crowd cheers loudly", "the moon is grasped"), "the moon"),
+    (BROKEN_ANSWER, "parse"),
+])
+def test_what_stays_refused_after_the_budget(
+    llm_server: ScriptedServer, llm_config: LLMConfig, answer: str, why: str
+) -> None:
+    """A move stage that would lose its only sub-goal, a condition naming no part and no scene
+    object, and an unreadable answer are refused on the last attempt too."""
+    from geomanip.perception.selection import LabelSelector
+
+    llm_server.push(*[answer] * llm_config.repair_attempts)
+    with pytest.raises(LLMError, match="no usable plan"):
+        _planner(llm_config).plan(TASK, scene=LabelSelector.for_metaworld("basketball"))
+
+
+def test_the_first_answers_are_not_degraded(llm_server: ScriptedServer, llm_config: LLMConfig) -> None:
+    """Degradation waits for the last attempt: a fixed second answer is taken whole."""
+    llm_server.push(DEGRADABLE, TEXT_ANSWER)
+    result = _planner(llm_config).plan(TASK)
+    assert len(result.attempts) == 2 and result.dropped == ()

@@ -6,6 +6,28 @@ with ``structured_output``, in the JSON form of the IR (``program_from_json``, s
 ``program/schema.json`` sent as ``response_format``). Answers that do not parse or validate go
 back to the model through the repair loop (:mod:`geomanip.llm.repair`).
 
+**Acceptance.** A parsed program is checked (:func:`check_program` in typed mode, only
+:func:`check_flows` in the code modes): every constraint maps to a typed relation, every flow
+reads and every condition it asks is decided by the default predicates — against the
+program's parts and, given ``scene=`` (the task's
+:class:`~geomanip.perception.selection.LabelSelector`), the scene's objects. A failure goes
+back to the model with the error.
+
+**Degraded acceptance after the repair budget.** When the *last* allowed answer
+(``repair_attempts``) still fails the check *only* because of constraints the typed compiler
+cannot read (:class:`~geomanip.errors.RelationError`) or flows that cannot be read or decided
+(:class:`~geomanip.errors.FlowError`), it is accepted with exactly those constraints dropped
+and those flows replaced by "go to the next stage" (:func:`degrade_program`), provided every
+move stage keeps at least one sub-goal constraint (a grasp stage keeps its target: only
+constraints and flows are ever dropped). What was dropped, and why, is the result's
+``dropped`` (:class:`Dropped`; ``program.dropped`` in an episode's result.json) and a
+warning in the log. Still refused: an answer with no readable program
+(:class:`~geomanip.errors.ProgramError`), a move stage left without a goal, a flow condition
+naming something that is no part and no scene object, and — with ``strict`` (``LLMConfig.
+strict_program``, ``--strict-program``) — everything the check refuses. A scripted or
+deterministic model repeats its answer, so repair alone cannot help it; this lets the rest of
+its program run.
+
 The same planner asks the other questions of the paper's pipeline:
 
 * :meth:`LLMPlanner.cost_code` — Python cost functions for a program (code mode); the code
