@@ -11,6 +11,10 @@ Every run that gets past its arguments writes ``result.json``, also when it fail
 while planning or during the episode (an unreadable or undecidable flow, a runaway loop, a
 model that gave no usable program, …) is recorded under ``"error"`` with ``"success": false``
 (or the environment's flag, when the task had already succeeded), and the exit status is 1.
+When the model gave no usable program, ``llm_attempts`` lists the records of its attempts
+(``DIR/llm/plan_001/plan_attempt_N.json``: question, answer, why it was refused). An
+unexpected exception (a bug) is recorded the same way and then raised. A program accepted
+with parts left out after the repair budget lists them under ``program.dropped``.
 Exit status 0: the episode ran (``success`` says whether the task was achieved); 2: a bad
 argument.
 """
@@ -136,14 +140,19 @@ def run(args: argparse.Namespace) -> int:
             result = run_planned_episode(planner, config)
     except ConfigError:
         raise
-    except GeomanipError as exc:
+    except Exception as exc:  # every run that got past its arguments leaves its record
         error = f"{type(exc).__name__}: {exc}"
-        doc = failed_result(config, error, planner=str(getattr(args, "planner", "library")))
+        doc = failed_result(config, error, planner=str(getattr(args, "planner", "library")),
+                            attempts=attempt_records(out / "llm"))
         write_json_atomic(out / "result.json", doc)
+        if not isinstance(exc, GeomanipError):
+            log.error("run ended in an unexpected error (recorded in %s)", out / "result.json")
+            raise
         print(f"metaworld:{task} seed {args.seed} camera {args.camera}: error → "
               f"{out / 'result.json'}\n  {error[:500]}")
         return 1
     doc = result.to_json()
+    doc["llm_attempts"] = attempt_records(out / "llm")
     if args.video and result.frames:
         video = out / "video.mp4"
         write_video(result.frames, video)
@@ -159,16 +168,29 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def failed_result(config: Any, error: str, *, planner: str = "library") -> dict[str, Any]:
+def attempt_records(run_dir: Path) -> list[str]:
+    """The model attempts recorded under ``run_dir`` (``plan_001/plan_attempt_1.json``, …),
+    as paths, sorted (empty when there are none)."""
+    if not run_dir.is_dir():
+        return []
+    return sorted(str(p) for p in run_dir.rglob("*_attempt_*.json"))
+
+
+def failed_result(config: Any, error: str, *, planner: str = "library",
+                  attempts: list[str] | None = None) -> dict[str, Any]:
     """The result.json of a run that ended in ``error`` before an episode record existed
-    (e.g. the model gave no usable program): the protocol, ``success`` false and the error."""
+    (e.g. the model gave no usable program after the repair attempts): the protocol,
+    ``success`` false, the error, and the model attempts' records (``llm_attempts``, paths;
+    each holds the question, the answer and why it was refused)."""
     return {
         "task": config.task, "seed": config.seed, "camera": config.camera, "success": False,
         "steps": 0, "replans": 0, "replan_reasons": [],
         "protocol": {"max_replans": config.max_replans, "max_steps": config.max_steps,
                      "image_size": list(config.image_size)},
-        "program": {"source": planner, "text": ""}, "stages": [],
+        "program": {"source": planner, "text": "", "object_names": {}, "dropped": [],
+                    "condition_parts": {}},
+        "stages": [],
         "perception": {"gt_mask_parts": [], "perceptions": 0, "reports": []},
         "timings": {}, "wall_s": 0.0, "completed": False, "message": error, "flow": [],
-        "error": error,
+        "error": error, "llm_attempts": list(attempts or []),
     }
