@@ -21,7 +21,7 @@ from geomanip.bench.corpus_runner import (
 from geomanip.constraints.relations import parse_relation
 from geomanip.execution.flow import program_flows
 from geomanip.planning.llm_planner import check_flows, check_program, parse_text_answer
-from geomanip.planning.planner import TASK_TEXT
+from geomanip.planning.planner import TASK_TEXT, scene_vocabulary
 from geomanip.program.text import print_program
 from tests.corpus import build
 
@@ -80,7 +80,7 @@ def test_answer_parses_into_its_expected_program(entry: CorpusEntry) -> None:
     names compared except in the nameless cost-code layout; flows compared as typed flows)."""
     actual = parse_text_answer(entry.answer, entry.task_text)
     assert compare_programs(actual, expected_program(entry), names=entry.compare_names) == []
-    check_program(actual)  # what the planner checks before accepting a typed-mode program
+    check_program(actual, scene=scene_vocabulary(entry.task))  # what the planner checks before accepting a typed-mode program
 
 
 @pytest.mark.parametrize("entry", ENTRIES, ids=IDS)
@@ -97,7 +97,7 @@ def test_every_flow_parses(entry: CorpusEntry) -> None:
     they ask is decided by the default predicates (no model needed)."""
     prog = expected_program(entry)
     assert len(program_flows(prog)) == len(prog.stages)
-    check_flows(prog)
+    check_flows(prog, scene=scene_vocabulary(entry.task))
 
 
 @pytest.mark.parametrize("entry", ENTRIES, ids=IDS)
