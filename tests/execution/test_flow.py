@@ -178,13 +178,13 @@ def test_unreadable_phrasings_raise(condition, note):
 @pytest.mark.parametrize(
     ("condition", "note", "bad"),
     [
-        ("go to stage 7", None, 7),
+        ("go to stage 8", None, 8),
         ("go to stage 0", None, 0),
         ("repeat stage 9 for 2 times", None, 9),
         ("c", "go to stage 8 if satisfied; goto stage 2 if not satisfied", 8),
         ("c", "go to stage 1 if satisfied; repeat stage 12 if not", 12),
         ("repeat this stage until c, then go to stage 10", None, 10),
-        ("c (go to stage 7 if satisfied)", None, 7),
+        ("c (go to stage 8 if satisfied)", None, 8),
     ],
 )
 def test_targets_outside_the_program_raise_naming_the_range(condition, note, bad):
@@ -195,10 +195,40 @@ def test_targets_outside_the_program_raise_naming_the_range(condition, note, bad
 
 
 def test_explicit_stage_past_the_end_is_rejected_even_on_the_last_stage():
-    """ "the next stage" of the last stage ends the program, but "stage 5" of 4 is a typo."""
+    """ "the next stage" of the last stage ends the program, but "stage 6" of 4 is a typo."""
     assert parse("c", "go to stage 1 if not satisfied", stage=4, count=4).if_true == 5
-    with pytest.raises(FlowError, match="valid stages are 1..4"):
-        parse("c", "go to stage 5 if satisfied", stage=4, count=4)
+    with pytest.raises(FlowError, match=r"valid stages are 1\.\.4 \(or stage 5, one past the last"):
+        parse("c", "go to stage 6 if satisfied", stage=4, count=4)
+
+
+@pytest.mark.parametrize(
+    "condition, note",
+    [
+        ("c", "go to stage 4 if satisfied; go to stage 2 if not satisfied"),
+        ("c (go to stage 4 if satisfied; go to stage 3 if not satisfied)", None),
+        ("repeat until c", "go to stage 4 if satisfied; go to stage 3 if not satisfied"),
+        ("repeat this stage until c, then go to stage 4", None),
+        ("Stage 3 to Stage 4: c", None),
+    ],
+)
+def test_a_stage_one_past_the_last_is_the_end_of_the_program(condition, note):
+    """ "stage N+1" of an N-stage program (a model numbering past its last stage) is the end:
+    accepted, no error, and the branch that names it ends the program."""
+    flow = parse(condition, note, stage=3, count=3)
+    assert isinstance(flow, Branch | RepeatUntil)
+    targets = flow_targets(flow, 3)
+    assert any(is_end(t, 3) for t in targets) and all(1 <= t <= 4 for t in targets)
+
+
+def test_an_unconditional_go_to_one_past_the_last_stage_is_end_and_remembers_the_number():
+    """ "go to stage 4" on stage 3 of 3 is End (equal to "end the task"), and says what was
+    written; "go to stage 5" is an error that lists the valid stages."""
+    flow = parse("go to stage 4", stage=3, count=3)
+    assert flow == End() and isinstance(flow, End) and flow.written == 4
+    assert "stage 4" in flow.describe()
+    assert parse("end the task", stage=3, count=3).written is None  # type: ignore[union-attr]
+    with pytest.raises(FlowError, match=r"names stage 5, which does not exist; valid stages are 1\.\.3"):
+        parse("go to stage 5", stage=3, count=3)
 
 
 def test_invalid_repeats_raise():

@@ -265,7 +265,7 @@ def test_a_failed_stage_stops_the_machine_and_reports_it():
 def test_invalid_targets_fail_before_any_stage_runs():
     rec = Recorder()
     with pytest.raises(FlowError, match="valid stages are 1..2"):
-        run_program(program(None, ("go to stage 3", None)), rec, NO_CONDITIONS)
+        run_program(program(None, ("go to stage 4", None)), rec, NO_CONDITIONS)
     assert rec.contexts == []
 
 
@@ -390,3 +390,15 @@ def test_bounded_repeat_until_runs_at_most_its_limit_then_goes_on():
         Recorder(), outer,
     )
     assert trace.stages == (1, 2, 2, 3, 1, 2, 2, 3)
+
+
+def test_a_flow_to_the_stage_after_the_last_ends_the_program_and_says_so():
+    """ "go to stage 3 if satisfied" on the last of 2 stages ends the program when the
+    condition holds (no error); the visit's reason records that stage 3 is the end."""
+    rec = Recorder()
+    prog = program(None, ("the ball is in the hoop", "go to stage 3 if satisfied; go to stage 2 "
+                          "if not satisfied"))
+    trace = run_program(prog, rec, ScriptedCondition({"the ball is in the hoop": [False, True]}))
+    assert trace.completed and trace.sequence == ((1, 1), (2, 1), (2, 2))
+    assert trace.visits[-1].next_stage is None
+    assert "stage 3 is past the last stage: the program ends" in trace.visits[-1].reason

@@ -89,8 +89,13 @@ means; the paper's own code for the same condition (chapter 3) returns ``i+1`` o
 the condition without a note, or "go to stage 4 if satisfied; repeat this stage if not".
 
 Targets are validated against the program's stage count: an explicit stage number must lie in
-``1 .. stage_count``; "the next stage" of the last stage resolves to ``stage_count + 1``, which
-means "the program ends" (:func:`is_end`).
+``1 .. stage_count + 1``. "The next stage" of the last stage resolves to ``stage_count + 1``,
+which means "the program ends" (:func:`is_end`); an explicit ``stage N+1`` in an N-stage program
+("go to stage 4 if satisfied" on the last of 3 stages — a model numbering past its last stage)
+means the same and is accepted as the end: logged at parse time, ``End.written`` keeps the number
+of an unconditional one, and the stage machine's transition reason says the program ends there.
+A number beyond ``N + 1`` (or below 1) is a :class:`~geomanip.errors.FlowError` that lists the
+valid stages.
 
 Which condition texts can be *decided* is not this module's business: see
 :mod:`geomanip.execution.predicates` and :func:`flow_conditions`.
@@ -98,11 +103,14 @@ Which condition texts can be *decided* is not this module's business: see
 
 from __future__ import annotations
 
+import logging
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from geomanip.errors import FlowError
 from geomanip.program.ir import FlowConstraint, TaskProgram
+
+log = logging.getLogger(__name__)
 
 STAGE_SUCCEEDED = "the stage succeeded"
 """The condition a bare "retry" waits for (decided by :mod:`geomanip.execution.predicates`)."""
@@ -151,9 +159,19 @@ class Goto:
 
 @dataclass(frozen=True)
 class End:
-    """The task is over: the program ends after the stage carrying this flow."""
+    """The task is over: the program ends after the stage carrying this flow.
+
+    Attributes:
+        written: the stage number the text wrote when it said "go to stage N+1" of an N-stage
+            program (the end, numbered past the last stage); None for "end the task". Not
+            compared: both are the same flow.
+    """
+
+    written: int | None = field(default=None, compare=False)
 
     def describe(self) -> str:
+        if self.written is not None:
+            return f"end the task (written 'stage {self.written}', one past the last stage)"
         return "end the task"
 
 
@@ -723,10 +741,11 @@ def _parse(condition: str, note: str | None, c: _Ctx, names: tuple[str, ...]) ->
 def _validate(flow: Flow, stage: int, stage_count: int, source: str, explicit: list[int]) -> None:
     """Every stage number written out lies in 1..stage_count; a repeat goes backwards."""
     for target in explicit:
-        if not 1 <= target <= stage_count:
+        if not 1 <= target <= stage_count + 1:
             raise FlowError(
                 f"stage {stage}: flow constraint {source} names stage {target}, which does not "
-                f"exist; valid stages are 1..{stage_count}"
+                f"exist; valid stages are 1..{stage_count} (or stage {stage_count + 1}, one "
+                "past the last, for the end of the program)"
             )
     if isinstance(flow, RepeatN | RepeatUntil) and flow.start > stage:
         raise FlowError(
@@ -765,6 +784,11 @@ def parse_flow(
             f"accepted forms are:\n  - {forms}"
         ) from None
     _validate(parsed, stage, stage_count, source, ctx.explicit)
+    if stage_count + 1 in ctx.explicit:
+        log.info("stage %d: flow constraint %s names stage %d of a %d-stage program: read as "
+                 "the end of the program", stage, source, stage_count + 1, stage_count)
+        if isinstance(parsed, End):
+            parsed = End(written=stage_count + 1)
     return parsed
 
 

@@ -345,6 +345,8 @@ def run_program(
         target, reason = _transition(
             flow, current, ctx.iteration, outcome, condition, repeat_done, n
         )
+        if target == n + 1 and not isinstance(flow, Next | End):
+            reason += f"; stage {n + 1} is past the last stage: the program ends"
         visits.append(
             Visit(current, ctx.iteration, outcome, wall_s, target if target <= n else None, reason)
         )
