@@ -41,9 +41,16 @@ object's names (and, for words like "gripper", saying that the robot is ``… of
    operation, on the rest resolved by rules 1, 2, 4 (nothing left: the default labels);
 4. a part word contained in the text as whole words, longest first ("shelf opening" →
    "opening");
-5. a geometry phrase anywhere in the text ("handle top" → ``top surface`` of the handle);
-6. a part word within edit distance ("hnadle" → "handle");
-7. anything else → the object's default labels, the whole object, recorded as a fallback.
+5. a geometry phrase anywhere in the text ("handle top" → ``top surface`` of the handle), the
+   other words resolved by rules 1, 2, 4, 6 or 7;
+6. the part words without colour and size words ("the small knob" → "knob"), by rules 1, 2
+   and 4;
+7. the part phrase is a name of *another* scene object or a part name of one, exactly or by
+   its noun with colours choosing: "the red button of the yellow box" → the red button, "the
+   red handle of the grey box" → the handle's grip (the mapping names that object);
+8. a part word within edit distance ("hnadle" → "handle");
+9. anything else → the object's default labels, the whole object, recorded as a fallback
+   (:attr:`Resolution.fallback`; :func:`fallback_parts` lists a program's fallbacks).
 
 Geometry words and their operations: :data:`~geomanip.perception.names.PART_GEOMETRY` and
 every mask-operation name (``bottom surface``/``top surface``/``front face``/``back face``
@@ -90,6 +97,7 @@ __all__ = [
     "PartSelector",
     "Resolution",
     "Selection",
+    "fallback_parts",
     "normalise",
     "unmappable_parts",
 ]
@@ -370,6 +378,38 @@ class LabelSelector:
             return o.parts[words[k]], f"part word {words[k]!r} in {text!r}"
         return None
 
+    def _plain_part(self, o: SceneObject, text: str, default: tuple[str, ...]) -> tuple[tuple[str, ...], str] | None:
+        """Rules 1, 2 and 4 on ``text`` without its colour and size words ("small knob" →
+        "knob"), or None when there are none to drop or the rest names no part."""
+        _colours, noun = split_attributes(text.split())
+        if not noun or noun == text:
+            return None
+        found = self._part_labels(o, noun, default)
+        if found is None:
+            return None
+        return found[0], f"{found[1]} (attributes of {text!r} dropped)"
+
+    def _other_object(self, o: SceneObject, text: str) -> tuple[tuple[str, ...], str, SceneObject] | None:
+        """(labels, how, object) when the part phrase ``text`` of ``o`` is the name of another
+        scene object, exactly or by its noun with colours choosing ("red button" of the
+        yellow box → the red button), or a part name of another object ("red handle" of the
+        grey box → the handle's grip); else None. Vague nouns and fuzzy matches do not count."""
+        if not text:
+            return None
+        others = [n for n in self._names if n.obj is not o]
+        hits = [n for n in others if n.text == text]
+        rule = f"name {text!r}"
+        colours, noun = split_attributes(text.split())
+        if not hits and noun and noun not in VAGUE_NOUNS:
+            hits = [n for n in others if n.noun == noun]
+            rule = f"noun {noun!r}"
+        if not hits:
+            return None
+        m = self._choose(hits, colours if hits[0].text != text else (), rule)
+        labels = m.obj.parts[m.part_word] if m.part_word is not None else m.obj.default
+        what = f"part {m.part_word!r} of " if m.part_word is not None else ""
+        return labels, f"names {what}another object {m.obj.names[0]!r} ({m.how})", m.obj
+
     def resolve_part(self, part: PartRef) -> Resolution:
         """The mapping of ``part`` onto the scene's labels (see the module docstring).
 
@@ -395,10 +435,12 @@ class LabelSelector:
         o = m.obj
 
         def done(labels: tuple[str, ...], op: str | None, how: str, *, fallback: bool = False,
-                 fuzzy: bool = False) -> Resolution:
+                 fuzzy: bool = False, owner: SceneObject | None = None) -> Resolution:
             op = None if op == "whole" else op
-            return Resolution(part, o.names[0], labels, op, m.how, how, fallback, m.fuzzy or fuzzy,
-                              whole=op is None and labels == o.default)
+            real = o if owner is None else owner
+            how_obj = m.how if owner is None else f"{m.how} → {o.names[0]!r}, whose part names another object"
+            return Resolution(part, real.names[0], labels, op, how_obj, how, fallback, m.fuzzy or fuzzy,
+                              whole=op is None and labels == real.default)
 
         found = self._part_labels(o, text, default, contained=False)
         if found is not None:
@@ -428,18 +470,31 @@ class LabelSelector:
                 if op is None:
                     continue
                 other = " ".join(w for w in words[:i] + words[i + n:] if w != "of")
-                sub = self._part_labels(o, other, default)
+                sub = self._part_labels(o, other, default) or self._plain_part(o, other, default)
                 if sub is not None:
                     return done(sub[0], op, f"geometry {phrase!r} → op {op!r} of {sub[1]}")
+                elsewhere = self._other_object(o, other)
+                if elsewhere is not None:
+                    return done(elsewhere[0], op, f"geometry {phrase!r} → op {op!r} of {elsewhere[1]}",
+                                owner=elsewhere[2])
                 return done(default, op, f"geometry {phrase!r} → op {op!r} of the default parts "
                             f"({other!r} names no part)", fallback=True)
-        # 6. a part word within edit distance
+        # 6. the part word without colour and size words ("the small knob", "the red lever")
+        plain = self._plain_part(o, text, default)
+        if plain is not None:
+            return done(plain[0], None, plain[1])
+        # 7. the part phrase names another scene object or one of its parts ("the red button
+        #    of the yellow box" = the red button; "the red handle of the grey box" = the handle)
+        elsewhere = self._other_object(o, text)
+        if elsewhere is not None:
+            return done(elsewhere[0], None, elsewhere[1], owner=elsewhere[2])
+        # 8. a part word within edit distance
         keys = {normal_form(k): k for k in o.parts}
         for k, orig in sorted(keys.items(), key=lambda kv: -len(kv[0])):
             kw = k.split()
             if len(kw) == len(words) and all(words_match(a, b) for a, b in zip(words, kw, strict=True)):
                 return done(o.parts[orig], None, f"fuzzy part word {orig!r} ≈ {text!r}", fuzzy=True)
-        # 7. the whole object
+        # 9. the whole object
         return done(default, None, f"unknown part word {part.part!r}: default parts (whole object)",
                     fallback=True)
 
@@ -485,4 +540,22 @@ def unmappable_parts(program: TaskProgram, selector: LabelSelector) -> list[str]
             selector.resolve_part(part)
         except PerceptionError as exc:
             out.append(f"{part.key}: {exc}")
+    return out
+
+
+def fallback_parts(program: TaskProgram, selector: LabelSelector) -> list[Resolution]:
+    """The parts of ``program`` whose part words name nothing the object has, so the selector
+    falls back to the whole object (or to a mask operation on it) — :attr:`Resolution.fallback`
+    — sorted as :attr:`TaskProgram.parts`, once each. A static check counts them as "part unknown"; robot parts
+    and parts no object means (:func:`unmappable_parts`) are not listed."""
+    out: list[Resolution] = []
+    for part in program.parts:
+        if part.is_robot:
+            continue
+        try:
+            r = selector.resolve_part(part)
+        except PerceptionError:
+            continue
+        if r.fallback:
+            out.append(r)
     return out
