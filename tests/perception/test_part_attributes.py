@@ -10,7 +10,6 @@ from geomanip.perception.selection import LabelSelector, fallback_parts
 from geomanip.planning.library import load_program
 from geomanip.program.ir import PartRef
 from geomanip.program.text import parse_program
-
 from tests.perception.test_open_vocabulary import LIBRARY_TASKS
 
 
