@@ -430,3 +430,154 @@ def test_a_real_episode_perceives_the_object_only_a_condition_names():
     visit = next(v for v in result.flow if v["stage"] == 2)
     assert visit["next"] == 3, visit
     assert result.to_json()["program"]["condition_parts"] == result.condition_parts
+
+
+# --------------------------------------------------------------------------- angles and directions
+
+DOOR = PartRef("door", "door")
+DOOR_HANDLE = PartRef("handle", "door")
+HINGE = PartRef("hinge", "door")
+
+
+def _turn(points, angle_deg, point, axis=(0.0, 0.0, 1.0)):
+    """``points`` rotated rigidly by ``angle_deg`` about the line through ``point`` along
+    ``axis`` (Rodrigues): the kinematic double of a part turning on its joint."""
+    from scipy.spatial.transform import Rotation
+
+    r = Rotation.from_rotvec(np.radians(angle_deg) * np.asarray(axis) / np.linalg.norm(axis))
+    p = np.asarray(point, dtype=float)
+    return r.apply(np.asarray(points, dtype=float) - p) + p
+
+
+def _door_double(angle_deg):
+    """A door panel (20 × 25 cm) and its handle hinged on a vertical pin at x = −0.1."""
+    panel = slab((0.0, 0.8, 0.15), half=(0.1, 0.005, 0.125), seed=3)
+    handle = sphere((0.08, 0.75, 0.15), r=0.01, n=80, seed=4)
+    pin = np.stack([np.full(60, -0.1), np.full(60, 0.8), np.linspace(0.03, 0.27, 60)], axis=1)
+    hinge = (-0.1, 0.8, 0.15)
+    return {DOOR: _turn(panel, angle_deg, hinge), DOOR_HANDLE: _turn(handle, angle_deg, hinge),
+            HINGE: pin}
+
+
+@pytest.mark.parametrize("turned", [0.0, 20.0, 45.0, 70.0, 120.0])
+def test_rotation_about_a_hinge_is_the_angle_turned(turned):
+    """The angle of a part's centre about the hinge pin's axis is the angle the double turned
+    (within 0.5°), for the panel and for its handle alike."""
+    from geomanip.execution.predicates import rotation_since
+
+    first, now = _door_double(0.0), _door_double(turned)
+    for part in (DOOR, DOOR_HANDLE):
+        got = np.degrees(rotation_since(first[part], now[part], first[HINGE]))
+        assert got == pytest.approx(turned, abs=0.5), (part, got)
+
+
+def test_opened_by_an_angle_holds_from_the_angle_less_the_tolerance():
+    """'the door is opened by 45 degrees' holds once the door turned ≥ 40° (45° − the 5°
+    tolerance) about its hinge since the first observation, not at 35°; the reading names
+    the hinge it measures about; 'turned by ninety degrees' reads the same way."""
+    from geomanip.execution.predicates import ROTATION_TOLERANCE_RAD
+
+    assert np.degrees(ROTATION_TOLERANCE_RAD) == pytest.approx(5.0)
+    parts = (DOOR, DOOR_HANDLE, HINGE)
+    reading = DefaultPredicates(parts).reading("the door is opened by 45 degrees")
+    assert reading is not None and HINGE in reading.parts
+    first = _door_double(0.0)
+    for turned, holds in ((35.0, False), (41.0, True), (60.0, True)):
+        now = _door_double(turned)
+        assert ask("the door is opened by 45 degrees", scene(now, first=first), parts) is holds
+        assert ask("the door is not opened by 45 degrees", scene(now, first=first), parts) is not holds
+    assert ask("the door is turned by ninety degrees", scene(_door_double(88.0), first=first), parts)
+    assert not ask("the door is rotated by 90 degrees", scene(_door_double(80.0), first=first), parts)
+
+
+def test_without_a_pivot_the_principal_horizontal_direction_measures_the_turn():
+    """A lever with no hinge or base part: its principal horizontal direction's change is the
+    turn (an unsigned direction, so up to 90°); a round footprint shows none (0)."""
+    from geomanip.execution.predicates import rotation_since
+
+    lever = PartRef("lever", "faucet")
+    bar = np.stack([np.linspace(-0.06, 0.06, 80), np.zeros(80), np.full(80, 0.12)], axis=1)
+    bar = bar + np.array([0.0, 0.7, 0.0])
+    for turned in (10.0, 30.0, 60.0, 85.0):
+        now = _turn(bar, turned, bar.mean(axis=0))
+        assert np.degrees(rotation_since(bar, now)) == pytest.approx(turned, abs=0.5)
+    ball = sphere((0.0, 0.7, 0.1))
+    assert rotation_since(ball, _turn(ball, 40.0, (0.0, 0.7, 0.1))) == 0.0
+    first = {lever: bar}
+    assert ask("the lever of the faucet is rotated by 45 degrees",
+               scene({lever: _turn(bar, 50.0, bar.mean(axis=0))}, first=first), (lever,))
+    assert not ask("the lever of the faucet is rotated by 45 degrees",
+                   scene({lever: _turn(bar, 20.0, bar.mean(axis=0))}, first=first), (lever,))
+
+
+@pytest.mark.parametrize("words, offset", [
+    ("to the left", (-1, 0, 0)), ("to the right", (1, 0, 0)), ("leftward", (-1, 0, 0)),
+    ("up", (0, 0, 1)), ("down", (0, 0, -1)), ("forward", (0, 1, 0)), ("backward", (0, -1, 0)),
+    ("to the front", (0, 1, 0)), ("towards the back", (0, -1, 0)),
+])
+def test_moved_in_a_world_direction_needs_the_default_amount_that_way(words, offset):
+    """'X is rotated / turned / moved <direction>' holds when X's centre moved at least the
+    default amount along that world direction (x right, y front = away from the robot, z up)
+    and not when it moved as far the opposite way, or only a little."""
+    from geomanip.execution.predicates import STATE_CHANGE_M
+
+    d = np.asarray(offset, dtype=float)
+    first = {HANDLE: sphere((0.0, 0.7, 0.2))}
+    for verb in ("rotated", "turned", "moved"):
+        text = f"the handle is {verb} {words}"
+        far = {HANDLE: sphere(np.array((0.0, 0.7, 0.2)) + 2 * STATE_CHANGE_M * d)}
+        back = {HANDLE: sphere(np.array((0.0, 0.7, 0.2)) - 2 * STATE_CHANGE_M * d)}
+        little = {HANDLE: sphere(np.array((0.0, 0.7, 0.2)) + 0.3 * STATE_CHANGE_M * d)}
+        assert ask(text, scene(far, first=first, start=first)), text
+        assert not ask(text, scene(back, first=first, start=first)), text
+        assert not ask(text, scene(little, first=first, start=first)), text
+    by = f"the handle is moved {words} by 5 cm"
+    assert ask(by, scene({HANDLE: sphere(np.array((0.0, 0.7, 0.2)) + 0.055 * d)}, first=first,
+                         start=first))
+    assert not ask(by, scene({HANDLE: sphere(np.array((0.0, 0.7, 0.2)) + 0.03 * d)}, first=first,
+                             start=first))
+
+
+def _perceive_at_reset(task, parts):
+    """The clouds of ``parts`` in the first corner-camera frame of a real ``task`` episode."""
+    from geomanip.execution.episode import EpisodeConfig, LabelPerceiver, cached_env
+    from geomanip.execution.executor import ExecutorConfig, StageExecutor
+
+    env = cached_env(EpisodeConfig(task, 0, image_size=(240, 180)))
+    env.reset(0)
+    executor = StageExecutor(env, TaskProgram("t"), LabelPerceiver(env, task),
+                             ExecutorConfig(camera="corner", observe_rgb=False), parts=parts)
+    executor.begin()
+    _obs, clouds = executor.perceive_now(parts)
+    return {p: np.asarray(clouds.current[p]) for p in parts}
+
+
+def test_real_door_and_faucet_clouds_turned_by_a_kinematic_double():
+    """On clouds perceived in real door-open and faucet-open frames, the hinge and the base
+    give vertical axes; turning the door (the faucet handle) rigidly about that axis by 50°
+    makes 'opened (turned) by 45 degrees' hold and 'by 60 degrees' not, and the untouched
+    clouds read no turn. The faucet's base comes from the scene (a condition part)."""
+    from geomanip.execution.predicates import fixed_axis
+    from geomanip.perception.selection import LabelSelector
+
+    door = _perceive_at_reset("door-open", (DOOR, DOOR_HANDLE, HINGE))
+    point, axis = fixed_axis(door[HINGE])
+    assert abs(axis[2]) > 0.99
+    turned = {p: (_turn(c, 50.0, point) if p != HINGE else c) for p, c in door.items()}
+    parts = (DOOR, DOOR_HANDLE, HINGE)
+    assert ask("the door is opened by 45 degrees", scene(turned, first=door), parts)
+    assert not ask("the door is opened by 60 degrees", scene(turned, first=door), parts)
+    assert not ask("the door is opened by 10 degrees", scene(door, first=door), parts)
+
+    handle, base = PartRef("handle", "faucet"), PartRef("base", "faucet")
+    faucet = _perceive_at_reset("faucet-open", (handle, base))
+    predicates = DefaultPredicates((handle,), scene=LabelSelector.for_metaworld("faucet-open"))
+    reading = predicates.reading("the faucet handle is turned by 45 degrees")
+    assert reading is not None and base in reading.parts and base in predicates.condition_parts
+    point, axis = fixed_axis(faucet[base])
+    assert abs(axis[2]) > 0.99
+    now = {handle: _turn(faucet[handle], 50.0, point), base: faucet[base]}
+    ctx = ConditionContext(stage=1, iteration=1, state={"scene": scene(now, first=faucet)})
+    assert reading(ctx)
+    late = predicates.reading("the faucet handle is turned by 60 degrees")
+    assert late is not None and not late(ctx)

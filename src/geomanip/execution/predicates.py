@@ -54,7 +54,18 @@ moved / lifted / lowered [by d]    "fully": :data:`FULL_STATE_CHANGE_M`) since t
                                    stage start; "lifted" / "raised" upward, "lowered" /
                                    "pressed down" downward, the others in any direction). A
                                    door that is "opened" or "closed" has moved from where the
-                                   episode first saw it: a task asks to change a state.
+                                   episode first saw it: a task asks to change a state. With
+                                   a direction ("to the left", "right", "up", "down",
+                                   "forward", "backward"): the displacement along that world
+                                   direction (x right, y front = away from the robot, z up)
+X is opened / turned / rotated by  X turned at least θ − :data:`ROTATION_TOLERANCE_RAD` (5°)
+θ ("the door is opened by 45       since the episode's first observation
+degrees", "the faucet handle is    (:func:`rotation_since`): the angle of X's centre about the
+turned by 90 degrees")             fixed axis of the object's hinge / base part when the program
+                                   or the scene has one (:meth:`DefaultPredicates._pivot`, the
+                                   axis by :func:`fixed_axis`), else the change of X's principal
+                                   horizontal direction (≤ 90°: a direction has no sign); with
+                                   a direction said, X's centre also moved that way
 the stage succeeded / the          every sub-goal constraint of the stage that asks is within
 constraints are satisfied / the    its tolerance at the current pose and clouds (the typed
 sub-goal is reached                costs, :func:`~geomanip.execution.conditions.cost_below`);
@@ -385,7 +396,9 @@ _RE_GRIPPER = re.compile(
 _RE_INSIDE = re.compile(
     r"^(?P<x>.+?) (?:is |are |has |has been |was |gets |got |goes |went |falls |fell |passes "
     r"|passed |lands |landed |is located |is positioned |is placed |is put |is dropped |is "
-    r"lying |is sitting |is resting )*(?:inside|in|into|within|through|in the middle of"
+    r"lying |is sitting |is resting |fully |completely |entirely |all the way |deep |deeply "
+    r"|now |already |securely |safely |properly |successfully |well )*(?:inside|in|into|within"
+    r"|through|in the middle of"
     r"|contained in|inside of|in the center of|in the centre of)(?: of)? (?P<y>.+)$"
 )
 _RE_ON = re.compile(
@@ -406,11 +419,21 @@ _STATE = (
     r"pulled|moved|displaced|lifted|raised|lowered|hammered in|hammered|driven in|inserted|"
     r"activated|switched on|switched off|triggered|engaged|slid|slid open|slid closed)"
 )
+_DIRECTION = (
+    r"(?:(?:to|towards?|toward|in the direction of) (?:the )?(?:robot's |its |their )?"
+    r"(?:left|right|front|back|rear)(?: side)?(?: of the robot)?|leftwards?|rightwards?|upwards?"
+    r"|downwards?|forwards?|backwards?|left|right|up|down|counter-?clockwise|anti-?clockwise"
+    r"|clockwise)"
+)
+"""A world direction after a verb of motion ("to the left", "upward", "forward")."""
+_AMOUNT = r"(?:by|for|at least|more than|over|through(?= \d))"
 _RE_STATE = re.compile(
     rf"^(?P<x>.+?) (?:{_BE} |has |have |)(?P<how>(?:(?:fully|completely|all the way|partially"
     rf"|successfully|sufficiently|properly|now|already|enough|been) )*){_STATE}"
-    r"(?: (?:down|in|up|open|closed|all the way|fully|completely|successfully|enough))*"
-    r"(?: (?:by|for|at least|more than|over) (?P<d>[^()]+?))?"
+    r"(?: (?:in|open|closed|all the way|fully|completely|successfully|enough))*"
+    rf"(?: (?P<dir>{_DIRECTION}))?"
+    rf"(?: {_AMOUNT} (?P<d>[^()]+?))?"
+    rf"(?: (?P<dir2>{_DIRECTION}))?"
     r"(?: (?:from|since) (?:its|the) (?:initial|original|start(?:ing)?) (?:position|state|pose))?$"
 )
 _RE_STAGE_OK = re.compile(
@@ -520,6 +543,120 @@ def cloud_distance(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     return float(np.min(d))
 
 
+WORLD_DIRECTIONS: Mapping[str, tuple[float, float, float]] = {
+    "left": (-1.0, 0.0, 0.0),
+    "right": (1.0, 0.0, 0.0),
+    "front": (0.0, 1.0, 0.0),
+    "back": (0.0, -1.0, 0.0),
+    "up": (0.0, 0.0, 1.0),
+    "down": (0.0, 0.0, -1.0),
+}
+"""The world frame of direction words (the paper's: x right, y front — away from the robot,
+which stands at the front edge of the table looking along +y — z up); "the robot's left" is
+the world's left."""
+
+ROTATION_TOLERANCE_RAD = float(np.radians(5.0))
+"""Slack of "X is rotated by θ": it holds once the measured rotation is at least θ − 5°
+(perception noise on a part's centre a few cm from its axis)."""
+
+ELONGATED_AXIS_RATIO = 4.0
+"""A pivot cloud whose largest principal variance is at least this many times the next is a
+pin: its principal direction is the fixed axis (else the axis is vertical)."""
+
+MIN_ROTATION_RADIUS_M = 0.01
+"""A centre closer than this to the fixed axis has no measurable angle about it."""
+
+PIVOT_WORDS: tuple[str, ...] = ("hinge", "base", "pivot", "joint", "stand")
+"""Part words of the fixed part of an object that turns (its hinge, its base)."""
+
+
+def _direction(word: str | None) -> tuple[float, float, float] | None:
+    """The world unit vector a direction phrase names; None when no direction (or a sense of
+    turning, "clockwise", which a centre's displacement does not read)."""
+    if not word:
+        return None
+    for key, aliases in (("left", ("left",)), ("right", ("right",)),
+                         ("front", ("front", "forward")), ("back", ("back", "rear", "backward")),
+                         ("up", ("up",)), ("down", ("down",))):
+        if any(re.search(rf"\b{a}", word) for a in aliases):
+            return WORLD_DIRECTIONS[key]
+    return None
+
+
+def _principal(points: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Eigenvalues (descending) and eigenvectors (columns) of a cloud's covariance."""
+    pts = np.asarray(points, dtype=np.float64)
+    cov = np.cov((pts - pts.mean(axis=0)).T) if len(pts) > 1 else np.zeros((pts.shape[1],) * 2)
+    w, v = np.linalg.eigh(np.atleast_2d(cov))
+    order = np.argsort(w)[::-1]
+    return w[order], v[:, order]
+
+
+def fixed_axis(pivot: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The fixed axis of a turning object from its pivot part's cloud: ``(point, unit
+    direction)``. The point is the cloud's centre; the direction is the cloud's principal
+    direction when the cloud is a pin (largest principal variance ≥ :data:`ELONGATED_AXIS_RATIO`
+    × the next), else world vertical (doors and faucets turn about a vertical axis)."""
+    w, v = _principal(pivot)
+    axis = np.array([0.0, 0.0, 1.0])
+    if len(w) >= 2 and w[0] > ELONGATED_AXIS_RATIO * max(w[1], 1e-12):
+        axis = v[:, 0] / np.linalg.norm(v[:, 0])
+    return _centre(pivot), axis
+
+
+def _horizontal_direction(points: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """The principal horizontal direction of a cloud (unit, in the xy-plane), or None when the
+    cloud's footprint is round (principal variances within 10 % of each other)."""
+    w, v = _principal(np.asarray(points, dtype=np.float64)[:, :2])
+    if w[0] <= 1.1 * max(w[1], 1e-12):
+        return None
+    return v[:, 0] / np.linalg.norm(v[:, 0])
+
+
+def rotation_since(first: NDArray[np.float64], now: NDArray[np.float64],
+                   pivot: NDArray[np.float64] | None = None) -> float:
+    """How far a part turned between two clouds of it, radians in [0, π].
+
+    With the cloud of the object's fixed part (``pivot``: its hinge, its base), the angle of
+    the part's centre about the fixed axis (:func:`fixed_axis`): with ``u = c − p`` projected
+    onto the plane normal to the axis ``a`` (``u ← u − (u·a) a``) for the first and the current
+    centre, ``θ = atan2(‖u₀ × u₁‖, u₀ · u₁)``. Without a pivot (or with a centre within
+    :data:`MIN_ROTATION_RADIUS_M` of the axis), the change of the part's principal horizontal
+    direction, an unsigned direction: ``θ = arccos |d₀ · d₁|`` ∈ [0, π/2] (0 for a round
+    footprint, which shows no direction)."""
+    c0, c1 = _centre(first), _centre(now)
+    if pivot is not None and len(pivot):
+        p, a = fixed_axis(pivot)
+        u0, u1 = c0 - p, c1 - p
+        u0, u1 = u0 - (u0 @ a) * a, u1 - (u1 @ a) * a
+        if min(np.linalg.norm(u0), np.linalg.norm(u1)) >= MIN_ROTATION_RADIUS_M:
+            return float(np.arctan2(np.linalg.norm(np.cross(u0, u1)), float(u0 @ u1)))
+    d0, d1 = _horizontal_direction(first), _horizontal_direction(now)
+    if d0 is None or d1 is None:
+        return 0.0
+    return float(np.arccos(min(1.0, abs(float(d0 @ d1)))))
+
+
+def _quantity(text: str | None) -> tuple[float, bool] | None:
+    """An amount "3 cm" (metres) or "45 degrees" (radians, ``True``), None when absent."""
+    if not text:
+        return None
+    from geomanip.constraints.units import BandKind, find_quantity, words_to_digits
+
+    try:
+        found = find_quantity(f"by {words_to_digits(text.strip())}")
+    except GeomanipError as exc:
+        raise FlowError(f"cannot read the amount {text!r}: {exc}") from exc
+    if found is None:
+        raise FlowError(f"cannot read the amount {text!r}; write a length such as '3 cm' or an "
+                        "angle such as '45 degrees'")
+    from geomanip.constraints.units import Dimension
+
+    band = found.band
+    value = float(band.nominal if band.kind is BandKind.LESS_THAN else band.low)
+    return value, band.dimension is Dimension.ANGLE
+
+
 def _amount(text: str | None) -> float | None:
     """A length in metres from "3 cm", "0.05 m", "5 centimeters" (None when absent)."""
     if not text:
@@ -601,7 +738,8 @@ class DefaultPredicates:
         "X is on / on top of / onto Y",
         "X is touching / in contact with / touches Y",
         "X is opened / closed / pressed / pushed / turned / activated / moved / lifted / "
-        "lowered [fully] [by D]",
+        "lowered [fully] [to the left / right / front / back, up / down] [by D]",
+        "X is opened / turned / rotated by an angle ('the door is opened by 45 degrees')",
         "the stage succeeded / the constraints are satisfied / the sub-goal is reached",
         "the task is complete (false while the episode runs: it ends at first success)",
         "any geometric relation between named parts ('X is above Y by 5 cm', 'the distance "
@@ -683,11 +821,27 @@ class DefaultPredicates:
             resolution = self.scene.resolve_part(part)
         except PerceptionError:
             return None
+        same_cloud = self._program_part_like(resolution)
+        if same_cloud is not None:
+            return same_cloud  # "the faucet handle": the program's "handle of the faucet"
         if part not in self._condition_parts:
             self._condition_parts[part] = resolution.text
             log.info("condition words %r name the scene's %s (not a part of the program): %s",
                      words, part.key, resolution.text)
         return part
+
+    def _program_part_like(self, resolution: Any) -> PartRef | None:
+        """The program part the selector maps to the same labels and mask operation as
+        ``resolution`` (the same cloud under another name), or None."""
+        assert self.scene is not None
+        for p in self.parts:
+            try:
+                r = self.scene.resolve_part(p)
+            except PerceptionError:
+                continue
+            if r.labels == resolution.labels and r.op == resolution.op and not r.fallback:
+                return p
+        return None
 
     def _resolve(self, words: str) -> PartRef | None:
         """The part ``words`` name: the robot; with a scene, a part of the scene object they
@@ -777,7 +931,8 @@ class DefaultPredicates:
         if m and not (m.group("state") in ("open", "opened", "closed", "shut")
                       and resolve_part(m.group("x"), ()) == ROBOT):
             x = self._part(m.group("x"), original)
-            return self._state(x, m.group("state"), m.group("how") or "", m.group("d"), text)
+            return self._state(x, m.group("state"), m.group("how") or "", m.group("d"), text,
+                               m.group("dir") or m.group("dir2"))
         m = _RE_INSIDE.match(text)
         if m and not re.search(r"\b(?:contact|touch)", text):
             x, y = self._part(m.group("x"), original), self._part(m.group("y"), original)
@@ -871,23 +1026,96 @@ class DefaultPredicates:
             raise FlowError(f"the cost of '{text or rel.describe()}' is not finite ({cost})")
         return cost <= term.tolerance
 
-    def _state(self, x: PartRef, state: str, how: str, amount: str | None, text: str) -> Reading:
-        d = _amount(amount)
+    def _state(self, x: PartRef, state: str, how: str, amount: str | None, text: str,
+               direction: str | None = None) -> Reading:
+        """"X is opened / pressed / moved / rotated [to the left] [by d | by θ]".
+
+        A length (or none): X's centre moved at least ``d`` (default :data:`STATE_CHANGE_M`,
+        "fully" :data:`FULL_STATE_CHANGE_M`), along the world direction said ("to the left",
+        "up"; see :data:`WORLD_DIRECTIONS`) or the verb's ("lifted" up, "lowered" down), else
+        in any direction. An angle ("opened by 45 degrees", "turned by 90 degrees"): X turned at
+        least ``θ − ROTATION_TOLERANCE_RAD`` (:func:`rotation_since`, about the fixed axis of
+        the object's hinge or base when the program or the scene has one, see
+        :meth:`_pivot`), and, with a direction said, its centre moved that way."""
+        quantity = _quantity(amount)
         full = bool(re.search(r"\b(?:fully|completely|all the way|sufficiently|enough)\b",
                               f"{how} {text}"))
-        need = d if d is not None else (FULL_STATE_CHANGE_M if full else STATE_CHANGE_M)
         since = "stage" if state in _MOVE_WORDS else "first"
-        sign = 1.0 if state in _UP_WORDS else -1.0 if state in _DOWN_WORDS else 0.0
+        toward = _direction(direction)
+        if toward is None:
+            toward = (WORLD_DIRECTIONS["up"] if state in _UP_WORDS
+                      else WORLD_DIRECTIONS["down"] if state in _DOWN_WORDS else None)
+        if quantity is not None and quantity[1]:
+            return self._rotated(x, quantity[0], since, toward, text)
+        need = quantity[0] if quantity is not None else (
+            FULL_STATE_CHANGE_M if full else STATE_CHANGE_M)
 
         def test(s: Scene) -> bool:
             if x.is_robot:
                 raise FlowError(f"'{text}' asks how far the gripper moved; name a part instead")
             delta = _centre(s.cloud(x)) - _centre(s.cloud(x, since))
-            moved = float(sign * delta[2]) if sign else float(np.linalg.norm(delta))
+            moved = float(delta @ np.asarray(toward)) if toward else float(np.linalg.norm(delta))
             return moved >= need - MOVE_SLACK_M
 
+        way = "" if toward is None else f" toward {tuple(int(v) for v in toward)}"
         return Reading(f"{state}", (x,), False, test,
-                       f"{text} (moved ≥ {need * 100:.1f} cm since the {since} observation)")
+                       f"{text} (moved ≥ {need * 100:.1f} cm{way} since the {since} observation)")
+
+    def _pivot(self, x: PartRef) -> PartRef | None:
+        """The fixed part of ``x``'s object that ``x`` turns about: a program part of the same
+        object whose part word is one of :data:`PIVOT_WORDS` (its hinge, its base), else — with
+        the scene — the scene's part of that object a pivot word names (not a fallback to the
+        whole object, and not ``x``'s own labels), recorded as a condition part; None."""
+        if x.is_robot:
+            return None
+        for p in self.parts:
+            if p != x and p.obj == x.obj and any(w in _words(p.part) for w in PIVOT_WORDS):
+                return p
+        if self.scene is None:
+            return None
+        try:
+            own = set(self.scene.resolve_part(x).labels)
+        except PerceptionError:
+            own = set()
+        for word in PIVOT_WORDS:
+            candidate = PartRef(word, x.obj)
+            try:
+                res = self.scene.resolve_part(candidate)
+            except PerceptionError:
+                return None
+            if res.fallback or set(res.labels) <= own:
+                continue
+            if candidate not in self._condition_parts:
+                self._condition_parts[candidate] = res.text
+            return candidate
+        return None
+
+    def _rotated(self, x: PartRef, angle: float, since: str,
+                 toward: tuple[float, float, float] | None, text: str) -> Reading:
+        """"X is rotated / opened / turned by θ": :func:`rotation_since` (X's first or
+        stage-start cloud → now, about the pivot's fixed axis when there is one) is at least
+        ``θ − ROTATION_TOLERANCE_RAD``; with a direction, X's centre also moved that way."""
+        pivot = self._pivot(x)
+
+        def test(s: Scene) -> bool:
+            if x.is_robot:
+                raise FlowError(f"'{text}' asks how far the gripper turned; name a part instead")
+            before, now = s.cloud(x, since), s.cloud(x)
+            axis_cloud = s.cloud(pivot, "first") if pivot is not None else None
+            turned = rotation_since(before, now, axis_cloud)
+            if turned < angle - ROTATION_TOLERANCE_RAD:
+                return False
+            if toward is None:
+                return True
+            return float((_centre(now) - _centre(before)) @ np.asarray(toward)) > 0.0
+
+        about = f"about the axis of {pivot.key}" if pivot is not None else (
+            "its principal horizontal direction")
+        parts = (x,) if pivot is None else (x, pivot)
+        return Reading("rotated", parts, False, test,
+                       f"{text} (turned ≥ {np.degrees(angle):.0f}° − "
+                       f"{np.degrees(ROTATION_TOLERANCE_RAD):.0f}°, {about}, since the {since} "
+                       "observation)")
 
     def _moved_into(self, x: PartRef, y: PartRef, how: str, amount: str | None, text: str,
                     *, toward: bool) -> Reading:
