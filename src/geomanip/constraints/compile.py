@@ -14,6 +14,20 @@ stored in the gripper frame (``p_g = R0ᵀ(p − t0)``, ``d_g = R0ᵀ d``). Robo
 the pose: the gripper centre is ``t``; "approach" (also "the heading direction / axis of the
 gripper") is ``R[:, 2]``; "binormal" is ``R[:, 1]``; "the normal of the gripper" is ``R[:, 0]``.
 
+**Pushed parts** (``compile_stage(..., contact_pushes=True)``, as the executor compiles move
+stages): a sub-goal none of whose references moves with the gripper — "the handle of the door
+rotates around the hinge of the door by 60 degrees" with nothing held, "the center of the red
+handle is below its initial position by 10 cm" — would have a constant cost. Its subject (the
+first reference) is then a **contact attachment** (:class:`ContactPush`): for the stage it and
+the parts of its object that move with it (the rule above: the hinge, base, frame, … stay)
+move with the gripper, which the executor first puts against the part on the side opposite to
+where it must go. A pushed part's rotation or orbit turns the gripper's contact point with it:
+the gripper centre goes where the rotation takes its stage-start position, along the arc
+"the distance between the gripper centre and the axis's point remains unchanged" (an implied
+path term; a written "the distance between the part and the axis remains unchanged" is the
+same arc and is replaced by it). Direction-only sub-goals (angles) get no contact: a
+translation-only gripper cannot turn a part by pushing it.
+
 **Which geometry a role uses.** A reference's geometry word gives a feature
 (:func:`~geomanip.geometry.features.compute_feature`). Where a relation needs a direction and
 the word names a point ("the surface of the table" → "area"), the part's plane (its normal) is
@@ -51,7 +65,7 @@ the disk of a part named opening / ring / rim / hoop / hole (see
 about linearly with the violation: 1 per metre for lengths, ≈ 1 per radian for angles. Each
 term carries ``tolerance``: 1 cm for length terms, sin 1° for angle terms, 2 cm-equivalent for
 rotate / orbit (position plus orientation error). A rotate / orbit whose subject does not move
-with the gripper compiles to a constant cost (logged as a warning).
+with the gripper (and is not pushed) compiles to a constant cost (logged as a warning).
 
 **Grasp stages** get one extra sub-goal term first: the gripper centre reaches the centre of
 the grasp target's cloud (``grasp_reach=False`` leaves it out). Release stages have no terms.
@@ -127,6 +141,7 @@ from geomanip.constraints.relation_types import (
     Return,
     Rotate,
     relation_refs,
+    unwrap,
 )
 from geomanip.constraints.relations import GRIPPER_CENTER, is_plane_ref, parse_relation
 from geomanip.constraints.units import Band
@@ -148,6 +163,7 @@ from geomanip.geometry.pose import APPROACH_AXIS, BINORMAL_AXIS, Pose
 from geomanip.program.ir import (
     ROBOT_OBJECT,
     Constraint,
+    ConstraintKind,
     GeometricRef,
     PartRef,
     Stage,
@@ -175,6 +191,8 @@ class CompiledStage:
         subgoal_relations: the typed relation of each sub-goal term.
         path_relations: the typed relation of each path term.
         grasped: the part held during the stage, if any.
+        contact: the contact attachment of the stage (a part the gripper must push or pull),
+            if any (:func:`contact_push`).
     """
 
     stage: Stage
@@ -185,6 +203,7 @@ class CompiledStage:
     subgoal_relations: tuple[Relation, ...]
     path_relations: tuple[Relation, ...]
     grasped: PartRef | None = None
+    contact: ContactPush | None = None
 
     @property
     def relations(self) -> tuple[Relation, ...]:
@@ -262,25 +281,151 @@ class Attachment:
     "joint", "pivot", "axle", "rail", "mount" or "stand": holding a door's handle does not move
     its hinge) — unless the grasped part is itself such a part.
 
+    A **contact attachment** (``pushed``): the gripper pushes or pulls ``pushed`` without
+    holding it, so for the stage ``pushed`` and the parts of its object that move with it (by
+    the same rule) move with the gripper too (see :func:`contact_push`).
+
     Attributes:
         grasped: the part held, if any.
         explicit: the exact set of moving parts, overriding the rule above.
+        pushed: the part the gripper pushes this stage (a contact attachment), if any.
     """
 
     grasped: PartRef | None = None
     explicit: frozenset[PartRef] | None = None
+    pushed: PartRef | None = None
 
     def moves(self, part: PartRef) -> bool:
         if part.obj == ROBOT_OBJECT:
             return True
+        if self.pushed is not None and _moves_with(part, self.pushed):
+            return True
         if self.explicit is not None:
             return part in self.explicit
         g = self.grasped
-        if g is None or part.obj != g.obj:
-            return False
-        if part == g or _ANCHOR_PART.search(g.part):
-            return True
-        return _ANCHOR_PART.search(part.part) is None
+        return g is not None and _moves_with(part, g)
+
+    def is_pushed(self, part: PartRef) -> bool:
+        """``part`` moves only because the gripper pushes ``pushed`` (a contact attachment)."""
+        return self.pushed is not None and _moves_with(part, self.pushed) and not (
+            self.grasped is not None and _moves_with(part, self.grasped))
+
+
+def _moves_with(part: PartRef, held: PartRef) -> bool:
+    """Whether ``part`` moves rigidly with ``held`` (the :class:`Attachment` rule)."""
+    if part.obj != held.obj:
+        return False
+    if part == held or _ANCHOR_PART.search(held.part):
+        return True
+    return _ANCHOR_PART.search(part.part) is None
+
+
+@dataclass(frozen=True)
+class ContactPush:
+    """A part the gripper moves by pushing or pulling it (a contact attachment).
+
+    A move stage whose sub-goal constrains a part that is neither held nor the robot's has a
+    cost that does not depend on the gripper pose (the part stands still in the solver). A
+    robot moves such a part by pushing it: for the stage the part (and the parts of its object
+    that move with it, :class:`Attachment`) moves with the gripper, once the gripper is in
+    contact on the side the part must move away from.
+
+    Attributes:
+        part: the pushed part (the subject of the first such sub-goal).
+        reasons: the descriptions of the sub-goals whose cost would otherwise be constant.
+        point: the subject's point in the world at compile time (metres).
+        direction: for a rotation or orbit, the unit tangent of the subject point's arc at its
+            start, ``sign(θ) u × (p − c)`` (``u`` the axis direction through ``c``); ``None``
+            for a translation: the direction is the solved displacement of the gripper.
+        sense_given: whether the text gives the sense of a rotation ("clockwise",
+            "counter-clockwise", a signed angle); a rotation axis's sign is only the sign rule,
+            so without it the sense is open.
+        arc: for a rotation or orbit, ``(axis point, axis direction, angle in radians)``.
+    """
+
+    part: PartRef
+    reasons: tuple[str, ...]
+    point: Vec
+    direction: Vec | None = None
+    sense_given: bool = True
+    arc: tuple[Vec, Vec, float] | None = None
+
+    def to_json(self) -> dict[str, object]:
+        """Plain-JSON summary for the stage record."""
+        out: dict[str, object] = {
+            "part": self.part.key, "why": list(self.reasons),
+            "point_m": [round(float(v), 5) for v in self.point],
+        }
+        if self.direction is not None:
+            out["arc_tangent"] = [round(float(v), 4) for v in self.direction]
+        if self.arc is not None:
+            out["angle_deg"] = round(float(np.degrees(self.arc[2])), 2)
+            out["sense_given"] = self.sense_given
+        return out
+
+
+_SENSE_WORDS = re.compile(r"clockwise|counter|anti-?clockwise|-\s*\d")
+
+
+def _subject(rel: Relation) -> GeometricRef:
+    """The reference a relation moves (its first; a colinear relation's point)."""
+    rel = unwrap(rel)
+    if isinstance(rel, Colinear):
+        return rel.point
+    return relation_refs(rel)[0]
+
+
+def _is_constant(rel: Relation, att: Attachment) -> bool:
+    """Whether no reference of ``rel`` moves with the gripper (its cost is constant)."""
+    return not any(att.moves(r.part_ref) for r in relation_refs(rel))
+
+
+def contact_push(
+    constraints: Sequence[tuple[Constraint, Relation]],
+    att: Attachment,
+    clouds: PartClouds,
+    start_pose: Pose,
+) -> ContactPush | None:
+    """The contact attachment a move stage needs, or ``None``.
+
+    A sub-goal none of whose references moves with the gripper (robot parts, the held
+    object's) has a constant cost; unless it is about directions only (an angle cannot be
+    served by pushing with a translation-only gripper), its subject — the first reference, a
+    colinear relation's point — is the pushed part. Every such sub-goal on the same object
+    is a reason; sub-goals on other objects are left as they are (logged).
+    """
+    found: PartRef | None = None
+    reasons: list[str] = []
+    first: Relation | None = None
+    for c, rel in constraints:
+        inner = unwrap(rel)
+        if isinstance(inner, Angular) or not _is_constant(rel, att):
+            continue
+        subj = _subject(rel)
+        if subj.obj == ROBOT_OBJECT or subj.part_ref not in clouds.current:
+            continue
+        if found is None:
+            found, first = subj.part_ref, inner
+        elif not _moves_with(subj.part_ref, found):
+            log.warning("%s: a second pushed object (%s) in one stage is not pushed",
+                        c.description, subj.part_ref.key)
+            continue
+        reasons.append(c.description)
+    if found is None or first is None:
+        return None
+    rs = _Resolver(clouds, start_pose, att, Kinematics(start_pose.rotation))
+    point = rs.point_world(_subject(first), CURRENT)
+    if isinstance(first, Rotate | Orbit):
+        c0, u = _turn_axis(first, rs)
+        angle = first.angle_rad
+        tangent = np.cross(u, point - c0) * np.sign(angle)
+        n = float(np.linalg.norm(tangent))
+        return ContactPush(
+            part=found, reasons=tuple(reasons), point=point,
+            direction=tangent / n if n > 1e-9 else None,
+            sense_given=bool(_SENSE_WORDS.search(reasons[0])), arc=(c0, u, angle),
+        )
+    return ContactPush(part=found, reasons=tuple(reasons), point=point)
 
 
 def _kind(ref: GeometricRef) -> FeatureKind:
@@ -633,17 +778,25 @@ def _turn(rel: Rotate | Orbit, rs: _Resolver) -> _Built:
         anchor_cur = rs.point_world(a, CURRENT)
         anchor_init = rs.point_world(a, INITIAL)
         Q = kabsch_rotation(rs.cloud(a.part_ref, CURRENT), rs.cloud(a.part_ref, INITIAL))
+    c, u = _turn_axis(rel, rs)
+    if rs.attachment.is_pushed(a.part_ref):
+        # A pushed part turns about its axis and the gripper's contact point turns with it:
+        # the gripper centre goes where the rotation (orbit: the anchor's translation) takes
+        # its stage-start position; the arc itself is the stage's implied path term.
+        if isinstance(rel, Rotate):
+            target = rotate_about_line(t0, c, u, rel.angle_rad)
+        else:
+            target = t0 + rotate_about_line(anchor_init, c, u, rel.angle_rad) - anchor_init
+        return _Built(
+            (Source.moving_point(np.zeros(3)), Source.fixed_point(target)), coincide_points,
+            DISTANCE_TOLERANCE_M,
+            {"targets": (target,), "axis_point": c, "axis_direction": u, "pushed": True},
+        )
     k_cur = keypoints(anchor_cur, R0)
     k_init = keypoints(anchor_init, Q @ R0)
     if isinstance(rel, Rotate):
-        c, u = rs.line_world(rel.axis, INITIAL)
         targets = [rotate_about_line(k, c, u, rel.angle_rad) for k in k_init]
     else:
-        ref = rel.center
-        if _is_robot(ref) or _kind(ref) is not FeatureKind.POINT:
-            c, u = rs.line_world(ref, INITIAL)
-        else:
-            c, u = rs.point_world(ref, INITIAL), WORLD_UP.copy()
         new_anchor = rotate_about_line(anchor_init, c, u, rel.angle_rad)
         targets = [k + (new_anchor - anchor_init) for k in k_init]
     if rs.moving(a):
@@ -658,6 +811,18 @@ def _turn(rel: Rotate | Orbit, rs: _Resolver) -> _Built:
         sources, keypoint_fn(targets), MOTION_TOLERANCE,
         {"targets": tuple(targets), "axis_point": c, "axis_direction": u},
     )
+
+
+def _turn_axis(rel: Rotate | Orbit, rs: _Resolver) -> tuple[Vec, Vec]:
+    """The line a rotation turns about, or an orbit goes around (point, unit direction), from
+    the stage-start clouds: a rotation's axis line; an orbit centre's line when it names a
+    direction, else the vertical through its point."""
+    if isinstance(rel, Rotate):
+        return rs.line_world(rel.axis, INITIAL)
+    ref = rel.center
+    if _is_robot(ref) or _kind(ref) is not FeatureKind.POINT:
+        return rs.line_world(ref, INITIAL)
+    return rs.point_world(ref, INITIAL), WORLD_UP.copy()
 
 
 def compile_relation(
@@ -698,8 +863,9 @@ def _compile_constraint(
     rs_args: tuple[PartClouds, Pose, Attachment],
     kin: Kinematics,
     home: Pose | None = None,
+    rel: Relation | None = None,
 ) -> tuple[GeometricTerm, Relation]:
-    rel = parse_relation(c)
+    rel = parse_relation(c) if rel is None else rel
     try:
         term = compile_relation(
             rel, *rs_args, name=c.description, kind=c.kind.value, kinematics=kin, home=home
@@ -722,6 +888,7 @@ def compile_stage(
     grasp_reach: bool = True,
     moving: Collection[PartRef] | None = None,
     home: Pose | None = None,
+    contact_pushes: bool = False,
 ) -> CompiledStage:
     """Compile a stage's constraints into cost terms (see the module docstring).
 
@@ -736,6 +903,10 @@ def compile_stage(
             overriding the grasped-object rule of :class:`Attachment`.
         home: the gripper pose at the episode start: the target of "the gripper returns to
             its initial position" (default: the stage start, ``start_pose``).
+        contact_pushes: give a move stage whose sub-goal has a constant cost on a part that
+            is not held a contact attachment (:func:`contact_push`; the executor asks for
+            it, since it brings the gripper into contact first; False, the default: the cost
+            stays constant, logged).
 
     Raises:
         RelationError: a description maps to no relation, or names a part with no cloud.
@@ -743,6 +914,16 @@ def compile_stage(
     """
     kin = Kinematics(start_pose.rotation)
     att = Attachment(grasped, None if moving is None else frozenset(moving))
+    contact: ContactPush | None = None
+    subgoals = [(c, parse_relation(c)) for c in stage.subgoals]
+    paths = [(c, parse_relation(c)) for c in stage.paths]
+    if stage.kind is StageKind.MOVE and contact_pushes:
+        contact = _contact_or_none(subgoals, att, clouds, start_pose)
+        if contact is not None:
+            att = Attachment(att.grasped, att.explicit, pushed=contact.part)
+            log.info("stage %r: the gripper pushes %s (%s)", stage.name, contact.part.key,
+                     "; ".join(contact.reasons))
+            paths = _arc_paths(paths, contact, subgoals, att)
     args = (clouds, start_pose, att)
     sub_terms: list[GeometricTerm] = []
     sub_rels: list[Relation] = []
@@ -761,12 +942,12 @@ def compile_stage(
                 )
                 sub_terms.append(term)
                 sub_rels.append(rel)
-            for c in stage.subgoals:
-                term, rel = _compile_constraint(c, args, kin, home)
+            for c, parsed in subgoals:
+                term, rel = _compile_constraint(c, args, kin, home, parsed)
                 sub_terms.append(term)
                 sub_rels.append(rel)
-        for c in stage.paths:
-            term, rel = _compile_constraint(c, args, kin, home)
+        for c, parsed in paths:
+            term, rel = _compile_constraint(c, args, kin, home, parsed)
             path_terms.append(term)
             path_rels.append(rel)
     return CompiledStage(
@@ -778,7 +959,60 @@ def compile_stage(
         subgoal_relations=tuple(sub_rels),
         path_relations=tuple(path_rels),
         grasped=grasped,
+        contact=contact,
     )
+
+
+def _contact_or_none(
+    subgoals: Sequence[tuple[Constraint, Relation]], att: Attachment, clouds: PartClouds,
+    start_pose: Pose,
+) -> ContactPush | None:
+    try:
+        return contact_push(subgoals, att, clouds, start_pose)
+    except (GeometryError, PerceptionError) as exc:
+        log.warning("no contact attachment: %s", exc)
+        return None
+
+
+IMPLIED_ARC = "the distance between the gripper and the axis it turns the pushed part about remains unchanged"
+"""The description of the implied path term of a pushed rotation (the arc)."""
+
+
+def _arc_paths(
+    paths: list[tuple[Constraint, Relation]],
+    contact: ContactPush,
+    subgoals: Sequence[tuple[Constraint, Relation]],
+    att: Attachment,
+) -> list[tuple[Constraint, Relation]]:
+    """The path constraints of a stage that pushes a part around an axis: the pushed part's
+    "distance to the axis remains unchanged" (its arc) is the gripper's, since the gripper
+    turns with the part; written or not, it is the path term "the distance between the
+    gripper centre and the axis's point remains unchanged". Other path constraints stay."""
+    turn: Rotate | Orbit | None = None
+    for _c, r in subgoals:
+        inner = unwrap(r)
+        if isinstance(inner, Rotate | Orbit) and _subject(inner).part_ref == contact.part:
+            turn = inner
+            break
+    if turn is None:
+        return paths
+    axis = turn.axis if isinstance(turn, Rotate) else turn.center
+    if _is_robot(axis):
+        return paths
+    kept: list[tuple[Constraint, Relation]] = []
+    for c, rel in paths:
+        inner = unwrap(rel)
+        refs = {r.part_ref for r in relation_refs(inner)}
+        if (isinstance(inner, Distance) and inner.band is None and axis.part_ref in refs
+                and any(att.is_pushed(p) or p.obj == ROBOT_OBJECT for p in refs)):
+            log.info("path %r: implied by the pushed part's arc (the gripper's distance to "
+                     "the axis)", c.description)
+            continue
+        kept.append((c, rel))
+    pivot = GeometricRef("center", axis.part, axis.obj)
+    implied = Constraint(ConstraintKind.PATH, (GRIPPER_CENTER, pivot), IMPLIED_ARC)
+    kept.append((implied, Remains(Distance(GRIPPER_CENTER, pivot, None))))
+    return kept
 
 
 def _moving_parts(
