@@ -124,6 +124,13 @@ class ExecutorConfig:
             stop — the table, the reach limit — is accepted).
         empty_closed_opening: gripper opening at or below which a closed hand holds nothing
             (used only when the environment has no ``holding()``).
+        contact_standoff_m: a pushed part's contact point is this far off its near face.
+        contact_reach_m: the gripper counts as touching a part within this distance (no
+            approach then).
+        contact_lateral_m: radius of the line through the pushed point along which its near
+            face is measured.
+        fingertip_depth_m: the fingertips are this far below the gripper centre.
+        close_steps: steps the fingers are given to close before a push from where they are.
         observe_rgb: render the colour image at each perception. Geometry needs only depth
             and segmentation; colour is for perceivers, planners or flow conditions that look
             at the image (a VLM selector, an image question). With False the executor asks
@@ -146,6 +153,11 @@ class ExecutorConfig:
     grasp_depth_m: float = 0.0
     settle_passes: int = 2
     empty_closed_opening: float = 0.3
+    contact_standoff_m: float = 0.03
+    contact_reach_m: float = 0.02
+    contact_lateral_m: float = 0.02
+    fingertip_depth_m: float = 0.045
+    close_steps: int = 15
     observe_rgb: bool = True
     solver: SolverConfig = field(default_factory=lambda: SolverConfig(translation_only=True))
 
@@ -316,6 +328,7 @@ class StageExecutor:
         self._observe_takes_rgb: bool | None = None
         self._closed = False
         self._compile_takes_home: bool | None = None
+        self._compile_takes_contact = False
         self.home: Pose | None = None
 
     # ----------------------------------------------------------------- properties
@@ -718,6 +731,16 @@ class StageExecutor:
         from geomanip.solver.subgoal import solve_subgoal
 
         res = solve_subgoal(list(compiled.subgoal), start, self.config.solver)
+        contact = getattr(compiled, "contact", None)
+        # A stage that pushes a part it does not hold: get in contact on the side opposite to
+        # where the part must go, then solve again from there (the stage-start clouds,
+        # "initial", stay those from before the approach).
+        if contact is not None and self._approach_contact(contact, res, start, clouds, record):
+            obs, clouds = self._fresh(parts)
+            start = obs.ee_pose
+            clouds = clouds.with_initial(self._stage_start_clouds)
+            compiled = self._compile(stage, clouds, start)
+            res = solve_subgoal(list(compiled.subgoal), start, self.config.solver)
         t2 = time.perf_counter()
         goal = Pose(np.asarray(start.rotation), np.asarray(res.pose.translation))
         # Without path terms the path is the straight line to the goal: nothing to solve.
@@ -754,9 +777,91 @@ class StageExecutor:
                 "; ".join(rep.notes[-2:]) or "blocked") + ")"
         return True, "sub-goal reached" + ("" if res.satisfied else " (solve not satisfied)")
 
+    def _approach_contact(self, contact: Any, res: Any, start: Pose, clouds: PartClouds,
+                          record: StageRecord) -> bool:
+        """Put the gripper against ``contact.part`` on the side opposite to the direction
+        ``d`` the part must move: for a rotation the tangent of its arc at the start
+        (``contact.direction``), else the solved displacement of the gripper (which carries
+        the part). Returns whether the gripper moved (the stage is then solved again).
+
+        The contact point is ``c = p + s d`` with ``p`` the subject's point and
+        ``s = min(0, min_i (q_i − p)·d) − standoff − f max(0, −d_z)`` over the cloud points
+        ``q_i`` within :attr:`ExecutorConfig.contact_lateral_m` of the line through ``p``
+        along ``d`` (the part's near face on that line; ``f`` the fingertip depth, for a push
+        down). The gripper rises to ``c_z + h``, moves over ``c`` and descends (a push down
+        goes straight to ``c``, which is above the part). No motion when the gripper's body
+        (its centre down to the fingertips) is already within
+        :attr:`ExecutorConfig.contact_reach_m` of the part and behind it along ``d``."""
+        cfg = self.config
+        hand = np.asarray(start.translation, dtype=np.float64)
+        entry: dict[str, Any] = {"contact": contact.to_json()}
+        record.solves.append(entry)
+        d = None if contact.direction is None else np.asarray(contact.direction, dtype=np.float64)
+        if d is None:
+            disp = np.asarray(res.pose.translation, dtype=np.float64) - hand
+            n = float(np.linalg.norm(disp))
+            if n < 1e-3:
+                entry["contact"]["approach"] = "none: the solve moves nothing"
+                return False
+            d = disp / n
+        entry["contact"]["direction"] = _vec(d)
+        if contact.part not in clouds:
+            entry["contact"]["approach"] = "none: the part has no cloud"
+            return False
+        P = np.asarray(clouds.get(contact.part), dtype=np.float64)
+        p = np.asarray(contact.point, dtype=np.float64)
+        body = np.linspace(0.0, cfg.fingertip_depth_m, 6)[:, None] * np.array([0.0, 0.0, -1.0]) + hand
+        gap = float(np.min(np.linalg.norm(P[None, :, :] - body[:, None, :], axis=2)))
+        ahead = float((P.mean(axis=0) - hand) @ d)
+        entry["contact"]["gap_m"] = round(gap, 4)
+        if gap <= cfg.contact_reach_m and ahead > 0.0:
+            entry["contact"]["approach"] = "skipped: the gripper already touches the part behind it"
+            if self.holding is None and not self._closed:
+                # push with closed fingers: close them here (open ones may straddle the part)
+                self._closed = True
+                hold = getattr(self.env, "hold", None)
+                if callable(hold):
+                    hold(self.config.close_steps, gripper_closed=True)
+                    if self.done:
+                        raise EpisodeOver("episode over")
+                return True
+            return False
+        q = P - p
+        along = q @ d
+        lateral = np.linalg.norm(q - along[:, None] * d[None, :], axis=1)
+        near = along[lateral <= cfg.contact_lateral_m]
+        lead = min(0.0, float(near.min())) if len(near) else 0.0
+        s = lead - cfg.contact_standoff_m - cfg.fingertip_depth_m * max(0.0, -float(d[2]))
+        c = p + s * d
+        c[2] = max(c[2], cfg.min_grasp_z_m)
+        entry["contact"]["contact_point_m"] = _vec(c)
+        rot = np.asarray(start.rotation)
+        if self.holding is None and not self._closed:
+            self._closed = True  # push with closed fingers (they close during the approach)
+        closed = self._closed
+        if float(d[2]) < -0.7:  # a push down: the contact point is above the part
+            entry["contact"]["approach"] = "straight to the point above the part"
+            if hand[2] < c[2]:
+                self._track([Pose(rot, np.array([hand[0], hand[1], c[2]]))], record,
+                            closed=closed, label="contact (rise)")
+            self._goto(c, rot, record, closed=closed, label="contact")
+            return True
+        above = c + np.array([0.0, 0.0, cfg.approach_height_m])
+        safe_z = max(hand[2], above[2])
+        if hand[2] < safe_z - 1e-3:
+            self._track([Pose(rot, np.array([hand[0], hand[1], safe_z]))], record,
+                        closed=closed, label="contact (rise)")
+        self._goto(np.array([above[0], above[1], safe_z]), rot, record, closed=closed,
+                   label="over the contact point")
+        self._goto(c, rot, record, closed=closed, label="contact (descend)")
+        entry["contact"]["approach"] = "from above, then lowered"
+        return True
+
     def _compile(self, stage: Stage, clouds: PartClouds, start: Pose) -> Any:
         """``compile_fn`` of the stage, given the episode's :attr:`home` pose when it takes
-        ``home`` (``compile_stage`` and the code-mode compiler do)."""
+        ``home`` (``compile_stage`` and the code-mode compiler do), and for a move stage
+        ``contact_pushes=True`` when it takes that (``compile_stage``: a part the stage moves
+        but the hand does not hold is pushed, :meth:`_approach_contact`)."""
         if self._compile_takes_home is None:
             import inspect
 
@@ -766,9 +871,14 @@ class StageExecutor:
                 params = {}  # type: ignore[assignment]
             self._compile_takes_home = "home" in params or any(
                 p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+            self._compile_takes_contact = "contact_pushes" in params or any(
+                p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+        kwargs: dict[str, Any] = {}
         if self._compile_takes_home and self.home is not None:
-            return self.compile_fn(stage, clouds, start, self.holding, home=self.home)
-        return self.compile_fn(stage, clouds, start, self.holding)
+            kwargs["home"] = self.home
+        if self._compile_takes_contact and stage.kind is StageKind.MOVE:
+            kwargs["contact_pushes"] = True
+        return self.compile_fn(stage, clouds, start, self.holding, **kwargs)
 
     def _dropped(self) -> bool:
         """The hand no longer holds its object, by proprioception: the environment's
