@@ -150,3 +150,27 @@ def test_the_disk_of_a_ring_is_its_centre_axis_and_radius(w, r) -> None:
 
 def test_side_enum_is_unchanged() -> None:
     assert Side.TOP.vector.tolist() == [0.0, 0.0, 1.0]
+
+
+def test_canonical_geometry_word_is_identity_on_known_words() -> None:
+    """Every word the vocabulary knows is its own canonical word."""
+    from geomanip.geometry.features import canonical_geometry_word, known_geometry_words
+
+    assert all(canonical_geometry_word(w) == w for w in known_geometry_words())
+
+
+@pytest.mark.parametrize(
+    ("word", "canonical"),
+    [
+        ("bottom board", "bottom surface"), ("top shelf", "top surface"), ("Left Side Panel", "left surface"),
+        ("front knob", "front"), ("exact center", "center"), ("pivot axis", "axis"), ("lid centre", "centre"),
+        ("gizmo", None), ("very odd thing", None),
+    ],
+)  # fmt: skip
+def test_canonical_geometry_word_of_unknown_phrases(word: str, canonical: str | None) -> None:
+    """An unknown phrase maps to the known word it means, or to nothing; a mapped word is known."""
+    from geomanip.geometry.features import canonical_geometry_word, is_geometry_word
+
+    got = canonical_geometry_word(word)
+    assert got == canonical
+    assert got is None or is_geometry_word(got)

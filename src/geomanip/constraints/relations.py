@@ -51,6 +51,14 @@ first tuple reference the words do not name, else the gripper centre.
   height;
 * press B by d: move from the stage start towards B's point and d past it;
 * near / close to / next to: within 5 cm (:data:`NEAR_DISTANCE_M`); "within d of": within d;
+* striking ("hits", "strikes", "knocks", "taps", "bumps", "pushes against"): A reaches B's
+  point (on B's plane for a plane B); with a depth, a press of B by it;
+* "A is on / along the axis (normal, centre line) of B": A on that line (colinear); with a
+  second clause on a side, "A is on the axis of B, d in front of B": A directly in front of B
+  by d (the line through B along the side's direction, which stands for B's axis);
+* geometry words: a reference's word the feature vocabulary does not know is replaced, after
+  matching, by the known word it means or by the centre (:func:`known_geometry`), so a
+  typed relation always compiles ("the bottom board of the middle stack" → its bottom surface);
 * return: back to A's stage-start point (the robot: the episode's home pose when given).
 
 A description that maps to no relation raises :class:`~geomanip.errors.RelationError` listing
@@ -59,11 +67,13 @@ the supported forms (:data:`SUPPORTED_FORMS`), so a repair loop can feed it back
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, cast
 
 import numpy as np
 
@@ -91,7 +101,13 @@ from geomanip.constraints.relation_types import (
 )
 from geomanip.constraints.units import Band, BandKind, Dimension, find_quantity, words_to_digits
 from geomanip.errors import GeometryError, ProgramError, RelationError
-from geomanip.geometry.features import FeatureKind, Side, geometry_kind, is_geometry_word
+from geomanip.geometry.features import (
+    FeatureKind,
+    Side,
+    canonical_geometry_word,
+    geometry_kind,
+    is_geometry_word,
+)
 from geomanip.program.ir import DEFAULT_GEOMETRY, ROBOT_OBJECT, Constraint, GeometricRef
 from geomanip.program.refs import parse_ref
 
@@ -114,7 +130,10 @@ SUPPORTED_FORMS = """supported relations (A, B are "the <geometry> of the <part>
   A is aligned with B [along the x | y | z axis]   (two points: the line through them along
       the axis, default the vertical: A directly above / below B) | A is vertically aligned
       with B | A is level with | flush with | at the same height as B | A is centered on B
-  A reaches | coincides with | is at B
+  A reaches | coincides with | is at B | A hits | strikes | knocks | taps | pushes against B
+      (A reaches B's point; "strikes B by 2 cm" presses B by 2 cm)
+  A is on | along the axis | normal of B   (colinear) | A is on the axis of B, 10 cm in front of B
+      (directly in front of B by 10 cm: on the line through B along that side)
   A touches | is in contact with | is touching B   (within 2 cm of B's surface)
   A rests on | is on | lies on B   (over B's top face, at most 3 cm above it)
   A is inside | within | in | into B   (B's box, or the disk of an opening / ring / rim / hoop)
@@ -148,6 +167,23 @@ def _private_split_ref(text: str) -> GeometricRef:
             return GeometricRef(pieces[0], "body", pieces[1])
         return GeometricRef(DEFAULT_GEOMETRY, pieces[0], pieces[1])
     return GeometricRef(DEFAULT_GEOMETRY, "body", pieces[0])
+
+
+def known_geometry(ref: GeometricRef) -> GeometricRef:
+    """``ref`` with a geometry word the feature computation knows, so that what the static
+    check reads is what runs: a known word stays; an unknown one becomes the word it means
+    (:func:`~geomanip.geometry.features.canonical_geometry_word`: "the bottom board of the
+    middle stack" → its "bottom surface", "the hinge axis of the door" → its "axis"), else the
+    centre (:data:`~geomanip.program.ir.DEFAULT_GEOMETRY`), logged. The part and object never
+    change (they name the cloud). The robot's own references are left as written: their
+    geometry is the gripper frame, read from the words."""
+    if ref.obj == ROBOT_OBJECT or is_geometry_word(ref.geometry):
+        return ref
+    word = canonical_geometry_word(ref.geometry)
+    if word is None:
+        log.info("unknown geometry word %r in %r: its centre", ref.geometry, ref.text)
+        word = DEFAULT_GEOMETRY
+    return GeometricRef(word, ref.part, ref.obj)
 
 
 def read_ref(text: str) -> GeometricRef:
@@ -353,7 +389,8 @@ class _Reader:
             m = re.match(r"^(?:its|their)\s+(.+)$", chunk)
             if m:
                 chunk = f"the {m.group(1)} of the {subject.obj}"
-        return resolve_ref(read_ref(chunk), self.tuple_refs)
+        # matched with the words as written, then made computable (:func:`known_geometry`)
+        return known_geometry(resolve_ref(read_ref(chunk), self.tuple_refs))
 
     def subject(self, chunk: str, others: Sequence[GeometricRef]) -> GeometricRef:
         chunk = _clean(chunk)
@@ -362,7 +399,7 @@ class _Reader:
         used = {o.part_ref for o in others}
         for r in self.tuple_refs:
             if r.part_ref not in used:
-                return r
+                return known_geometry(r)
         return GRIPPER_CENTER
 
 
@@ -400,6 +437,8 @@ _MOVE_DIR = re.compile(r"\b(" + "|".join(sorted(_MOVE_SIDE, key=len, reverse=Tru
 _COLINEAR = re.compile(
     r"\b(?:colinear|aligned|in line|in a line|lined up|on the same line)(?:\s+(?:with|to))?\b"
     r"|\b(?:points?|pointing|aims?|aiming|is directed|directed)\s+(?:at|to|towards?)\b|\b(?:faces|facing)\b"
+    r"|\b(?:is|are|be|lies|lie|lying|sits|sit|located|positioned|placed)\s+(?:exactly\s+|directly\s+|right\s+)?"
+    r"(?:on|along)(?=\s+(?:the\s+)?(?:[a-z]+\s+)?(?:axis|center line|centre line|centerline|normal)\s+of\b)"
 )
 _ANGULAR = re.compile(r"\b(parallel|perpendicular|orthogonal|normal)\s+(?:to|with)\b")
 _UPRIGHT = re.compile(r"\b(vertical|vertically|upright|horizontal|horizontally|level|flat)\s*$")
@@ -445,6 +484,21 @@ _PRESS_FILLER = re.compile(
     r"^(?:\s*\b(?:down|in|inwards?|on|onto|against|into|upon|further|fully|the button)\b)+"
 )
 _APPROACH = re.compile(r"\bapproach(?:es|ed|ing)\b")
+_STRIKE = re.compile(
+    r"\b(?:hits?|hitting|strikes?|struck|striking|knocks?|knocked|knocking|taps?|tapped|tapping|"
+    r"bumps?|bumped|bumping|smacks?|smacked|smacking|bangs?|banged|banging|pounds?|pounded|pounding|"
+    r"whacks?|whacked|whacking|impacts?|impacted|impacting)(?:\s+(?:on|onto|against|into|at|upon))?\b"
+    r"|\b(?:push(?:es|ed|ing)?|press(?:es|ed|ing)?|leans?|leaning|butts?)\s+(?:up\s+)?against\b"
+)
+"""Verbs of striking ("A hits / strikes / knocks / taps B", "A pushes against B"): A reaches
+B's point (a plane B: A on the plane); with a depth ("strikes B by 2 cm"), a press."""
+_ON_AXIS = re.compile(
+    r"^(?P<a>.+?)\s+(?:is|are|be|lies|sits)\s+(?:(?:exactly|directly|right)\s+)?(?:on|along|in line with)\s+"
+    r"(?P<line>(?:the\s+)?(?:[a-z]+\s+)?(?:axis|center line|centre line|centerline|line|normal)\s+of\s+.+?)"
+    r"\s*(?:,|;|\band\b)\s*(?:and\s+)?(?:is\s+)?(?P<rest>.+)$"
+)
+"""Two clauses on one point: "A is on the axis of B, 10 cm in front of B" (see
+:func:`_parse_on_axis`)."""
 _IMPLIED_DIR = re.compile(
     r"\b(?P<up>raises?|raised|raising|lifts?|lifted|lifting|elevates?|elevated|elevating)\b|"
     r"\b(?P<down>lowers|lowered|lowering|drops|dropped|dropping)\b|^(?P<down2>lower|drop)\b"
@@ -510,6 +564,11 @@ def _family(text: str) -> str:
         return "return"
     if _CLEAR.search(text):
         return "clearance"
+    on_axis = _ON_AXIS.match(text)
+    if on_axis is not None and any(p.search(on_axis.group("rest")) for p, _ in _SIDE_PATTERNS):
+        return "on-axis"
+    if _STRIKE.search(text):
+        return "strike"
     if _ROTATE.search(text):
         return "rotate"
     if _ORBIT.search(text):
@@ -586,7 +645,23 @@ def parse_description(description: str, refs: Sequence[GeometricRef] = ()) -> Re
         raise _error(description, str(exc)) from exc
     if rel is None:
         raise _error(description, "no relation keyword found")
+    rel = _known_refs(rel)
     return Remains(rel) if norm.remains and not isinstance(rel, Remains) else rel
+
+
+def _known_refs(rel: Relation) -> Relation:
+    """Every reference of ``rel`` through :func:`known_geometry` (the last guard: whatever
+    built a reference, the compiler only sees geometry words it can compute)."""
+    changes: dict[str, Any] = {}
+    for f in dataclasses.fields(cast(Any, rel)):
+        v = getattr(rel, f.name)
+        if isinstance(v, GeometricRef):
+            k = known_geometry(v)
+            if k is not v:
+                changes[f.name] = k
+        elif f.name == "inner":
+            changes[f.name] = _known_refs(v)
+    return cast(Relation, dataclasses.replace(cast(Any, rel), **changes)) if changes else rel
 
 
 def parse_relation(constraint: Constraint) -> Relation:
@@ -841,6 +916,39 @@ def _parse_press(text: str, rd: _Reader) -> Relation:
     return Press(rd.subject("", [b]), b, band)
 
 
+def _parse_strike(text: str, rd: _Reader) -> Relation:
+    """"A hits / strikes / knocks / taps / pushes against B": A reaches B's point, or, with a
+    depth ("strikes B by 2 cm"), presses B by it."""
+    body, band = _cut_quantity(text, Dimension.LENGTH)
+    m = _STRIKE.search(body)
+    assert m is not None
+    before, after = _split(body, m)
+    a = rd.subject(before, [])
+    b = rd.ref(after, a)
+    if band is not None and not _is_zero(band):
+        return Press(a, b, band)
+    return Coincide(a, b)
+
+
+_IT = re.compile(r"\b(?:it|its center|its centre|itself)\s*$")
+
+
+def _parse_on_axis(text: str, rd: _Reader) -> Relation:
+    """"A is on the axis of B, d <side> B" (or "… and d <side> of it"): A directly on that
+    side of B by d — on the line through B along the side's direction, d away. The second
+    clause's "it" is B."""
+    m = _ON_AXIS.match(text)
+    assert m is not None
+    line = rd.ref(m.group("line"))
+    rest = m.group("rest")
+    subject = m.group("a")
+    inner = _parse_positional(f"{subject} is {rest}", rd)
+    if not isinstance(inner, Positional):
+        raise RelationError("expected 'A is on the axis of B, 10 cm in front of B'")
+    b = GeometricRef("center", line.part, line.obj) if inner.b_initial or _IT.search(rest) else inner.b
+    return Positional(inner.a, b, inner.side, inner.band, directly=True)
+
+
 def _parse_approach(text: str, rd: _Reader) -> Relation:
     body, band = _cut_quantity(text, Dimension.LENGTH)
     m = _APPROACH.search(body)
@@ -959,6 +1067,8 @@ def _parse_reach(text: str, rd: _Reader) -> Relation:
 
 
 _PARSERS = {
+    "strike": _parse_strike,
+    "on-axis": _parse_on_axis,
     "distance": _parse_distance,
     "return": _parse_return,
     "clearance": _parse_clearance,

@@ -244,11 +244,11 @@ _CENTER_WORDS = (
     "center", "centre", "center point", "centre point", "centroid", "middle", "middle point",
     "area", "point", "position", "location", "edge", "tip", "end", "rim", "hole", "opening",
     "body", "part", "handle", "region", "spot", "mass center", "center of mass",
-    "ring", "mouth", "loop", "annulus", "rim center", "opening center", "midpoint",
+    "ring", "mouth", "loop", "annulus", "rim center", "opening center", "midpoint", "corner",
 )  # fmt: skip
 _AXIS_WORDS = (
     "heading direction", "heading", "direction", "long axis", "main axis", "principal axis",
-    "line", "orientation", "length", "lengthwise direction",
+    "line", "orientation", "length", "lengthwise direction", "vector",
 )  # fmt: skip
 _SYMMETRY_AXIS_WORDS = ("axis", "axis of rotation", "rotation axis", "symmetry axis", "axis of symmetry")
 _NORMAL_WORDS = ("normal", "normal direction", "normal vector", "surface normal")
@@ -349,6 +349,56 @@ def _lookup(word: str) -> tuple[FeatureKind, _How]:
             f"unknown geometry word {word!r}; known words are: " + ", ".join(known_geometry_words())
         )
     return found
+
+
+_GEOMETRY_FILLERS = frozenset(
+    {
+        "exact", "precise", "actual", "very", "geometric", "geometrical", "approximate", "true",
+        "whole", "entire", "main", "its", "own", "same",
+    }
+)  # fmt: skip
+"""Words dropped from an unknown geometry phrase before it is read again ("exact center")."""
+_PLANE_LIKE_NOUNS = frozenset(
+    {
+        *_SIDE_PLANE_NOUNS, "board", "plate", "shelf", "slab", "deck", "tier", "level", "floor",
+        "ceiling", "lid", "cover", "sheet", "ledge", "platform", "tray",
+    }
+)  # fmt: skip
+"""Nouns that make "<side> <noun>" that side's surface ("bottom board" = bottom surface)."""
+
+
+def canonical_geometry_word(word: str) -> str | None:
+    """A geometry word :func:`compute_feature` knows that ``word`` means, or ``None``.
+
+    ``word`` itself when it is known; else, in order, with the filler words
+    (:data:`_GEOMETRY_FILLERS`) dropped: the phrase if known ("exact center" → "center"); a
+    side adjective then a noun — a flat noun (:data:`_PLANE_LIKE_NOUNS`) is that side's
+    surface ("bottom board" → "bottom surface"), any other noun that side's extreme point
+    ("top knob" → "top"); the longest known tail ("hinge axis" → "axis", "door center" →
+    "center"); the longest known head ("center spot area" → "center"). ``None`` when no word
+    of it is known ("wobble"): callers take the centre (see
+    :func:`geomanip.constraints.relations.known_geometry`)."""
+    w = normalize_geometry_word(word)
+    if is_geometry_word(w):
+        return w
+    words = [x for x in w.replace("'s", "").split() if x not in _GEOMETRY_FILLERS]
+    if not words:
+        return None
+    phrase = " ".join(words)
+    if is_geometry_word(phrase):
+        return phrase
+    if len(words) > 1 and words[0] in _SIDE_ALIASES:
+        noun = words[-1].removesuffix("s") if words[-1] not in _PLANE_LIKE_NOUNS else words[-1]
+        return f"{words[0]} surface" if noun in _PLANE_LIKE_NOUNS else words[0]
+    for k in range(1, len(words)):
+        tail = " ".join(words[k:])
+        if is_geometry_word(tail):
+            return tail
+    for k in range(len(words) - 1, 0, -1):
+        head = " ".join(words[:k])
+        if is_geometry_word(head):
+            return head
+    return None
 
 
 def is_geometry_word(word: str) -> bool:
