@@ -117,15 +117,37 @@ def expected_program(entry: CorpusEntry) -> TaskProgram:
     return parse_program(entry.expected)
 
 
-def _flow_key(flow: Any) -> Any:
-    """A typed flow with "repeat from s until c, then e" written as the branch it equals."""
+def _flow_key(flow: Any, stage: int, stage_count: int) -> tuple[Any, ...]:
+    """The behaviour of the typed ``flow`` carried by ``stage`` of a ``stage_count``-stage
+    program, as a comparable key (see :func:`compare_programs`)."""
     from geomanip.execution import flow as fl
+    from geomanip.execution.predicates import split_negation
 
+    def branch(condition: str, if_true: int, if_false: int, limit: int | None) -> tuple[Any, ...]:
+        base, negated = split_negation(condition)
+        if negated:
+            if_true, if_false = if_false, if_true
+        if if_true == if_false and limit is None:
+            return ("go", if_true)
+        return ("branch", base, if_true, if_false, limit)
+
+    if isinstance(flow, fl.Next):
+        return ("go", stage + 1)
+    if isinstance(flow, fl.Goto):
+        return ("go", flow.target)
+    if isinstance(flow, fl.End):
+        return ("go", stage_count + 1)
+    if isinstance(flow, fl.RepeatN):
+        return ("go", stage + 1) if flow.count == 1 else ("repeat", flow.count, flow.start)
     if isinstance(flow, fl.RepeatUntil):
-        return ("branch", flow.condition, flow.exit, flow.start)
-    if isinstance(flow, fl.Branch):
-        return ("branch", flow.condition, flow.if_true, flow.if_false)
-    return flow
+        return branch(flow.condition, flow.exit, flow.start, flow.limit)
+    assert isinstance(flow, fl.Branch)
+    return branch(flow.condition, flow.if_true, flow.if_false, None)
+
+
+def flows_equal(a: Any, b: Any, stage: int, stage_count: int) -> bool:
+    """Whether two typed flows of ``stage`` behave the same (see :func:`compare_programs`)."""
+    return _flow_key(a, stage, stage_count) == _flow_key(b, stage, stage_count)
 
 
 def compare_programs(actual: TaskProgram, expected: TaskProgram, *, names: bool = True) -> list[str]:
@@ -134,8 +156,18 @@ def compare_programs(actual: TaskProgram, expected: TaskProgram, *, names: bool 
     Compared: the task, the number of stages, and per stage its kind, grasp target, sub-goal
     and path constraints (kind, references, description, note) and name (when ``names``).
     Flow constraints are equal when their texts are, or else when both read
-    (``program_flows``) into the same typed flows — "repeat this stage until c" and "go to the
-    next stage if c; repeat this stage if not" being the same flow.
+    (``program_flows``) into typed flows **with the same behaviour** — after the stage, the
+    same stage follows in every case:
+
+    * "repeat from s until c, then e" is the branch "if c go to e, else s";
+    * a branch on "not c" is the branch on "c" with its targets swapped ("retry stage 1 if the
+      blue cube is not grasped" = "the blue cube is grasped (go to stage 2 if satisfied; go to
+      stage 1 if not)"); conditions compare as normalised text (case, spaces, quotes, a final
+      full stop) with one negation taken off (:func:`~geomanip.execution.predicates.split_negation`);
+    * a branch whose two targets are one stage is a go-to; "go to the next stage", "repeat
+      once" and no flow are the go-to of the next stage; "end the task", "go to stage N+1" and
+      the next stage of the last stage are the same end;
+    * a bound ("at most 3 times") is part of the behaviour.
     """
     diffs: list[str] = []
     if actual.task != expected.task:
@@ -154,9 +186,10 @@ def compare_programs(actual: TaskProgram, expected: TaskProgram, *, names: bool 
     if flows_differ:
         from geomanip.execution.flow import program_flows
 
+        count = len(expected.stages)
         try:
-            fa = [_flow_key(f) for f in program_flows(actual)]
-            fe = [_flow_key(f) for f in program_flows(expected)]
+            fa = [_flow_key(f, i, count) for i, f in enumerate(program_flows(actual), 1)]
+            fe = [_flow_key(f, i, count) for i, f in enumerate(program_flows(expected), 1)]
         except GeomanipError as exc:
             diffs.append(f"flows differ in text and do not both read: {exc}".split("\n")[0])
         else:
@@ -179,8 +212,10 @@ class EntryCheck:
         constraints: constraints in the expected program; ``typed``: how many map to a
             typed relation; ``untyped``: the descriptions that do not.
         flows_ok: every flow of the expected program reads and its conditions are decided
-            by the default predicates (``check_flows``, as the planner accepts); ``parts_ok``: every part name
-            maps to a part of the task's scene (``bad_parts`` lists the others).
+            by the default predicates (``check_flows``, as the planner accepts); ``parts_ok``:
+            every part name maps to a known part of the task's scene (:func:`resolve_part`: a
+            part word that falls back to the whole object is unknown; ``bad_parts`` lists the
+            others).
     """
 
     id: str
@@ -197,10 +232,18 @@ class EntryCheck:
 
 
 def resolve_part(task: str, part: Any) -> None:
-    """Raise PerceptionError unless ``part`` (a PartRef) names a part of ``task``'s scene."""
+    """Raise PerceptionError unless ``part`` (a PartRef) names a part of ``task``'s scene: an
+    object the scene has and a part word (or geometry word) that object's vocabulary knows. A
+    part word it does not know, which the selector maps to the whole object
+    (:attr:`~geomanip.perception.selection.Resolution.fallback`, listed by
+    :func:`~geomanip.perception.selection.fallback_parts`), is unknown here too."""
+    from geomanip.errors import PerceptionError
     from geomanip.perception.selection import LabelSelector
 
-    LabelSelector.for_metaworld(task).resolve_part(part)
+    resolution = LabelSelector.for_metaworld(task).resolve_part(part)
+    if resolution.fallback:
+        raise PerceptionError(f"{part.key!r} is not a known part: the selector falls back to "
+                              f"the whole object ({resolution.text})")
 
 
 def _first_line(exc: BaseException) -> str:

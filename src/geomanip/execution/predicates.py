@@ -351,6 +351,15 @@ _NEGATIONS: tuple[tuple[re.Pattern[str], str], ...] = (
 )
 
 
+def split_negation(condition_text: str) -> tuple[str, bool]:
+    """``condition_text`` normalised and without one negation ("is not", "isn't", "no longer",
+    "not"), and whether there was one: ``("the cube is grasped", True)`` for "The cube is not
+    grasped." (the reading :meth:`DefaultPredicates.reading` negates)."""
+    from geomanip.execution.conditions import normalise_condition
+
+    return _negation(normalise_condition(condition_text))
+
+
 def _negation(text: str) -> tuple[str, bool]:
     """The text without one negation, and whether there was one."""
     for pattern, repl in _NEGATIONS:
