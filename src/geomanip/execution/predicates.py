@@ -1064,6 +1064,8 @@ class DefaultPredicates:
                 raise FlowError(f"'{text}' asks how far the gripper moved; name a part instead")
             delta = _centre(s.cloud(x)) - _centre(s.cloud(x, since))
             moved = float(delta @ np.asarray(toward)) if toward else float(np.linalg.norm(delta))
+            log.info("'%s': %s moved %.1f cm since the %s observation", text, x.key,
+                     100 * moved, since)
             return moved >= need - MOVE_SLACK_M
 
         way = "" if toward is None else f" toward {tuple(int(v) for v in toward)}"
@@ -1112,6 +1114,8 @@ class DefaultPredicates:
             before, now = s.cloud(x, since), s.cloud(x)
             axis_cloud = s.cloud(pivot, "first") if pivot is not None else None
             turned = rotation_since(before, now, axis_cloud)
+            log.info("'%s': %s turned %.1f° since the %s observation", text, x.key,
+                     np.degrees(turned), since)
             if turned < angle - ROTATION_TOLERANCE_RAD:
                 return False
             if toward is None:
