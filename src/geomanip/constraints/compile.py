@@ -82,6 +82,7 @@ Cost formulas: :mod:`~geomanip.constraints.angle`, :mod:`~geomanip.constraints.p
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import re
 from collections.abc import Collection, Sequence
@@ -341,6 +342,8 @@ class ContactPush:
             "counter-clockwise", a signed angle); a rotation axis's sign is only the sign rule,
             so without it the sense is open.
         arc: for a rotation or orbit, ``(axis point, axis direction, angle in radians)``.
+        reversed: the angle was negated (``reverse_open_turns``: the written sense was open
+            and blocked).
     """
 
     part: PartRef
@@ -349,6 +352,7 @@ class ContactPush:
     direction: Vec | None = None
     sense_given: bool = True
     arc: tuple[Vec, Vec, float] | None = None
+    reversed: bool = False
 
     def to_json(self) -> dict[str, object]:
         """Plain-JSON summary for the stage record."""
@@ -361,6 +365,7 @@ class ContactPush:
         if self.arc is not None:
             out["angle_deg"] = round(float(np.degrees(self.arc[2])), 2)
             out["sense_given"] = self.sense_given
+            out["reversed"] = self.reversed
         return out
 
 
@@ -889,6 +894,7 @@ def compile_stage(
     moving: Collection[PartRef] | None = None,
     home: Pose | None = None,
     contact_pushes: bool = False,
+    reverse_open_turns: bool = False,
 ) -> CompiledStage:
     """Compile a stage's constraints into cost terms (see the module docstring).
 
@@ -907,6 +913,10 @@ def compile_stage(
             is not held a contact attachment (:func:`contact_push`; the executor asks for
             it, since it brings the gripper into contact first; False, the default: the cost
             stays constant, logged).
+        reverse_open_turns: with ``contact_pushes``, turn a pushed part the other way when
+            its sub-goal gives no sense ("by 60 degrees": the axis's sign is only the sign
+            rule, so the sense is open; the executor asks for this when the first sense was
+            blocked).
 
     Raises:
         RelationError: a description maps to no relation, or names a part with no cloud.
@@ -919,6 +929,12 @@ def compile_stage(
     paths = [(c, parse_relation(c)) for c in stage.paths]
     if stage.kind is StageKind.MOVE and contact_pushes:
         contact = _contact_or_none(subgoals, att, clouds, start_pose)
+        if contact is not None and reverse_open_turns and contact.arc is not None \
+                and not contact.sense_given:
+            subgoals = [(c, _reversed_turn(r, contact.part)) for c, r in subgoals]
+            contact = _contact_or_none(subgoals, att, clouds, start_pose)
+            if contact is not None:
+                contact = dataclasses.replace(contact, reversed=True)
         if contact is not None:
             att = Attachment(att.grasped, att.explicit, pushed=contact.part)
             log.info("stage %r: the gripper pushes %s (%s)", stage.name, contact.part.key,
@@ -961,6 +977,13 @@ def compile_stage(
         grasped=grasped,
         contact=contact,
     )
+
+
+def _reversed_turn(rel: Relation, part: PartRef) -> Relation:
+    """``rel`` with the angle negated when it turns (rotates, orbits) ``part``."""
+    if isinstance(rel, Rotate | Orbit) and rel.a.part_ref == part:
+        return dataclasses.replace(rel, angle_rad=-rel.angle_rad)
+    return rel
 
 
 def _contact_or_none(

@@ -124,13 +124,21 @@ class ExecutorConfig:
             stop — the table, the reach limit — is accepted).
         empty_closed_opening: gripper opening at or below which a closed hand holds nothing
             (used only when the environment has no ``holding()``).
-        contact_standoff_m: a pushed part's contact point is this far off its near face.
+        contact_standoff_m: the gap the hand crosses before it touches a pushed part (the
+            sense probe discounts it; the contact point's offset where no free spot is found).
+        contact_clearance_m: a pushed part's contact point is the first spot behind it with
+            no perceived point this close along the push line (:func:`contact_offset`).
         contact_reach_m: the gripper counts as touching a part within this distance (no
             approach then).
         contact_lateral_m: radius of the line through the pushed point along which its near
             face is measured.
         fingertip_depth_m: the fingertips are this far below the gripper centre.
         close_steps: steps the fingers are given to close before a push from where they are.
+        contact_probe_m: a pushed turn whose sense the text leaves open is first tracked for
+            this far (beyond the standoff) along its path ...
+        contact_probe_min_m: ... and turned the other way (one replan) when the part (its
+            re-perceived cloud against the stage-start one) moved less than this (blocked: a
+            closed door pushed inwards).
         observe_rgb: render the colour image at each perception. Geometry needs only depth
             and segmentation; colour is for perceivers, planners or flow conditions that look
             at the image (a VLM selector, an image question). With False the executor asks
@@ -154,10 +162,13 @@ class ExecutorConfig:
     settle_passes: int = 2
     empty_closed_opening: float = 0.3
     contact_standoff_m: float = 0.03
+    contact_clearance_m: float = 0.02
     contact_reach_m: float = 0.02
     contact_lateral_m: float = 0.02
     fingertip_depth_m: float = 0.045
     close_steps: int = 15
+    contact_probe_m: float = 0.04
+    contact_probe_min_m: float = 0.015
     observe_rgb: bool = True
     solver: SolverConfig = field(default_factory=lambda: SolverConfig(translation_only=True))
 
@@ -234,6 +245,54 @@ def _tracking_json(rep: ExecutionReport, waypoints: int) -> dict[str, Any]:
         "final_error_m": round(rep.final_error_m, 5), "max_error_m": round(rep.max_error_m, 5),
         "success_seen": rep.success_seen, "truncated": rep.truncated, "notes": list(rep.notes),
     }
+
+
+def _split_at_distance(waypoints: Sequence[Pose], start: NDArray[np.float64],
+                       distance_m: float) -> tuple[list[Pose], list[Pose]]:
+    """``waypoints`` split after the first one at least ``distance_m`` from ``start``."""
+    for k, w in enumerate(waypoints):
+        if float(np.linalg.norm(np.asarray(w.translation) - start)) >= distance_m:
+            return list(waypoints[:k + 1]), list(waypoints[k + 1:])
+    return list(waypoints), []
+
+
+def contact_offset(points: NDArray[np.float64], p: NDArray[np.float64], d: NDArray[np.float64],
+                   clearance_m: float, lateral_m: float, *, fallback_m: float = 0.03,
+                   step_m: float = 0.005, reach_m: float = 0.3) -> float:
+    """Where to put the hand to push the part at ``p`` along ``d``: the offset ``s ≤ 0`` on the
+    line ``p + s d`` nearest to ``p`` at which no point of ``points`` within ``lateral_m`` of
+    the line lies closer than ``clearance_m`` along it (scanned from 0 in ``step_m`` steps).
+
+    Behind a solid part that is just past its near face; inside a bar handle's gap (the
+    centroid of a bar and its posts lies in the gap) it is the gap itself, so the hand hooks
+    the bar rather than going through the door behind it. ``-fallback_m`` if nothing is free
+    within ``reach_m``."""
+    q = np.asarray(points, dtype=np.float64).reshape(-1, 3) - np.asarray(p, dtype=np.float64)
+    u = np.asarray(d, dtype=np.float64)
+    along = q @ u
+    lateral = np.linalg.norm(q - along[:, None] * u[None, :], axis=1)
+    near = np.sort(along[lateral <= lateral_m])
+    for k in range(int(reach_m / step_m) + 1):
+        s = -k * step_m
+        if not len(near) or float(np.min(np.abs(near - s))) >= clearance_m:
+            return s
+    return -fallback_m
+
+
+def free_ahead(points: NDArray[np.float64], p: NDArray[np.float64], d: NDArray[np.float64],
+               s: float, lateral_m: float, *, finger_m: float = 0.01,
+               default_m: float = 0.03) -> float:
+    """How far a hand at ``p + s d`` moves along ``d`` before it touches the part seen as
+    ``points``: the nearest point ahead on the push line (within ``lateral_m``), less the
+    fingers' half thickness ``finger_m``; ``default_m`` when nothing is ahead on the line."""
+    q = np.asarray(points, dtype=np.float64).reshape(-1, 3) - np.asarray(p, dtype=np.float64)
+    u = np.asarray(d, dtype=np.float64)
+    along = q @ u
+    lateral = np.linalg.norm(q - along[:, None] * u[None, :], axis=1)
+    ahead = along[(lateral <= lateral_m) & (along > s)]
+    if not len(ahead):
+        return default_m
+    return max(0.0, float(ahead.min()) - s - finger_m)
 
 
 def grasp_point(
@@ -329,6 +388,8 @@ class StageExecutor:
         self._closed = False
         self._compile_takes_home: bool | None = None
         self._compile_takes_contact = False
+        self._reverse_turns: set[int] = set()
+        self._contact_ahead_m = 0.0
         self.home: Pose | None = None
 
     # ----------------------------------------------------------------- properties
@@ -763,6 +824,25 @@ class StageExecutor:
         # Without path constraints the path is the straight line, which the environment's own
         # controller follows: send the goal alone (fewer slow-downs at via points).
         waypoints = (list(path.waypoints[1:]) or [goal]) if path is not None else [goal]
+        contact = getattr(compiled, "contact", None)
+        if (contact is not None and contact.arc is not None and not contact.sense_given
+                and id(stage) not in self._reverse_turns and contact.direction is not None):
+            # The written turn has no sense (the axis sign is only the sign rule): probe it.
+            # the hand first crosses the free gap to the part, then should move it
+            gap = self._contact_ahead_m
+            probe, rest = _split_at_distance(waypoints, np.asarray(start.translation),
+                                             gap + self.config.contact_probe_m)
+            if rest:
+                self._track(probe, record, closed=self._closed, label="move (probe the sense)")
+                moved = self._part_moved(contact.part)
+                record.solves[-1]["sense_probe_m"] = None if moved is None else round(moved, 4)
+                if moved is not None and moved < self.config.contact_probe_min_m:
+                    self._reverse_turns.add(id(stage))
+                    return False, (f"{contact.part.key} did not turn that way (it moved "
+                                   f"{moved * 100:.1f} cm while the hand went "
+                                   f"{(gap + self.config.contact_probe_m) * 100:.0f} cm along "
+                                   "the arc); the replan turns it the other way")
+                waypoints = rest
         rep = self._track(waypoints, record, closed=self._closed, label="move")
         # The stage-end observation is taken when the next stage (or this one's replan) asks
         # for its parts, before any further step: the same simulator instant as now.
@@ -777,6 +857,20 @@ class StageExecutor:
                 "; ".join(rep.notes[-2:]) or "blocked") + ")"
         return True, "sub-goal reached" + ("" if res.satisfied else " (solve not satisfied)")
 
+    def _part_moved(self, part: PartRef) -> float | None:
+        """How far ``part`` moved since the stage start, metres: the translation that takes
+        its stage-start cloud onto a fresh one (ICP, :func:`estimate_translation`); ``None``
+        when either cloud is missing or too small."""
+        before = self._stage_start_clouds.get(part)
+        try:
+            _obs, clouds = self._fresh([part])
+        except PerceptionError:
+            return None
+        if before is None or part not in clouds or len(clouds.get(part)) < 10 or len(before) < 10:
+            return None
+        d, _rms = estimate_translation(np.asarray(before), np.asarray(clouds.get(part)))
+        return float(np.linalg.norm(d))
+
     def _approach_contact(self, contact: Any, res: Any, start: Pose, clouds: PartClouds,
                           record: StageRecord) -> bool:
         """Put the gripper against ``contact.part`` on the side opposite to the direction
@@ -784,11 +878,10 @@ class StageExecutor:
         (``contact.direction``), else the solved displacement of the gripper (which carries
         the part). Returns whether the gripper moved (the stage is then solved again).
 
-        The contact point is ``c = p + s d`` with ``p`` the subject's point and
-        ``s = min(0, min_i (q_i − p)·d) − standoff − f max(0, −d_z)`` over the cloud points
-        ``q_i`` within :attr:`ExecutorConfig.contact_lateral_m` of the line through ``p``
-        along ``d`` (the part's near face on that line; ``f`` the fingertip depth, for a push
-        down). The gripper rises to ``c_z + h``, moves over ``c`` and descends (a push down
+        The contact point is ``c = p + s d + f max(0, −d_z) e_z`` with ``p`` the subject's
+        point, ``s`` from :func:`contact_offset` over every perceived cloud (the first free
+        spot behind ``p``; ``f`` the fingertip depth: for a push down the fingertips, not the
+        centre, go there). The gripper rises to ``c_z + h``, moves over ``c`` and descends (a push down
         goes straight to ``c``, which is above the part). No motion when the gripper's body
         (its centre down to the fingertips) is already within
         :attr:`ExecutorConfig.contact_reach_m` of the part and behind it along ``d``."""
@@ -814,6 +907,7 @@ class StageExecutor:
         gap = float(np.min(np.linalg.norm(P[None, :, :] - body[:, None, :], axis=2)))
         ahead = float((P.mean(axis=0) - hand) @ d)
         entry["contact"]["gap_m"] = round(gap, 4)
+        self._contact_ahead_m = 0.0
         if gap <= cfg.contact_reach_m and ahead > 0.0:
             entry["contact"]["approach"] = "skipped: the gripper already touches the part behind it"
             if self.holding is None and not self._closed:
@@ -826,13 +920,14 @@ class StageExecutor:
                         raise EpisodeOver("episode over")
                 return True
             return False
-        q = P - p
-        along = q @ d
-        lateral = np.linalg.norm(q - along[:, None] * d[None, :], axis=1)
-        near = along[lateral <= cfg.contact_lateral_m]
-        lead = min(0.0, float(near.min())) if len(near) else 0.0
-        s = lead - cfg.contact_standoff_m - cfg.fingertip_depth_m * max(0.0, -float(d[2]))
-        c = p + s * d
+        obstacles = np.concatenate([np.asarray(v, dtype=np.float64).reshape(-1, 3)
+                                    for v in clouds.current.values()])
+        s = contact_offset(obstacles, p, d, cfg.contact_clearance_m, cfg.contact_lateral_m,
+                           fallback_m=cfg.contact_standoff_m)
+        c = p + s * d + np.array([0.0, 0.0, cfg.fingertip_depth_m * max(0.0, -float(d[2]))])
+        self._contact_ahead_m = free_ahead(P, p, d, s, cfg.contact_lateral_m,
+                                           default_m=cfg.contact_standoff_m)
+        entry["contact"]["free_ahead_m"] = round(self._contact_ahead_m, 4)
         c[2] = max(c[2], cfg.min_grasp_z_m)
         entry["contact"]["contact_point_m"] = _vec(c)
         rot = np.asarray(start.rotation)
@@ -878,6 +973,8 @@ class StageExecutor:
             kwargs["home"] = self.home
         if self._compile_takes_contact and stage.kind is StageKind.MOVE:
             kwargs["contact_pushes"] = True
+            if id(stage) in self._reverse_turns:
+                kwargs["reverse_open_turns"] = True
         return self.compile_fn(stage, clouds, start, self.holding, **kwargs)
 
     def _dropped(self) -> bool:
