@@ -413,6 +413,23 @@ class MetaWorldEnv:
         a property of the model, not of the state)."""
         return all(self._static_geom[g] for g in self._part_by_segment(int(segment_id)).geom_ids)
 
+    def part_lifts(self, label: str) -> bool:
+        """Whether the part ``label`` can be lifted away: some body it is on, or an ancestor
+        of one, has a free joint (a ball, a cube, a hammer). A part of a hinged or sliding
+        object (a door's handle, a faucet's lever, a button) or of a world-welded one cannot
+        (a property of the model, not of the state). Raises EnvError for an unknown label."""
+        model = self._mw.model
+        part = self._part_by_label(label)
+        for g in part.geom_ids:
+            body = int(model.geom_bodyid[g])
+            while body > 0:
+                start, count = int(model.body_jntadr[body]), int(model.body_jntnum[body])
+                if any(int(model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_FREE)
+                       for j in range(start, start + max(count, 0))):
+                    return True
+                body = int(model.body_parentid[body])
+        return False
+
     # ------------------------------------------------------------------ acting
     def execute(
         self,
