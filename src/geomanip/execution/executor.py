@@ -134,6 +134,9 @@ class ExecutorConfig:
             face is measured.
         fingertip_depth_m: the fingertips are this far below the gripper centre.
         close_steps: steps the fingers are given to close before a push from where they are.
+        anchored_reach_m: a part that cannot be lifted is held when the fingers closed on
+            something and the part is within this distance of the gripper's body (the open
+            fingers reach about this far from the centre).
         contact_probe_m: a pushed turn whose sense the text leaves open is first tracked for
             this far (beyond the standoff) along its path ...
         contact_probe_min_m: ... and turned the other way (one replan) when the part (its
@@ -167,6 +170,7 @@ class ExecutorConfig:
     contact_lateral_m: float = 0.02
     fingertip_depth_m: float = 0.045
     close_steps: int = 15
+    anchored_reach_m: float = 0.06
     contact_probe_m: float = 0.04
     contact_probe_min_m: float = 0.015
     observe_rgb: bool = True
@@ -219,11 +223,15 @@ class _Attachment:
         target: the grasped part.
         clouds: every part of the grasped object, world points at the moment ``hand_m``.
         hand_m: the hand (TCP) position when ``clouds`` were valid.
+        anchored: the object cannot be lifted (hinged, sliding, fixed): the hand turns or
+            pushes it; its move stages compile it as pushed (a contact attachment, with the
+            arc of a turn) rather than carried.
     """
 
     target: PartRef
     clouds: dict[PartRef, NDArray[np.float64]]
     hand_m: NDArray[np.float64]
+    anchored: bool = False
 
     def at(self, hand_now: NDArray[np.float64]) -> dict[PartRef, NDArray[np.float64]]:
         """The attached clouds moved with the hand to ``hand_now``."""
@@ -245,6 +253,10 @@ def _tracking_json(rep: ExecutionReport, waypoints: int) -> dict[str, Any]:
         "final_error_m": round(rep.final_error_m, 5), "max_error_m": round(rep.max_error_m, 5),
         "success_seen": rep.success_seen, "truncated": rep.truncated, "notes": list(rep.notes),
     }
+
+
+GRASP_SNAP_RADIUS_M = 0.015
+"""A grasp centre this far (horizontally) from every point of its part is off the part."""
 
 
 def _split_at_distance(waypoints: Sequence[Pose], start: NDArray[np.float64],
@@ -312,10 +324,34 @@ def grasp_point(
     i.e. a part at least as deep as it is wide where only its front is seen (a ball: the
     visible cap is shallower than the ball is wide) while a part seen in full depth (a
     handle lying along the view) keeps the middle of what is seen.
+
+    A centre with no point of the part within :data:`GRASP_SNAP_RADIUS_M` horizontally (a
+    bar handle's centre lies in the gap behind the bar) moves to the nearest point of the
+    part, at the mean height around it, so the fingers close on the bar.
     """
     P = np.asarray(points, dtype=np.float64)
     if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
         raise GeometryError(f"cannot grasp a part with an empty or malformed cloud {P.shape}")
+    return _on_the_part(P, _grasp_centre(P, camera_position))
+
+
+def _on_the_part(P: NDArray[np.float64], g: NDArray[np.float64],
+                 radius_m: float = GRASP_SNAP_RADIUS_M) -> NDArray[np.float64]:
+    """``g`` moved onto the part when no point of ``P`` lies within ``radius_m`` of it
+    horizontally (the centre of a bar handle and its posts lies in the empty gap between the
+    bar and the door): to the horizontally nearest point, at the mean height of the points
+    within ``radius_m`` of it. A solid part (a ball, a cube) has points over its centre and
+    keeps ``g``."""
+    dxy = np.linalg.norm(P[:, :2] - g[:2], axis=1)
+    if float(dxy.min()) <= radius_m:
+        return g
+    k = int(np.argmin(dxy))
+    around = np.linalg.norm(P[:, :2] - P[k, :2], axis=1) <= radius_m
+    return np.array([P[k, 0], P[k, 1], float(P[around, 2].mean())])
+
+
+def _grasp_centre(P: NDArray[np.float64],
+                  camera_position: NDArray[np.float64] | None) -> NDArray[np.float64]:
     z = float(P[:, 2].mean())
     if camera_position is not None:
         v = P.mean(axis=0) - np.asarray(camera_position, dtype=np.float64)
@@ -672,6 +708,8 @@ class StageExecutor:
         self._closed = True
         if self.done:
             raise EpisodeOver("episode over")
+        if self._part_lifts(target) is False:
+            return self._grasp_anchored(target, fingers, pre, pre_all, record)
         h0 = self._hand()
         lift_goal = h0 + np.array([0.0, 0.0, self.config.verify_lift_m])
         self._track([Pose(rot, lift_goal)], record, closed=True, label="verify lift")
@@ -706,6 +744,51 @@ class StageExecutor:
         why = "the fingers closed on nothing" if not fingers else (
             f"{target.key} did not rise with the hand ({moved:.3f} m of {lifted:.3f} m)")
         return False, why
+
+    def _part_lifts(self, part: PartRef) -> bool | None:
+        """Whether ``part`` can be lifted (the environment's ``part_lifts`` of the label its
+        last perception used: a hinged, sliding or fixed object's part cannot); ``None`` when
+        the environment or the perception report does not say."""
+        lifts = getattr(self.env, "part_lifts", None)
+        if not callable(lifts):
+            return None
+        for rep in reversed(self.perception_reports):
+            for entry in rep.get("parts") or ():
+                if entry.get("part") == part.key and entry.get("label"):
+                    try:
+                        return bool(lifts(str(entry["label"])))
+                    except GeomanipError:
+                        return None
+        return None
+
+    def _grasp_anchored(self, target: PartRef, fingers: bool, pre: NDArray[np.float64],
+                        pre_all: Mapping[PartRef, NDArray[np.float64]],
+                        record: StageRecord) -> tuple[bool, str]:
+        """The grasp of a part that cannot be lifted (a door's handle, a faucet's lever): it
+        holds when the fingers closed on something (the environment's grasp check: opening
+        wider than empty-closed, or both pads touching one object) with the part within
+        :attr:`ExecutorConfig.anchored_reach_m` of the gripper's body — no lift. The object's
+        parts are attached to the hand (they move with it as it turns the part). When the
+        fingers closed on nothing, the gripper stays closed where it is, to hook or push the
+        part: the next stage that moves the part pushes it (a contact attachment)."""
+        hand = self._hand()
+        body = (np.linspace(0.0, self.config.fingertip_depth_m, 6)[:, None]
+                * np.array([0.0, 0.0, -1.0]) + hand)
+        gap = float(np.min(np.linalg.norm(pre[None, :, :] - body[:, None, :], axis=2)))
+        near = gap <= self.config.anchored_reach_m
+        check: dict[str, Any] = {"fingers_closed_on_object": fingers, "part_lifts": False,
+                                 "hand_to_part_m": round(gap, 4)}
+        record.solves[-1]["verify"] = check
+        if fingers and near:
+            attached = {p: np.asarray(pts) for p, pts in pre_all.items() if p.obj == target.obj}
+            self._attached = _Attachment(target=target, clouds=attached, hand_m=hand,
+                                         anchored=True)
+            self._stage_start_clouds = {k: v.copy() for k, v in attached.items()}
+            self._perceive_refresh_attached()
+            return True, f"holding {target.key} (a part that does not lift: no lift check)"
+        check["fallback"] = "hook"
+        return True, (f"the fingers closed on nothing at {target.key}, a part that does not lift: "
+                      "the gripper stays closed there to hook or push it")
 
     def _perceive_refresh_attached(self) -> None:
         """Replace the attached parts in the current clouds by their attached copies."""
@@ -863,12 +946,14 @@ class StageExecutor:
         when either cloud is missing or too small."""
         before = self._stage_start_clouds.get(part)
         try:
-            _obs, clouds = self._fresh([part])
+            obs, _ = self._fresh(())
+            # perceived afresh even when held (a held part's cloud is carried with the hand)
+            now = self.perceive_fn(obs, [part]).clouds
         except PerceptionError:
             return None
-        if before is None or part not in clouds or len(clouds.get(part)) < 10 or len(before) < 10:
+        if before is None or part not in now or len(now.get(part)) < 10 or len(before) < 10:
             return None
-        d, _rms = estimate_translation(np.asarray(before), np.asarray(clouds.get(part)))
+        d, _rms = estimate_translation(np.asarray(before), np.asarray(now.get(part)))
         return float(np.linalg.norm(d))
 
     def _approach_contact(self, contact: Any, res: Any, start: Pose, clouds: PartClouds,
@@ -908,6 +993,10 @@ class StageExecutor:
         ahead = float((P.mean(axis=0) - hand) @ d)
         entry["contact"]["gap_m"] = round(gap, 4)
         self._contact_ahead_m = 0.0
+        att = self._attached
+        if att is not None and att.anchored and att.target.obj == contact.part.obj:
+            entry["contact"]["approach"] = f"skipped: the hand holds {att.target.key}"
+            return False
         if gap <= cfg.contact_reach_m and ahead > 0.0:
             entry["contact"]["approach"] = "skipped: the gripper already touches the part behind it"
             if self.holding is None and not self._closed:
@@ -975,7 +1064,10 @@ class StageExecutor:
             kwargs["contact_pushes"] = True
             if id(stage) in self._reverse_turns:
                 kwargs["reverse_open_turns"] = True
-        return self.compile_fn(stage, clouds, start, self.holding, **kwargs)
+        held = self.holding
+        if self._attached is not None and self._attached.anchored and "contact_pushes" in kwargs:
+            held = None  # an anchored part is pushed, turned about its axis, not carried
+        return self.compile_fn(stage, clouds, start, held, **kwargs)
 
     def _dropped(self) -> bool:
         """The hand no longer holds its object, by proprioception: the environment's
