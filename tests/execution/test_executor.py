@@ -143,6 +143,7 @@ class _SensorsOnly:
         "name", "cameras", "translation_only", "reset", "observe", "execute", "grasp",
         "release", "success", "steps", "max_steps", "close", "ee_pose", "holding", "hold",
         "candidate_parts", "isolated_view", "frames", "gripper_opening",
+        "part_lifts",  # a model property (free joint or not), like candidate_parts: no state
     })
 
     def __init__(self, env: object) -> None:
