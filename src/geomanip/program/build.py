@@ -390,12 +390,57 @@ def build_numbered(
     return TaskProgram(normalize_text(task), tuple(out))
 
 
+_GROUPING_WORDS = frozenset(
+    {
+        "stages", "stage", "steps", "step", "plan", "program", "breakdown", "overview", "solution",
+        "sequence", "phases", "subtasks", "sub-tasks", "subgoals", "sub-goals", "outline",
+    }
+)  # fmt: skip
+"""Words of a heading that names the list of stages rather than one stage."""
+_GROUPING_FILLER = frozenset(
+    {
+        "the", "a", "of", "and", "with", "in", "order", "my", "our", "proposed", "final", "full",
+        "detailed", "complete", "task", "manipulation", "constraint", "constraints", "their",
+        "program", "answer", "list", "geometric", "here", "is", "are", "for", "this",
+    }
+)  # fmt: skip
+
+
+def _is_grouping(items: list[Item], i: int) -> bool:
+    """Header ``i`` only groups the stage headers below it ("## Stages" over "1. **Grasp** —
+    …", "## Plan" over "### Grasp the ball"): no stage marker, a name made of grouping words
+    ("stages", "steps", "plan", …), no tuple of its own before its first sub-header, and at
+    least two lower-ranked sub-headers that own tuples."""
+    h = items[i]
+    if not isinstance(h, HeaderItem) or h.stage_marker or h.task_marker or h.number is not None:
+        return False
+    words = [w.strip(":.,;!()") for w in h.name.lower().split()]
+    if not words or not any(w in _GROUPING_WORDS for w in words):
+        return False
+    if not all(w in _GROUPING_WORDS or w in _GROUPING_FILLER for w in words):
+        return False
+    children = 0
+    for j in range(i + 1, len(items)):
+        x = items[j]
+        if isinstance(x, TupleItem):
+            if children == 0 and x.stage_ref is None:
+                return False
+            continue
+        if isinstance(x, HeaderItem):
+            if x.task_marker or x.rank >= h.rank:
+                break
+            if _owns(items, j, x.rank):
+                children += 1
+    return children >= 2
+
+
 def build_markdown(items: list[Item]) -> list[Located]:
     """Programs of a Markdown answer, in order; see the module docstring."""
+    grouping = {i for i, it in enumerate(items) if isinstance(it, HeaderItem) and _is_grouping(items, i)}
     owners = [
         it.rank
         for i, it in enumerate(items)
-        if isinstance(it, HeaderItem) and not it.task_marker and _owns(items, i, it.rank)
+        if isinstance(it, HeaderItem) and not it.task_marker and i not in grouping and _owns(items, i, it.rank)
     ]
     tuples = [it for it in items if isinstance(it, TupleItem)]
     if not owners:
@@ -409,6 +454,8 @@ def build_markdown(items: list[Item]) -> list[Located]:
             continue
         if it.task_marker:
             roles[i] = "task"
+        elif i in grouping:
+            roles[i] = "end"  # a boundary for the header above it, never a stage
         elif it.rank == top and _owns(items, i, top):
             roles[i] = "stage"
         elif it.rank >= top:

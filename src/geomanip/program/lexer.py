@@ -16,8 +16,10 @@ item, except a tuple, which may continue over several lines between its elements
   for ``“``, ``'`` for ``‘`` also accepted) *when that quote is followed by optional spaces and
   then ``,``, ``>`` or the end of the line*. Any other quote inside is content, so the sloppy
   ``"… above `the center of the carrot by 10 cm""`` reads as one string. A backslash escapes
-  a backslash or a quote (``\\"``, ``\\\\``); any other backslash is literal. A string never
-  spans lines.
+  a backslash or a quote (``\\"``, ``\\\\``); any other backslash is literal. In the text form a string never
+  spans lines; in Markdown mode a string not closed on its line continues on up to
+  :data:`WRAP_LINES` following lines that start no tuple, joined with one space (a wrapped
+  description).
 * **quoted header** — an optional bullet (``-``, ``*``, ``+``, ``•``, ``1.``, ``1)``), a quoted
   name, then optionally the word ``stage``, a colon and ``(stage N)``, in that order:
   ``- "grasp teapot" stage: (stage 1)``, ``- 'grasp the kitchen knife' stage:``,
@@ -42,7 +44,8 @@ item, except a tuple, which may continue over several lines between its elements
   carries a stage marker ("## Stage 2: …"), which is an error: Markdown belongs to
   :func:`~geomanip.program.markdown.extract_program`.
 
-Lines that look like a broken tuple (a quoted tuple type followed by ``,`` or ``>`` without
+In Markdown mode a malformed tuple whose next non-blank line holds a tuple that reads (the
+line written again) is skipped with a warning (:func:`lex`'s ``warnings``). Lines that look like a broken tuple (a quoted tuple type followed by ``,`` or ``>`` without
 ``<``; in text mode also ``<`` without a quote, or a quoted line that is not a header) raise
 :class:`~geomanip.errors.ProgramError` with the line, the column and what was expected.
 Columns are 1-based character offsets in the line as written.
@@ -50,6 +53,7 @@ Columns are 1-based character offsets in the line as written.
 
 from __future__ import annotations
 
+import logging
 import re
 from dataclasses import dataclass, replace
 
@@ -57,6 +61,8 @@ from geomanip.errors import ProgramError
 from geomanip.program.normalize import normalize_note, normalize_text
 from geomanip.program.stageref import DASHES, read_stage_ref
 from geomanip.program.vocab import VALID_TYPES_TEXT, TupleType, resolve_tuple_type
+
+log = logging.getLogger(__name__)
 
 OPENERS: dict[str, str] = {'"': '"', "'": "'", "“": '”"', "‘": "’'"}
 """Opening quote → the characters that may close it."""
@@ -166,7 +172,11 @@ _STAGE_PREFIX = re.compile(rf"^(?:stage|step)\s*#?\s*\d+\s*[:.)\-{DASHES}]*\s*",
 _STAGE_PAREN = re.compile(r"\([^()]*\bstage\b[^()]*\)", re.IGNORECASE)
 _STAGE_COLON = re.compile(r"\bstage\s*:?\s*$", re.IGNORECASE)
 _QUOTED_NAME = re.compile(r"[\"“]([^\"”]+)[\"”]")
+_BOLD_THEN_MARK = re.compile(r"(\*\*|__)(.+?)\1\s*\(\s*(?:stage|step)\s*#?\s*\d+\s*\)\s*:?\s*", re.IGNORECASE)
+"""A bold line followed by its stage marker: '**1. Grasp the handle** (stage 1)'."""
 _MARK_PAREN = re.compile(r"\(\s*(?:stage|step)\s*#?\s*\d+\s*\)", re.IGNORECASE)
+_LABEL_THEN_QUOTED = re.compile(rf"[^\"“”]{{1,40}}?\s*[-:{DASHES}]\s*[\"“]([^\"”]+)[\"”]\s*[.:]?")
+"""A short label, a dash or colon, then the quoted stage name: 'Grasp — "grasp the handle"'."""
 _MARK_NUMBER = re.compile(r"\b(?:stage|step)\s*#?\s*(\d+)", re.IGNORECASE)
 
 
@@ -251,33 +261,60 @@ def _skip_ws(lines: list[str], li: int, ci: int) -> tuple[int, int]:
     return li, ci
 
 
-def _scan_string(line: str, li: int, ci: int) -> tuple[StrTok, int]:
+WRAP_LINES = 2
+"""How many following lines a string may wrap onto (Markdown mode)."""
+
+
+def _wraps_onto(lines: list[str], k: int) -> bool:
+    """Line ``k`` may continue a string wrapped at the end of the line before it: it exists,
+    is not blank, starts no tuple and is no code fence."""
+    if k >= len(lines):
+        return False
+    s = lines[k].strip()
+    return bool(s) and _TUPLE_START.search(s) is None and not s.startswith(("```", "~~~"))
+
+
+def _scan_string(lines: list[str], li: int, ci: int, wrap: bool = False) -> tuple[StrTok, int, int]:
+    """One quoted string from ``lines[li][ci]``: (token, line, column after it). With
+    ``wrap``, a string not closed on its line continues on up to :data:`WRAP_LINES` following
+    lines (joined with one space) that start no tuple, as when an answer's long description is
+    wrapped by the writer."""
+    line = lines[li]
     closers = OPENERS[line[ci]]
+    start = Pos(li + 1, ci + 1)
     i = ci + 1
     buf: list[str] = []
-    while i < len(line):
-        c = line[i]
-        if c == "\\" and i + 1 < len(line) and line[i + 1] in ESCAPABLE:
-            buf.append(line[i + 1])
-            i += 2
-            continue
-        if c in closers:
-            j = i + 1
-            while j < len(line) and line[j] in " \t":
-                j += 1
-            if j == len(line) or line[j] in ",>":
-                return StrTok("".join(buf), Pos(li + 1, ci + 1)), i + 1
-        buf.append(c)
-        i += 1
+    row, wrapped = li, 0
+    while True:
+        while i < len(line):
+            c = line[i]
+            if c == "\\" and i + 1 < len(line) and line[i + 1] in ESCAPABLE:
+                buf.append(line[i + 1])
+                i += 2
+                continue
+            if c in closers:
+                j = i + 1
+                while j < len(line) and line[j] in " \t":
+                    j += 1
+                if j == len(line) or line[j] in ",>":
+                    return StrTok("".join(buf), start), row, i + 1
+            buf.append(c)
+            i += 1
+        if not (wrap and wrapped < WRAP_LINES and _wraps_onto(lines, row + 1)):
+            break
+        row, wrapped = row + 1, wrapped + 1
+        line = lines[row]
+        i = len(line) - len(line.lstrip())
+        buf = [*"".join(buf).rstrip(), " "]
     raise ProgramError(
         "unterminated string",
-        li + 1,
-        ci + 1,
+        start.line,
+        start.column,
         expected=f"a closing {closers[0]} followed by ',' or '>' before the end of the line",
     )
 
 
-def _scan_tuple(lines: list[str], li: int, ci: int, indent: int) -> tuple[TupleItem, int, int]:
+def _scan_tuple(lines: list[str], li: int, ci: int, indent: int, wrap: bool = False) -> tuple[TupleItem, int, int]:
     start = Pos(li + 1, ci + 1)
     opened = f"the tuple opened at line {start.line}, column {start.column}"
     ci += 1
@@ -297,7 +334,7 @@ def _scan_tuple(lines: list[str], li: int, ci: int, indent: int) -> tuple[TupleI
                 ci + 1,
                 expected='a string in double quotes, e.g. "the handle of the teapot"',
             )
-        tok, ci = _scan_string(lines[li], li, ci)
+        tok, li, ci = _scan_string(lines, li, ci, wrap)
         strs.append(tok)
         end_li, end_ci = li, ci
         li, ci = _skip_ws(lines, li, ci)
@@ -367,7 +404,7 @@ def _lex_tuples(
 ) -> int:
     skip = " \t,;*_`|" if markdown else " \t,;"
     while True:
-        item, li, ci = _scan_tuple(lines, li, ci, indent)
+        item, li, ci = _scan_tuple(lines, li, ci, indent, wrap=markdown)
         item = replace(item, stage_ref=ref)
         line = lines[li] if li < len(lines) else ""
         j = ci
@@ -420,7 +457,7 @@ def _header_name(clean: str) -> str:
     n = n.strip().rstrip(":").strip()
     if n.startswith("(") and n.endswith(")"):
         n = n[1:-1].strip()
-    whole = _QUOTED_NAME.fullmatch(n)
+    whole = _QUOTED_NAME.fullmatch(n) or _LABEL_THEN_QUOTED.fullmatch(n)
     return normalize_text(whole.group(1) if whole else n)
 
 
@@ -448,7 +485,7 @@ def markdown_header(line: str, li: int, col0: int) -> HeaderItem | None:
     else:
         b = _BULLET.match(s)
         body = s[b.end() :] if b else s
-        if _BOLD_ONLY.fullmatch(body):
+        if _BOLD_ONLY.fullmatch(body) or (_BOLD_THEN_MARK.fullmatch(body) and not b):
             rank = RANK_BOLD
         elif b:
             rank = RANK_LIST
@@ -571,8 +608,32 @@ def _inline_header(prefix: str, li: int, col0: int) -> HeaderItem | None:
     )
 
 
-def lex(text: str, markdown: bool) -> list[Item]:
-    """Split ``text`` into items; see the module docstring for the rules."""
+def _rewritten_below(lines: list[str], li: int, markdown: bool) -> int | None:
+    """The line after the broken tuple at line ``li`` that re-writes it: the next non-blank
+    line, when it holds a tuple that reads (Markdown mode only); else None."""
+    if not markdown:
+        return None
+    k = li + 1
+    while k < len(lines) and not lines[k].strip():
+        k += 1
+    if k >= len(lines):
+        return None
+    m = _TUPLE_START.search(lines[k])
+    if m is None:
+        return None
+    try:
+        _scan_tuple(lines, k, m.start(), _indent(lines[k]), wrap=True)
+    except ProgramError:
+        return None
+    return k
+
+
+def lex(text: str, markdown: bool, warnings: list[str] | None = None) -> list[Item]:
+    """Split ``text`` into items; see the module docstring for the rules.
+
+    In Markdown mode a malformed tuple whose next non-blank line holds a tuple that reads (a
+    line broken and then written again) is skipped, with a warning appended to ``warnings``
+    (line, column and the error); everywhere else a malformed tuple is a ProgramError."""
     lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     items: list[Item] = []
     labels = _Labels()
@@ -606,7 +667,17 @@ def lex(text: str, markdown: bool) -> list[Item]:
             if isinstance(said, HeaderItem):
                 items.append(said)
                 said = None
-            li = _lex_tuples(lines, li, m.start(), _indent(line), items, markdown, said)
+            try:
+                li = _lex_tuples(lines, li, m.start(), _indent(line), items, markdown, said)
+            except ProgramError as exc:
+                again = _rewritten_below(lines, li, markdown)
+                if again is None:
+                    raise
+                note = f"line {li + 1}: skipped a malformed tuple written again on line {again + 1} ({exc})"
+                log.warning("%s", note)
+                if warnings is not None:
+                    warnings.append(note)
+                li = again
             continue
         if _attach_note(items, s, li, markdown):
             li += 1

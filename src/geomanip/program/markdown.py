@@ -46,7 +46,10 @@ The Markdown reader keeps the tuples and the headers that own them and ignores t
   in the note (``go to stage M``) unless the note already names a stage; a
   tuple that names no stage goes to the stage whose header precedes it; a stage still has at
   most one flow constraint;
-* "Task: …" lines (and paper-style quoted task headers) name the task.
+* "Task: …" lines (and paper-style quoted task headers) name the task;
+* a description wrapped onto the next line(s) inside a tuple is joined with a space; a
+  malformed tuple line followed by a tuple that reads (the line written again) is skipped and
+  recorded in :attr:`Reading.warnings`.
 
 Printed programs (:func:`geomanip.program.text.print_program`) read back identically here.
 """
@@ -89,6 +92,8 @@ class Reading:
     layout: Layout
     starts: tuple[Pos, ...] = field(default=(), compare=False, repr=False)
     """Where each program starts in the answer (line, column; 1-based)."""
+    warnings: tuple[str, ...] = field(default=(), compare=False)
+    """What was skipped to read the answer (a malformed tuple written again on the next line)."""
 
 
 def _with_task(prog: TaskProgram, task: str | None) -> TaskProgram:
@@ -142,8 +147,8 @@ def _read_json(lines: list[str]) -> tuple[TaskProgram | None, ProgramError | Non
     return None, failure
 
 
-def _markdown(text: str) -> list[Located]:
-    return build_markdown(lex(text, markdown=True))
+def _markdown(text: str, warnings: list[str] | None = None) -> list[Located]:
+    return build_markdown(lex(text, markdown=True, warnings=warnings))
 
 
 def _is_text_form(answer: str, programs: list[TaskProgram]) -> bool:
@@ -185,7 +190,8 @@ def _read_tuples(answer: str, lines: list[str], task: str | None) -> Reading:
         if not plain:
             return Reading((read_code_program(answer, task),), "code", (Pos(1, 1),))
         answer = rest
-    located = _markdown(answer)
+    warnings: list[str] = []
+    located = _markdown(answer, warnings)
     if not located:
         raise ProgramError("the answer contains no stages", 1, 1, "stage headers with tuples")
     programs = [_with_task(p.program, task) for p in located]
@@ -195,7 +201,7 @@ def _read_tuples(answer: str, lines: list[str], task: str | None) -> Reading:
         layout = "text"
     else:
         layout = "markdown"
-    return Reading(tuple(programs), layout, tuple(p.pos for p in located))
+    return Reading(tuple(programs), layout, tuple(p.pos for p in located), tuple(warnings))
 
 
 def extract_programs(answer: str) -> list[TaskProgram]:
