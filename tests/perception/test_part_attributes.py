@@ -26,6 +26,11 @@ from tests.perception.test_open_vocabulary import LIBRARY_TASKS
         ("assembly", "red peg", "green wrench", ("peg",)),
         ("button-press-topdown", "red push button", "black box", ("button",)),
         ("handle-press", "red lever", "housing", ("handle_link.grip",)),
+        # a part word of another object inside the phrase
+        ("door-close", "long handle bar", "vault", ("door_link.handle",)),
+        # a geometry word whose other words are only attributes: the object's default parts
+        ("door-open", "inner face", "cabinet door", ("door_link.door",)),
+        ("faucet-open", "grey pillar", "spigot", ("faucet_link",)),
     ],
 )
 def test_attribute_and_other_object_part_phrases_map_to_their_part(task: str, part: str, obj: str,

@@ -51,6 +51,7 @@ FILLER_WORDS = frozenset(
         "cylindrical", "circular", "spherical", "rectangular", "cubic", "thin", "thick", "flat",
         "vertical", "horizontal", "upright", "standing", "hollow", "shaped", "like", "looking",
         "main", "whole", "entire", "same", "given", "target", "visible", "nearby", "closest",
+        "outer", "inner", "outermost", "innermost",
     }
 )  # fmt: skip
 """Size and shape adjectives, ignored when nouns are compared ("round" in "round ring" still

@@ -47,7 +47,9 @@ object's names (and, for words like "gripper", saying that the robot is ``… of
    and 4;
 7. the part phrase is a name of *another* scene object or a part name of one, exactly or by
    its noun with colours choosing: "the red button of the yellow box" → the red button, "the
-   red handle of the grey box" → the handle's grip (the mapping names that object);
+   red handle of the grey box" → the handle's grip; else a part word of another object in
+   the phrase ("the handle bar of the safe" → the door's handle); the mapping names that
+   object;
 8. a part word within edit distance ("hnadle" → "handle");
 9. anything else → the object's default labels, the whole object, recorded as a fallback
    (:attr:`Resolution.fallback`; :func:`fallback_parts` lists a program's fallbacks).
@@ -382,7 +384,9 @@ class LabelSelector:
         """Rules 1, 2 and 4 on ``text`` without its colour and size words ("small knob" →
         "knob"), or None when there are none to drop or the rest names no part."""
         _colours, noun = split_attributes(text.split())
-        if not noun or noun == text:
+        if text and not noun:
+            return default, f"only attribute words ({text!r}) → default parts"
+        if noun == text:
             return None
         found = self._part_labels(o, noun, default)
         if found is None:
@@ -403,6 +407,14 @@ class LabelSelector:
         if not hits and noun and noun not in VAGUE_NOUNS:
             hits = [n for n in others if n.noun == noun]
             rule = f"noun {noun!r}"
+        if not hits and noun:
+            # a part word of another object inside the phrase ("handle bar" of the safe → the
+            # door's handle), longest first
+            inside = [(k, x) for x in self.objects if x is not o for k in x.parts
+                      if contains_words(noun, normal_form(k))]
+            if inside:
+                k, x = max(inside, key=lambda kx: len(kx[0]))
+                return x.parts[k], f"part word {k!r} of another object {x.names[0]!r} in {text!r}", x
         if not hits:
             return None
         m = self._choose(hits, colours if hits[0].text != text else (), rule)
