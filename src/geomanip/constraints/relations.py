@@ -485,13 +485,16 @@ _PRESS_FILLER = re.compile(
 )
 _APPROACH = re.compile(r"\bapproach(?:es|ed|ing)\b")
 _STRIKE = re.compile(
-    r"\b(?:hits?|hitting|strikes?|struck|striking|knocks?|knocked|knocking|taps?|tapped|tapping|"
-    r"bumps?|bumped|bumping|smacks?|smacked|smacking|bangs?|banged|banging|pounds?|pounded|pounding|"
-    r"whacks?|whacked|whacking|impacts?|impacted|impacting)(?:\s+(?:on|onto|against|into|at|upon))?\b"
+    r"(?:\b(?:hits?|strikes?|struck|knocks?|knocked|taps|tapped|bumps?|bumped|smacks?|smacked|bangs|banged|"
+    r"whacks?|whacked|impacts|impacted)"
+    r"|\b(?:is|are)\s+(?:hitting|striking|knocking|tapping|bumping|smacking|banging|whacking|impacting))"
+    r"(?:\s+(?:on|onto|against|into|at|upon))?\b"
     r"|\b(?:push(?:es|ed|ing)?|press(?:es|ed|ing)?|leans?|leaning|butts?)\s+(?:up\s+)?against\b"
 )
 """Verbs of striking ("A hits / strikes / knocks / taps B", "A pushes against B"): A reaches
-B's point (a plane B: A on the plane); with a depth ("strikes B by 2 cm"), a press."""
+B's point (a plane B: A on the plane); with a depth ("strikes B by 2 cm"), a press. Forms that
+are also nouns or adjectives ("the tap", "pounds", "the striking face") are not verbs here:
+gerunds count only after "is" ("is hitting"), and a side word ("above") takes precedence."""
 _ON_AXIS = re.compile(
     r"^(?P<a>.+?)\s+(?:is|are|be|lies|sits)\s+(?:(?:exactly|directly|right)\s+)?(?:on|along|in line with)\s+"
     r"(?P<line>(?:the\s+)?(?:[a-z]+\s+)?(?:axis|center line|centre line|centerline|line|normal)\s+of\s+.+?)"
@@ -567,13 +570,13 @@ def _family(text: str) -> str:
     on_axis = _ON_AXIS.match(text)
     if on_axis is not None and any(p.search(on_axis.group("rest")) for p, _ in _SIDE_PATTERNS):
         return "on-axis"
-    if _STRIKE.search(text):
-        return "strike"
     if _ROTATE.search(text):
         return "rotate"
     if _ORBIT.search(text):
         return "orbit"
     sided = any(p.search(text) for p, _ in _SIDE_PATTERNS)
+    if _STRIKE.search(text) and not sided:
+        return "strike"
     if _PRESS.search(text) and not _MOVE_HOW.search(text) and not sided and not (
         _PUSH.search(text) and _MOVE_DIR.search(text)
     ):
