@@ -143,3 +143,18 @@ def test_known_geometry_keeps_part_object_and_robot_words() -> None:
     assert known_geometry(G("gizmo", "lid", "jar")) == G("area", "lid", "jar")
     robot = G("approach vector", "gripper", "robot")
     assert known_geometry(robot) is robot
+
+
+@pytest.mark.parametrize(
+    ("description", "kind"),
+    [
+        ("the center of the gripper of the robot is directly above the center of the handle of the tap by 5 cm",
+         "Positional"),
+        ("the center of the striking face of the mallet is above the top of the peg by 2 cm", "Positional"),
+        ("the center of the striking face of the mallet touches the top of the peg", "Contact"),
+        ("the center of the head of the mallet is hitting the top of the peg", "Coincide"),
+    ],
+)  # fmt: skip
+def test_strike_words_that_are_nouns_or_adjectives_are_not_strikes(description: str, kind: str) -> None:
+    """'the tap' (a faucet) and 'the striking face' name things; only verbs strike."""
+    assert type(parse_description(description)).__name__ == kind
