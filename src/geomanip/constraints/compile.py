@@ -28,6 +28,19 @@ path term; a written "the distance between the part and the axis remains unchang
 same arc and is replaced by it). Direction-only sub-goals (angles) get no contact: a
 translation-only gripper cannot turn a part by pushing it.
 
+**A lone one-axis side is "directly".** "A is behind / in front of / to the left of / to the
+right of B by d" without "directly" constrains one axis only (:class:`Positional`). In a move
+stage whose moving subject — the rigid body of the gripper and what moves with it (held,
+pushed) — has exactly one position-determining sub-goal (any sub-goal between a moving and a
+standing part except angles and clearances), and that sub-goal is such a horizontal side
+relation to a point of another part (not "its initial position", not a plane), it is read as
+"directly": the other two axes are aligned with B (a model lining the gripper up with a
+button writes "behind the button by 10 cm" and means on its axis). Vertical ones ("above /
+below B by d" alone) stay height-only: they are lifts. Stages with several positional
+sub-goals keep each as written. The compiled stage lists the descriptions so read
+(``CompiledStage.read_directly``; the term's ``info["read_directly"]``);
+``compile_stage(..., lone_side_directly=False)`` turns the rule off.
+
 **Which geometry a role uses.** A reference's geometry word gives a feature
 (:func:`~geomanip.geometry.features.compute_feature`). Where a relation needs a direction and
 the word names a point ("the surface of the table" → "area"), the part's plane (its normal) is
@@ -151,6 +164,7 @@ from geomanip.geometry.clouds import CURRENT, INITIAL, PartClouds
 from geomanip.geometry.features import (
     Feature,
     FeatureKind,
+    Side,
     compute_feature,
     geometry_kind,
     geometry_side,
@@ -194,6 +208,8 @@ class CompiledStage:
         grasped: the part held during the stage, if any.
         contact: the contact attachment of the stage (a part the gripper must push or pull),
             if any (:func:`contact_push`).
+        read_directly: the descriptions of sub-goals read as "directly" (a lone one-axis
+            horizontal side relation, :func:`lone_sides_directly`).
     """
 
     stage: Stage
@@ -205,6 +221,7 @@ class CompiledStage:
     path_relations: tuple[Relation, ...]
     grasped: PartRef | None = None
     contact: ContactPush | None = None
+    read_directly: tuple[str, ...] = ()
 
     @property
     def relations(self) -> tuple[Relation, ...]:
@@ -895,6 +912,7 @@ def compile_stage(
     home: Pose | None = None,
     contact_pushes: bool = False,
     reverse_open_turns: bool = False,
+    lone_side_directly: bool = True,
 ) -> CompiledStage:
     """Compile a stage's constraints into cost terms (see the module docstring).
 
@@ -917,6 +935,8 @@ def compile_stage(
             its sub-goal gives no sense ("by 60 degrees": the axis's sign is only the sign
             rule, so the sense is open; the executor asks for this when the first sense was
             blocked).
+        lone_side_directly: read a move stage's lone one-axis horizontal side relation as
+            "directly" (the module docstring; :func:`lone_sides_directly`).
 
     Raises:
         RelationError: a description maps to no relation, or names a part with no cloud.
@@ -940,6 +960,9 @@ def compile_stage(
             log.info("stage %r: the gripper pushes %s (%s)", stage.name, contact.part.key,
                      "; ".join(contact.reasons))
             paths = _arc_paths(paths, contact, subgoals, att)
+    read_directly: tuple[str, ...] = ()
+    if stage.kind is StageKind.MOVE and lone_side_directly:
+        subgoals, read_directly = lone_sides_directly(subgoals, att)
     args = (clouds, start_pose, att)
     sub_terms: list[GeometricTerm] = []
     sub_rels: list[Relation] = []
@@ -960,6 +983,8 @@ def compile_stage(
                 sub_rels.append(rel)
             for c, parsed in subgoals:
                 term, rel = _compile_constraint(c, args, kin, home, parsed)
+                if c.description in read_directly:
+                    term.info["read_directly"] = True
                 sub_terms.append(term)
                 sub_rels.append(rel)
         for c, parsed in paths:
@@ -976,7 +1001,52 @@ def compile_stage(
         path_relations=tuple(path_rels),
         grasped=grasped,
         contact=contact,
+        read_directly=read_directly,
     )
+
+
+_HORIZONTAL_SIDES = frozenset({Side.LEFT, Side.RIGHT, Side.FRONT, Side.BACK})
+
+
+def _positions_body(rel: Relation, att: Attachment) -> bool:
+    """Whether a sub-goal determines where the gripper's rigid body goes: it relates a part
+    that moves with the gripper to one that stands (or to a fixed place: its initial
+    position, home), and it is not about directions (angles) or a clearance."""
+    inner = unwrap(rel)
+    if isinstance(inner, Angular | Clearance):
+        return False
+    refs = relation_refs(inner)
+    moving = [att.moves(r.part_ref) for r in refs]
+    if len(refs) == 1:
+        return moving[0]
+    return any(moving) and not all(moving)
+
+
+def lone_sides_directly(
+    subgoals: Sequence[tuple[Constraint, Relation]], att: Attachment
+) -> tuple[list[tuple[Constraint, Relation]], tuple[str, ...]]:
+    """The sub-goals with a lone one-axis horizontal side relation read as "directly" (the
+    module docstring), and the descriptions so read.
+
+    The rule applies when exactly one sub-goal positions the gripper's rigid body
+    (:func:`_positions_body`) and it is a :class:`Positional` on a horizontal side (left,
+    right, front, behind), without "directly", between a moving point and a standing point
+    of another part (no "its initial position", no plane)."""
+    body = [(i, r) for i, (_c, r) in enumerate(subgoals) if _positions_body(r, att)]
+    if len(body) != 1:
+        return list(subgoals), ()
+    i, rel = body[0]
+    if not isinstance(rel, Positional) or rel.directly or rel.b_initial \
+            or rel.side not in _HORIZONTAL_SIDES or rel.a.part_ref == rel.b.part_ref \
+            or _kind(rel.a) is not FeatureKind.POINT or _kind(rel.b) is not FeatureKind.POINT \
+            or _is_plane_ref(rel.b) or _is_plane_ref(rel.a):
+        return list(subgoals), ()
+    c = subgoals[i][0]
+    log.info("%r: the only sub-goal placing the gripper is one horizontal side; read as "
+             "'directly' (the other two axes aligned with %s)", c.description, rel.b.text)
+    out = list(subgoals)
+    out[i] = (c, dataclasses.replace(rel, directly=True))
+    return out, (c.description,)
 
 
 def _reversed_turn(rel: Relation, part: PartRef) -> Relation:

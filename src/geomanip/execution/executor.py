@@ -903,6 +903,9 @@ class StageExecutor:
             "path_satisfied": True if path is None else bool(path.satisfied),
             "path_waypoints": 1 if path is None else len(path.waypoints),
         })
+        if getattr(compiled, "read_directly", ()):
+            # a lone one-axis side relation was read as "directly" (compile_stage)
+            record.solves[-1]["read_directly"] = list(compiled.read_directly)
         held = self.holding
         # Without path constraints the path is the straight line, which the environment's own
         # controller follows: send the goal alone (fewer slow-downs at via points).
