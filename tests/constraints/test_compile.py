@@ -67,7 +67,9 @@ def _stage(*descs: str, kind: StageKind = StageKind.MOVE, target: PartRef | None
 
 
 def _term(desc: str, grasped: PartRef | None = BALL) -> CostTerm:
-    cs = compile_stage(_stage(desc), CLOUDS, START, grasped)
+    # each relation's cost as written: a lone side relation is not read as "directly" here
+    # (that rule is tests/constraints/test_compile_lone_side.py's)
+    cs = compile_stage(_stage(desc), CLOUDS, START, grasped, lone_side_directly=False)
     assert len(cs.subgoal) == 1
     return cs.subgoal[0]
 
