@@ -27,6 +27,10 @@ from tests.corpus import build
 
 ENTRIES = load_corpus()
 IDS = [e.id for e in ENTRIES]
+FIRSTSIGHT = load_corpus(["firstsight"])
+"""The hand-written first-sight split (not generated from base plans; see the corpus README)."""
+CHECKED = ENTRIES + FIRSTSIGHT
+CHECKED_IDS = [e.id for e in CHECKED]
 
 
 def test_the_data_files_are_what_the_base_plans_render() -> None:
@@ -74,7 +78,7 @@ def test_comparison_notices_a_changed_program() -> None:
     assert compare_programs(parse_text_answer(no_flow, e.task_text), exp)
 
 
-@pytest.mark.parametrize("entry", ENTRIES, ids=IDS)
+@pytest.mark.parametrize("entry", CHECKED, ids=CHECKED_IDS)
 def test_answer_parses_into_its_expected_program(entry: CorpusEntry) -> None:
     """The LLM planner's reader turns the answer into exactly the expected program (stage
     names compared except in the nameless cost-code layout; flows compared as typed flows)."""
@@ -83,7 +87,7 @@ def test_answer_parses_into_its_expected_program(entry: CorpusEntry) -> None:
     check_program(actual, scene=scene_vocabulary(entry.task))  # what the planner checks before accepting a typed-mode program
 
 
-@pytest.mark.parametrize("entry", ENTRIES, ids=IDS)
+@pytest.mark.parametrize("entry", CHECKED, ids=CHECKED_IDS)
 def test_every_constraint_maps_to_a_typed_relation(entry: CorpusEntry) -> None:
     """Each constraint of the expected program has a typed relation."""
     for st in expected_program(entry).stages:
@@ -91,7 +95,7 @@ def test_every_constraint_maps_to_a_typed_relation(entry: CorpusEntry) -> None:
             parse_relation(c)
 
 
-@pytest.mark.parametrize("entry", ENTRIES, ids=IDS)
+@pytest.mark.parametrize("entry", CHECKED, ids=CHECKED_IDS)
 def test_every_flow_parses(entry: CorpusEntry) -> None:
     """The expected program's flows read into typed flows (one per stage), and every condition
     they ask is decided by the default predicates (no model needed)."""
@@ -100,13 +104,25 @@ def test_every_flow_parses(entry: CorpusEntry) -> None:
     check_flows(prog, scene=scene_vocabulary(entry.task))
 
 
-@pytest.mark.parametrize("entry", ENTRIES, ids=IDS)
+@pytest.mark.parametrize("entry", CHECKED, ids=CHECKED_IDS)
 def test_every_part_name_maps_to_a_scene_part(entry: CorpusEntry) -> None:
-    """Each part the program names (grasp targets and references, robot aside) maps to a part
-    of the task's scene (the open-vocabulary resolver, ``LabelSelector.resolve_part``)."""
+    """Each part the program names (grasp targets and references, robot aside) maps to a known
+    part of the task's scene (the open-vocabulary resolver, ``LabelSelector.resolve_part``; a
+    part word that falls back to the whole object is not known)."""
     for part in expected_program(entry).parts:
         if not part.is_robot:
             resolve_part(entry.task, part)
+
+
+def test_the_first_sight_split_is_whole_and_hand_written() -> None:
+    """68 first-sight answers over the 11 tasks, ids unique across the corpus, none a
+    re-layout of a dev or held-out base plan."""
+    assert len(FIRSTSIGHT) == 68 and {e.split for e in FIRSTSIGHT} == {"firstsight"}
+    assert {e.task for e in FIRSTSIGHT} == set(TASK_TEXT)
+    assert len(set(CHECKED_IDS)) == len(CHECKED_IDS)
+    assert not {e.base for e in FIRSTSIGHT} & {e.base for e in ENTRIES}
+    for e in FIRSTSIGHT:
+        assert expected_program(e).task == e.task_text == TASK_TEXT[e.task]
 
 
 def test_load_corpus_selects_and_refuses() -> None:
@@ -147,12 +163,15 @@ def _value(text: str) -> float:
 
 
 def _quantities(rel: object) -> list[tuple[float, float]]:
-    """Every (low, high) quantity a typed relation holds: bands, angles, clearances."""
+    """Every (low, high) quantity a typed relation holds: bands, angles, clearances; a band
+    written with one number ("at least 5 cm", "around 20 cm") also as (nominal, nominal)."""
     found: list[tuple[float, float]] = []
     for f in dataclasses.fields(rel):  # type: ignore[arg-type]
         v = getattr(rel, f.name)
         if dataclasses.is_dataclass(v) and hasattr(v, "low") and hasattr(v, "high"):
             found.append((float(v.low), float(v.high)))
+            if getattr(getattr(v, "kind", None), "value", "") in ("around", "more than", "less than"):
+                found.append((float(v.nominal), float(v.nominal)))
         elif f.name in ("angle_rad", "clearance_m"):
             found.append((abs(float(v)), abs(float(v))))
         elif dataclasses.is_dataclass(v) and not isinstance(v, type) and f.name == "inner":
@@ -160,11 +179,12 @@ def _quantities(rel: object) -> list[tuple[float, float]]:
     return found
 
 
-@pytest.mark.parametrize("entry", ENTRIES, ids=IDS)
+@pytest.mark.parametrize("entry", CHECKED, ids=CHECKED_IDS)
 def test_written_quantities_are_the_relations_quantities(entry: CorpusEntry) -> None:
     """A distance or angle the description writes ("by ten centimeters", "0.1 m", "100 mm",
-    "by 2 to 5 cm", "ninety degrees") is the quantity its typed relation holds — not dropped,
-    not replaced by a default."""
+    "by 2 to 5 cm", "ninety degrees", "at least 5 cm", "around 20 cm") is the quantity its
+    typed relation holds (a band's ends, or the number a one-number band is built on) — not
+    dropped, not replaced by a default."""
     for st in expected_program(entry).stages:
         for c in st.constraints:
             m = _QTY.search(c.description)

@@ -47,7 +47,8 @@ SPLITS: tuple[str, ...] = ("dev", "heldout")
 """The corpus's splits: dev (readable while developing) and heldout (never tuned against)."""
 EXTRA_SPLITS: tuple[str, ...] = ("firstsight", "firstsight2")
 """Splits loaded only when named: firstsight (68 hand-written answers, measured once at first
-sight on d6f0c7c; a dev split since, as fixes were made because of it; see the corpus README)."""
+sight on d6f0c7c; a dev split since, as fixes were made because of it) and firstsight2 (66 more,
+by a second red team, measured once on 79e67c5); see the corpus README."""
 
 DEFAULT_CAMERA = "corner"
 DEFAULT_SEEDS: tuple[int, ...] = (0, 1, 2)
