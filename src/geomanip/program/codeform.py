@@ -47,8 +47,12 @@ a line-based scan. What is accepted, exactly:
   right above the ``def`` or inside the body (the paper writes
   ``## <"flow constraints", "…">`` above flow functions); then ``grasp("the handle of the
   mug")`` anywhere in the body is ``<"grasp", "the handle of the mug">`` and a call
-  ``release()`` is ``<"release">``. A sub-goal, path or flow function with none of these is
-  an error (its constraint cannot be recovered).
+  ``release()`` is ``<"release">``. A flow function with none of these is read from its
+  returns (:func:`flow_from_returns`: a lone ``return 3`` is ``go to stage 3``; a simple
+  branch on a call with a declarative string is that condition and its note), else the stage
+  has no flow and a warning is recorded (a test written in code cannot be put in words). A
+  sub-goal or path function with none of these is an error (its constraint cannot be
+  recovered).
 * **Which kind.** The tuple's type, except that a sub-goal or path tuple takes the kind of
   its function's name (``stage_2_path_constraint1`` holds a path constraint even when its
   docstring says "sub-goal constraints"), as code mode runs it by that name.
@@ -68,6 +72,7 @@ the program back with empty stage names.
 from __future__ import annotations
 
 import ast
+import logging
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
@@ -87,6 +92,8 @@ from geomanip.program.lexer import (
 )
 from geomanip.program.normalize import normalize_note
 from geomanip.program.vocab import TupleType
+
+log = logging.getLogger(__name__)
 
 FENCE = re.compile(r"^\s*(?P<mark>`{3,}|~{3,})\s*(?P<lang>[\w+.-]*)")
 SPLITTER = re.compile(r"^\s*#+\s*<\s*stage\s+constraints?\s+splitter\s*>", re.IGNORECASE)
@@ -485,7 +492,71 @@ def _stage_number(lines: list[str], d: _Def, first_def: int) -> int | None:
     return before + (0 if splitters[0] < first_def else 1)
 
 
-def _read_function(lines: list[str], d: _Def, stage: int) -> tuple[TupleItem, ...]:
+def _declarative(node: ast.expr) -> str | None:
+    """The condition a branch test spells in words: the string argument of a call
+    (``is_satisfied("the ball is above the hoop")``) when it is a statement, not a question;
+    else ``None``."""
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not):
+        return _declarative(node.operand)
+    if isinstance(node, ast.Compare) and len(node.ops) == 1:
+        return _declarative(node.left)
+    if not (isinstance(node, ast.Call) and node.args):
+        return None
+    arg = node.args[0]
+    if not (isinstance(arg, ast.Constant) and isinstance(arg.value, str)):
+        return None
+    text = arg.value.strip().rstrip(".")
+    first = text.split(" ", 1)[0].lower() if text else ""
+    if not text or "?" in text or first in _QUESTION_WORDS:
+        return None
+    return text
+
+
+_QUESTION_WORDS = {"is", "are", "does", "do", "has", "have", "did", "was", "were", "can",
+                   "check", "whether", "if"}
+
+
+def _branch_test(body: list[ast.stmt]) -> ast.expr | None:
+    """The test of the first simple return pattern in ``body`` (see :func:`_branch`)."""
+    for st in body:
+        if isinstance(st, ast.While) and isinstance(st.test, ast.Constant) and st.test.value:
+            return _branch_test(st.body)
+        if isinstance(st, ast.Return):
+            return st.value.test if isinstance(st.value, ast.IfExp) else None
+        if isinstance(st, ast.If):
+            return st.test
+    return None
+
+
+def flow_from_returns(fn: ast.FunctionDef | ast.AsyncFunctionDef, pos: Pos) -> TupleItem | None:
+    """The flow tuple a flow function without a tuple spells by its returns alone, or
+    ``None`` when they are not simple enough to say it in words:
+
+    * a lone ``return 3`` → ``<"flow constraints", "go to stage 3">`` (a condition text that
+      is itself a go-to);
+    * a simple branch (:func:`flow_note_of`) whose test is a call with a declarative string,
+      ``if is_satisfied("the ball is above the hoop"): return 3`` ``return 2`` → that
+      condition with the note ``go to stage 3 if satisfied; go to stage 2 if not satisfied``.
+
+    A test in code (``np.mean(h)[2] < 0.1``) or a question to a model cannot be put in words
+    here, so such a function gives no flow (the caller records a warning)."""
+    got = _branch(fn.body)
+    if got is None:
+        return None
+    yes, no = got
+    if no is None:
+        return _tuple(TupleType.FLOW, pos, (StrTok(f"go to stage {yes}", pos),))
+    test = _branch_test(fn.body)
+    condition = None if test is None else _declarative(test)
+    if condition is None:
+        return None
+    item = _tuple(TupleType.FLOW, pos, (StrTok(condition, pos),))
+    return replace(item, note=flow_note_of(fn))
+
+
+def _read_function(
+    lines: list[str], d: _Def, stage: int, warnings: list[str] | None = None
+) -> tuple[TupleItem, ...]:
     parsed = _parse(lines, d)
     doc = parsed.doc if parsed is not None else _scan_doc(lines, d)
     tuples = [replace(t, note=normalize_note(unescape(t.note)) if t.note else None)
@@ -495,6 +566,18 @@ def _read_function(lines: list[str], d: _Def, stage: int) -> tuple[TupleItem, ..
     if not tuples:
         tuples = _call_tuples(lines, d, parsed)
     kind = _kind_of(d.name)
+    if not tuples and kind == "flow":
+        pos = Pos(d.line + 1, _indent_of(lines[d.line]) + 1)
+        made = None if parsed is None else flow_from_returns(parsed.fn, pos)
+        if made is not None:
+            return (made,)
+        note = (f"line {d.line + 1}: the flow function {d.name!r} holds no constraint tuple and "
+                "its returns do not say a condition in words; stage "
+                f"{stage} has no flow (it goes on to the next stage)")
+        log.warning("%s", note)
+        if warnings is not None:
+            warnings.append(note)
+        return ()
     out: list[TupleItem] = []
     for t in tuples:
         if kind in ("subgoal", "path") and t.type in (TupleType.SUBGOAL, TupleType.PATH):
@@ -516,8 +599,13 @@ def _read_function(lines: list[str], d: _Def, stage: int) -> tuple[TupleItem, ..
     return tuple(out)
 
 
-def read_code_program(answer: str, task: str | None = None) -> TaskProgram:
+def read_code_program(
+    answer: str, task: str | None = None, warnings: list[str] | None = None
+) -> TaskProgram:
     """The program an answer in the cost-code form spells (see the module docstring).
+
+    What was left out (a flow function whose condition cannot be recovered) is appended to
+    ``warnings`` and logged.
 
     Raises:
         ProgramError: no stage function, a function whose stage cannot be told, a stage
@@ -545,7 +633,7 @@ def read_code_program(answer: str, task: str | None = None) -> TaskProgram:
                 "a name like stage_2_subgoal_constraint1, or a line "
                 "'### <stage constraints splitter> ###' before each stage",
             )
-        found.append(_Function(d, stage, _read_function(lines, d, stage)))
+        found.append(_Function(d, stage, _read_function(lines, d, stage, warnings)))
     if not found:
         raise ProgramError(
             "the code has no stage functions",

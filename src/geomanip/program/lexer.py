@@ -160,7 +160,9 @@ _MAX_SUFFIX = len("stage : ( stage 1000 ) :") + 8
 _MISSING_OPEN = re.compile(r"\s*[\"'“‘]([^\"'”’]*)[\"'”’]\s*[,>]")
 _HEADING = re.compile(r"(#{1,6})\s+(.*)")
 _BOLD_ONLY = re.compile(r"(\*\*|__)(.+?)\1\s*:?\s*")
-_MARK_AT_START = re.compile(rf"(?:stage|step)\s*#?\s*\d+\s*(?:[:.)\-{DASHES}]|$)", re.IGNORECASE)
+_MARK_AT_START = re.compile(rf"(?:stage|step)\s*#?\s*\d+\s*(?:[:.)\-{DASHES}\"“']|$)", re.IGNORECASE)
+"""'Stage N' at the start of a header, then a separator, a quoted name ('Stage 1 "grasp the
+ball":') or the end."""
 _MARK_ANY = re.compile(
     r"\b(?:stage|step)\s*#?\s*\d+\b|\bstage\s*:|\(\s*stage\s*\d+\s*\)", re.IGNORECASE
 )
@@ -595,13 +597,19 @@ _INLINE_STAGE = re.compile(r"(?:stage|step)\s*#?\s*(\d+)\b", re.IGNORECASE)
 
 def _inline_header(prefix: str, li: int, col0: int) -> HeaderItem | None:
     """A stage header written before the first tuple of its line: "Stage N", then optionally
-    a name (after ``:``, a dash, or in parentheses) — "Stage 1 (grasp the ring): <…>"."""
+    a name (after ``:``, a dash, or in parentheses) — "Stage 1 (grasp the ring): <…>" — or a
+    quoted header, bulleted or numbered, with its optional suffix — '1. "close gripper": <…>',
+    '- "close gripper" (stage 1): <…>' (rank :data:`RANK_QUOTED`, so a stronger "Stage N"
+    header above such items still defines the stages)."""
     clean = _MD_NOISE.sub("", prefix).strip()
     b = _BULLET.match(clean)
     clean = clean[b.end() :] if b else clean
     m = _INLINE_STAGE.match(clean)
     if m is None:
-        return None
+        quoted = quoted_header(clean.rstrip(), li, 0)
+        if quoted is None or _is_label(quoted.name, quoted.colon):
+            return None
+        return replace(quoted, pos=Pos(li + 1, col0 + 1), indent=_indent(prefix))
     name = _header_name(clean.rstrip(" :;,-"))
     return HeaderItem(
         Pos(li + 1, col0 + 1), _indent(prefix), name, RANK_MARKED, True, number=int(m.group(1))

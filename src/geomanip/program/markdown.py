@@ -93,7 +93,8 @@ class Reading:
     starts: tuple[Pos, ...] = field(default=(), compare=False, repr=False)
     """Where each program starts in the answer (line, column; 1-based)."""
     warnings: tuple[str, ...] = field(default=(), compare=False)
-    """What was skipped to read the answer (a malformed tuple written again on the next line)."""
+    """What was skipped to read the answer (a malformed tuple written again on the next line;
+    a code flow function whose condition cannot be recovered)."""
 
 
 def _with_task(prog: TaskProgram, task: str | None) -> TaskProgram:
@@ -188,7 +189,9 @@ def _read_tuples(answer: str, lines: list[str], task: str | None) -> Reading:
         rest = "\n".join("" if k in code else line for k, line in enumerate(lines))
         plain = [it for it in lex(rest, markdown=True) if isinstance(it, TupleItem)]
         if not plain:
-            return Reading((read_code_program(answer, task),), "code", (Pos(1, 1),))
+            notes: list[str] = []
+            program = read_code_program(answer, task, notes)
+            return Reading((program,), "code", (Pos(1, 1),), tuple(notes))
         answer = rest
     warnings: list[str] = []
     located = _markdown(answer, warnings)
