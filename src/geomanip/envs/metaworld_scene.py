@@ -239,6 +239,8 @@ _FAUCET = _spec(
                 "pillar": ("faucet_link",),
                 "post": ("faucet_link",),
                 "riser": ("faucet_link",),
+                "column": ("faucet_link",),
+                "pedestal": ("faucet_link",),
             },
             default=("faucet_link2.head", "faucet_link2.handle", "faucet_link"),
             colours=("grey", "gray", "silver", "metal", "metallic", "red"),

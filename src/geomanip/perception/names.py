@@ -84,6 +84,21 @@ GENERIC_PART_WORDS = frozenset(
 )  # fmt: skip
 """Part words that mean the object as a whole (its default parts)."""
 
+PROTRUDING_PART_WORDS = frozenset(
+    {
+        "tab", "grip", "knob", "lever", "handle", "handgrip", "hand grip", "pull", "lug", "ear",
+        "nub", "tang", "toggle", "paddle", "thumb tab", "finger tab", "pull tab", "grab",
+        "grab handle", "protrusion", "projection", "stem", "arm",
+    }
+)  # fmt: skip
+"""Words for a small part sticking out of an object, by which it is taken ("the green tab of
+the ring"): an object that has no part of that name but has a handle-like part
+(:data:`HANDLE_PART_WORDS`) means that part. ("loop" is a geometry word, the mask's rim.)"""
+
+HANDLE_PART_WORDS = ("handle", "grip", "lever", "knob", "tab", "handgrip")
+"""An object's handle-like part words, most likely first (the part a protruding-part word
+means)."""
+
 PART_GEOMETRY: Mapping[str, str] = MappingProxyType(
     {
         # layers read from depth (mask_ops.DEPTH_OPS)

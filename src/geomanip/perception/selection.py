@@ -37,6 +37,12 @@ object's names (and, for words like "gripper", saying that the robot is ``… of
 2. a generic word ("body", "surface", …), the object's own name or a name of the same
    object ("the red button of the button") → the object's default labels (or the part a
    part name means);
+2b. a part phrase "X of Y" (a reference of four or more segments, "the center of the handle
+   of the door of the cabinet": part "handle of door" of the cabinet) → X resolved by these
+   rules on what Y names: another scene object or a part name (the door: its handle; "the
+   head of the nail of the box" → the nail's head), or a part word of this object (X a
+   geometry, generic or part word on that part); kept only when it stays on Y's object and is
+   no fallback, else the rules below go on with the whole phrase;
 3. a geometry phrase at the start ("left edge of the handle", "bottom surface") → its mask
    operation, on the rest resolved by rules 1, 2, 4 (nothing left: the default labels);
 4. a part word contained in the text as whole words, longest first ("shelf opening" →
@@ -51,6 +57,10 @@ object's names (and, for words like "gripper", saying that the robot is ``… of
    the phrase ("the handle bar of the safe" → the door's handle); the mapping names that
    object;
 8. a part word within edit distance ("hnadle" → "handle");
+8b. a word for a small protruding part (:data:`~geomanip.perception.names.PROTRUDING_PART_WORDS`:
+   "tab", "grip", "knob", "lever", colours dropped) that the object lacks → its handle-like
+   part when it has one ("the green tab of the round ring" → the ring's handle; also as the
+   rest of a geometry phrase, rule 5);
 9. anything else → the object's default labels, the whole object, recorded as a fallback
    (:attr:`Resolution.fallback`; :func:`fallback_parts` lists a program's fallbacks).
 
@@ -67,7 +77,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
@@ -78,6 +88,8 @@ from geomanip.errors import PerceptionError
 from geomanip.perception.candidates import CandidateMask, union
 from geomanip.perception.names import (
     GENERIC_PART_WORDS,
+    HANDLE_PART_WORDS,
+    PROTRUDING_PART_WORDS,
     VAGUE_NOUNS,
     contains_words,
     fuzzy_score,
@@ -422,6 +434,64 @@ class LabelSelector:
         what = f"part {m.part_word!r} of " if m.part_word is not None else ""
         return labels, f"names {what}another object {m.obj.names[0]!r} ({m.how})", m.obj
 
+    def _protruding(self, o: SceneObject, text: str) -> tuple[tuple[str, ...], str] | None:
+        """(labels, how) when the part phrase ``text`` (attributes dropped) is a word for a
+        small protruding part (:data:`~geomanip.perception.names.PROTRUDING_PART_WORDS`:
+        "tab", "grip", "knob", "lever", …) and ``o`` has a handle-like part
+        (:data:`~geomanip.perception.names.HANDLE_PART_WORDS`, most likely first); else None."""
+        _colours, noun = split_attributes(text.split())
+        said = next((w for w in (noun, *noun.split()) if w in PROTRUDING_PART_WORDS), None)
+        if said is None:
+            return None
+        keys = {normal_form(k): k for k in o.parts}
+        for word in HANDLE_PART_WORDS:
+            if word in keys:
+                return (o.parts[keys[word]],
+                        f"protruding-part word {said!r} → the object's handle-like part {keys[word]!r}")
+        return None
+
+    def _owned(self, part: PartRef, m: ObjectMatch, text: str,
+               default: tuple[str, ...]) -> Resolution | None:
+        """A part phrase "X of Y" ("handle of door" of the cabinet, "head of nail" of the box):
+        X resolved on what Y names — another scene object or a part name (then X is a part of
+        that object), or a part word of this object (then X is a geometry, generic or part word
+        on that part) — when that resolution stays on Y's object and is no fallback; else None.
+        A nested "X of Y of Z" recurses through Y."""
+        words = text.split()
+        cut = next((i for i in range(1, len(words) - 1) if words[i] == "of"), None)
+        if cut is None:
+            return None
+        head, owner = " ".join(words[:cut]), " ".join(words[cut + 1:])
+        o = m.obj
+        op = geometry_op(head)
+        op = None if op == "whole" else op
+        m2 = self._match_object(owner, fuzzy=False)
+        if m2 is not None and (m2.obj is not o or m2.part_word is not None):
+            default2 = m2.obj.parts[m2.part_word] if m2.part_word is not None else m2.obj.default
+            how = f"{m.how}; part phrase {text!r}: {owner!r} is {m2.how}"
+            if op is not None:
+                # a geometry word X on Y ("top of red handle"): the operation on Y, even where
+                # the word is also a part word of Y's object
+                return Resolution(part, m2.obj.names[0], default2, op, how,
+                                  f"geometry {head!r} → op {op!r} of {owner!r}", fuzzy=m.fuzzy or m2.fuzzy)
+            res = self._resolve_words(part, m2, head, default2)
+            if res.fallback or res.object_name != m2.obj.names[0]:
+                return None
+            return replace(res, object_how=how, part_how=f"{head!r} of {owner!r}: {res.part_how}")
+        found = self._part_labels(o, owner, default, contained=False)
+        if found is None or found[0] == default and owner in GENERIC_PART_WORDS:
+            return None
+        if op is not None:
+            # a geometry word on a part of this object ("opening of middle stack"): the
+            # operation on that part, even where the word is also a part word of the object
+            return Resolution(part, o.names[0], found[0], op, m.how,
+                              f"geometry {head!r} → op {op!r} of {owner!r} ({found[1]})",
+                              fuzzy=m.fuzzy)
+        res = self._resolve_words(part, m, head, found[0])
+        if res.fallback or res.object_name != o.names[0]:
+            return None
+        return replace(res, part_how=f"{head!r} of {owner!r} ({found[1]}): {res.part_how}")
+
     def resolve_part(self, part: PartRef) -> Resolution:
         """The mapping of ``part`` onto the scene's labels (see the module docstring).
 
@@ -457,6 +527,10 @@ class LabelSelector:
         found = self._part_labels(o, text, default, contained=False)
         if found is not None:
             return done(found[0], None, found[1])
+        # 2b. "X of Y": X on what Y names ("handle of door" of the cabinet → the door's handle)
+        owned = self._owned(part, m, text, default)
+        if owned is not None:
+            return owned
         words = text.split()
         # 3. a geometry phrase at the start, the rest ("of the handle") resolved as a part
         for n in range(len(words), 0, -1):
@@ -482,7 +556,8 @@ class LabelSelector:
                 if op is None:
                     continue
                 other = " ".join(w for w in words[:i] + words[i + n:] if w != "of")
-                sub = self._part_labels(o, other, default) or self._plain_part(o, other, default)
+                sub = (self._part_labels(o, other, default) or self._plain_part(o, other, default)
+                       or self._protruding(o, other))
                 if sub is not None:
                     return done(sub[0], op, f"geometry {phrase!r} → op {op!r} of {sub[1]}")
                 elsewhere = self._other_object(o, other)
@@ -506,6 +581,11 @@ class LabelSelector:
             kw = k.split()
             if len(kw) == len(words) and all(words_match(a, b) for a, b in zip(words, kw, strict=True)):
                 return done(o.parts[orig], None, f"fuzzy part word {orig!r} ≈ {text!r}", fuzzy=True)
+        # 8b. a word for a small protruding part ("tab", "grip", "knob", "lever") the object
+        #     lacks → its handle-like part ("the green tab of the round ring" → its handle)
+        nub = self._protruding(o, text)
+        if nub is not None:
+            return done(nub[0], None, nub[1])
         # 9. the whole object
         return done(default, None, f"unknown part word {part.part!r}: default parts (whole object)",
                     fallback=True)
