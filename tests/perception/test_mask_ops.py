@@ -190,7 +190,12 @@ def test_depth_layers_are_nonempty_submasks_at_their_end_of_the_part(mask: np.nd
     assert z[layers["top surface"]].min() >= z[layers["bottom surface"]].min()
     assert z[layers["top surface"]].max() >= z[layers["bottom surface"]].max()
     assert depth[layers["front face"]].min() <= depth[layers["back face"]].min()
-    assert depth[layers["front face"]].mean() <= depth[mask].mean() + 1e-9 <= depth[layers["back face"]].mean() + 2e-9
+    # the layers are measured from the 1st/99th percentiles (robust to one stray pixel), so the
+    # mean they bracket is that of the depths clipped to that range
+    lo, hi = np.percentile(depth[mask], [1.0, 99.0])
+    robust = np.clip(depth[mask], lo, hi).mean()
+    front, back = np.clip(depth[layers["front face"]], lo, hi), np.clip(depth[layers["back face"]], lo, hi)
+    assert front.mean() <= robust + 1e-6 and robust <= back.mean() + 1e-6
 
 
 def test_depth_layer_thickness_and_the_observation_requirement() -> None:

@@ -49,13 +49,14 @@ def spellings(name: str) -> list[str]:
 @pytest.mark.parametrize(("task", "obj"), ALL_OBJECTS, ids=lambda v: v if isinstance(v, str) else v.names[0])
 def test_every_name_of_every_object_maps_to_it(task: str, obj: SceneObject) -> None:
     """Each name (in any spelling) finds its own object, and "the body of <name>" its default
-    parts (or the part a part name means), with the rule recorded."""
+    parts (or the part a part name means), with the rule recorded; a support's whole is its
+    top layer (its ``support_op``)."""
     sel = LabelSelector.for_metaworld(task)
     for name in obj.names:
         for spelled in spellings(name):
             assert sel.find_object(spelled) is obj, (task, spelled)
         res = sel.resolve_part(PartRef("body", name))
-        assert res.labels == obj.default and res.op is None and not res.fallback
+        assert res.labels == obj.default and res.op == obj.support_op and not res.fallback
         assert res.object_how and res.part_how and name in res.text
     for name, word in obj.part_names.items():
         assert sel.find_object(name) is obj
@@ -71,7 +72,9 @@ def test_every_part_word_maps_to_its_labels_under_every_name(task: str, obj: Sce
             continue
         for name in obj.names:
             res = sel.resolve_part(PartRef(word, name))
-            assert res.labels == labels and res.op is None, (task, word, name, res.text)
+            # a part word meaning a support's whole (the table's 'top') is its top layer
+            op = obj.support_op if labels == obj.default else None
+            assert res.labels == labels and res.op == op, (task, word, name, res.text)
             assert "part word" in res.part_how
 
 
@@ -145,9 +148,10 @@ ISSUE_NAMES = [
     ("hammer", "body", "wooden box", ("hammerblock",), None),
     ("hammer", "body", "peg board", ("hammerblock",), None),
     ("hammer", "handle", "red hammer", ("hammer.handle",), None),
-    ("hammer", "surface", "tabletop", ("tablelink",), None),
-    ("hammer", "surface", "workspace", ("tablelink",), None),
-    ("hammer", "body", "table", ("tablelink",), None),
+    # the table is a support: as a whole it means its top layer
+    ("hammer", "surface", "tabletop", ("tablelink",), "top surface"),
+    ("hammer", "surface", "workspace", ("tablelink",), "top surface"),
+    ("hammer", "body", "table", ("tablelink",), "top surface"),
 ]
 
 

@@ -65,6 +65,10 @@ class SceneObject:
             ("the backboard" = the backboard of the hoop): name → a key of ``parts``.
         movable: the object is meant to be moved (grasped, pressed, turned); a vague name
             with no colour ("the object") means the scene's one movable object.
+        support_op: for a support (the table), the mask operation a reference to the object
+            as a whole means — ``"top surface"``: "the surface of the table", "the tabletop",
+            "the plane of the table", "the table" are its top layer, whose centre is on the
+            top and whose plane normal is +z (the whole table's centre lies below its top).
     """
 
     names: tuple[str, ...]
@@ -73,6 +77,7 @@ class SceneObject:
     colours: tuple[str, ...] = ()
     part_names: Mapping[str, str] = field(default_factory=dict)
     movable: bool = False
+    support_op: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "parts", MappingProxyType(dict(self.parts)))
@@ -107,6 +112,7 @@ TABLE_OBJECT = SceneObject(
            "table top": ("tablelink",), "top surface": ("tablelink",), "plane": ("tablelink",)},
     default=("tablelink",),
     colours=("brown", "wooden", "wood"),
+    support_op="top surface",
 )
 
 

@@ -61,6 +61,11 @@ object's names (and, for words like "gripper", saying that the robot is ``… of
    "tab", "grip", "knob", "lever", colours dropped) that the object lacks → its handle-like
    part when it has one ("the green tab of the round ring" → the ring's handle; also as the
    rest of a geometry phrase, rule 5);
+Whole-object mappings of a *support* (:attr:`SceneObject.support_op`: the table) get its
+operation: "the surface of the table", "the tabletop", "the table" → op ``top surface`` (its
+top layer), so a height above it is a height above the top, not above the centre of the
+whole table (legs included).
+
 9. anything else → the object's default labels, the whole object, recorded as a fallback
    (:attr:`Resolution.fallback`; :func:`fallback_parts` lists a program's fallbacks).
 
@@ -518,9 +523,13 @@ class LabelSelector:
 
         def done(labels: tuple[str, ...], op: str | None, how: str, *, fallback: bool = False,
                  fuzzy: bool = False, owner: SceneObject | None = None) -> Resolution:
-            op = None if op == "whole" else op
+            said_whole = op == "whole"
+            op = None if said_whole else op
             real = o if owner is None else owner
             how_obj = m.how if owner is None else f"{m.how} → {o.names[0]!r}, whose part names another object"
+            if op is None and not said_whole and labels == real.default and real.support_op and not fallback:
+                op = real.support_op
+                how += f"; the object as a whole is a support: op {op!r} (its top layer)"
             return Resolution(part, real.names[0], labels, op, how_obj, how, fallback, m.fuzzy or fuzzy,
                               whole=op is None and labels == real.default)
 
