@@ -41,6 +41,17 @@ sub-goals keep each as written. The compiled stage lists the descriptions so rea
 (``CompiledStage.read_directly``; the term's ``info["read_directly"]``);
 ``compile_stage(..., lone_side_directly=False)`` turns the rule off.
 
+**The sense of a turn.** A rotation's or orbit's angle is counter-clockwise about its axis
+direction, "clockwise" negating (:class:`Rotate`); a perceived axis's sign is only the sign
+rule (a vertical one points up, so "clockwise" is as seen from above). A world direction word
+in a turn's description — "to the left", "to the right", "leftwards", "rightwards" — chooses
+the sense instead: the one whose start tangent ``sign(θ) u × (p − c)`` at the subject's
+stage-start point ``p`` (``c``, ``u`` the axis) points that way along x (left −x, right +x;
+left alone when the tangent is within 70° of vertical or of y: the word says nothing then,
+logged). The word is cut from the text before it is read (``…by 90 degrees to the left``).
+"Open" / "close" say no geometric sense: a pushed turn without a sense word is probed by the
+executor and turned the other way when blocked (``reverse_open_turns``).
+
 **Which geometry a role uses.** A reference's geometry word gives a feature
 (:func:`~geomanip.geometry.features.compute_feature`). Where a relation needs a direction and
 the word names a point ("the surface of the table" → "area"), the part's plane (its normal) is
@@ -407,6 +418,7 @@ def contact_push(
     att: Attachment,
     clouds: PartClouds,
     start_pose: Pose,
+    sensed: Collection[str] = (),
 ) -> ContactPush | None:
     """The contact attachment a move stage needs, or ``None``.
 
@@ -414,7 +426,8 @@ def contact_push(
     object's) has a constant cost; unless it is about directions only (an angle cannot be
     served by pushing with a translation-only gripper), its subject — the first reference, a
     colinear relation's point — is the pushed part. Every such sub-goal on the same object
-    is a reason; sub-goals on other objects are left as they are (logged).
+    is a reason; sub-goals on other objects are left as they are (logged). ``sensed``: the
+    descriptions whose turn sense a direction word chose (:func:`turn_direction_word`).
     """
     found: PartRef | None = None
     reasons: list[str] = []
@@ -445,7 +458,8 @@ def contact_push(
         return ContactPush(
             part=found, reasons=tuple(reasons), point=point,
             direction=tangent / n if n > 1e-9 else None,
-            sense_given=bool(_SENSE_WORDS.search(reasons[0])), arc=(c0, u, angle),
+            sense_given=bool(_SENSE_WORDS.search(reasons[0])) or reasons[0] in sensed,
+            arc=(c0, u, angle),
         )
     return ContactPush(part=found, reasons=tuple(reasons), point=point)
 
@@ -913,6 +927,7 @@ def compile_stage(
     contact_pushes: bool = False,
     reverse_open_turns: bool = False,
     lone_side_directly: bool = True,
+    contact_gap_m: float = 0.0,
 ) -> CompiledStage:
     """Compile a stage's constraints into cost terms (see the module docstring).
 
@@ -937,6 +952,10 @@ def compile_stage(
             blocked).
         lone_side_directly: read a move stage's lone one-axis horizontal side relation as
             "directly" (the module docstring; :func:`lone_sides_directly`).
+        contact_gap_m: with a pushed turn, the free gap (metres) the gripper crosses along
+            the arc before it touches the part: the turn is lengthened by ``gap / r`` (``r``
+            the gripper's distance from the axis, at most 30°), so that the part, which
+            lags the gripper by the gap, still turns by the written angle.
 
     Raises:
         RelationError: a description maps to no relation, or names a part with no cloud.
@@ -945,16 +964,18 @@ def compile_stage(
     kin = Kinematics(start_pose.rotation)
     att = Attachment(grasped, None if moving is None else frozenset(moving))
     contact: ContactPush | None = None
-    subgoals = [(c, parse_relation(c)) for c in stage.subgoals]
+    subgoals, sensed = _sensed_turns(stage.subgoals, clouds, start_pose, att)
     paths = [(c, parse_relation(c)) for c in stage.paths]
     if stage.kind is StageKind.MOVE and contact_pushes:
-        contact = _contact_or_none(subgoals, att, clouds, start_pose)
+        contact = _contact_or_none(subgoals, att, clouds, start_pose, sensed)
         if contact is not None and reverse_open_turns and contact.arc is not None \
                 and not contact.sense_given:
             subgoals = [(c, _reversed_turn(r, contact.part)) for c, r in subgoals]
-            contact = _contact_or_none(subgoals, att, clouds, start_pose)
+            contact = _contact_or_none(subgoals, att, clouds, start_pose, sensed)
             if contact is not None:
                 contact = dataclasses.replace(contact, reversed=True)
+        if contact is not None and contact.arc is not None and contact_gap_m > 0.0:
+            subgoals = _led_turns(subgoals, contact, start_pose, contact_gap_m)
         if contact is not None:
             att = Attachment(att.grasped, att.explicit, pushed=contact.part)
             log.info("stage %r: the gripper pushes %s (%s)", stage.name, contact.part.key,
@@ -1049,6 +1070,98 @@ def lone_sides_directly(
     return out, (c.description,)
 
 
+_TURN_DIRECTION = re.compile(
+    r",?\s*\b(?:(?:to|towards?|toward)\s+(?:the\s+)?(?P<a>left|right)(?:\s+side)?"
+    r"|(?P<b>left|right)wards?)\b(?!\s+(?:of|end|side of|edge|part|handle|half)\b)"
+)
+"""A world direction word of a turn ("to the left", "rightwards"), not a part's side ("to the
+right of B", "the left end")."""
+
+_X_AXIS = np.array([1.0, 0.0, 0.0])
+_SENSE_MIN_COS = 0.34
+"""A direction word chooses a turn's sense when the start tangent is within 70° of ±x."""
+
+
+def turn_direction_word(description: str) -> tuple[str, float] | None:
+    """``(description without the word, world x sign)`` for a turn's direction word ("…by
+    90 degrees to the left" → −1), or ``None``."""
+    m = _TURN_DIRECTION.search(description)
+    if m is None:
+        return None
+    word = m.group("a") or m.group("b")
+    text = " ".join((description[: m.start()] + " " + description[m.end():]).split())
+    return text, -1.0 if word == "left" else 1.0
+
+
+def _sensed_turns(
+    constraints: Sequence[Constraint], clouds: PartClouds, start_pose: Pose, att: Attachment,
+) -> tuple[list[tuple[Constraint, Relation]], frozenset[str]]:
+    """Each constraint with its relation; a turn with a direction word (:func:`turn_direction_word`)
+    is read without the word and its angle's sign is the one whose start tangent points that
+    way along x (the module docstring). Also the descriptions whose sense was so chosen."""
+    out: list[tuple[Constraint, Relation]] = []
+    sensed: set[str] = set()
+    for c in constraints:
+        word = turn_direction_word(c.description)
+        rel: Relation | None = None
+        if word is not None:
+            try:
+                cand = parse_relation(dataclasses.replace(c, description=word[0]))
+            except RelationError:
+                cand = None
+            if isinstance(cand, Rotate | Orbit):
+                rel = _with_sense(cand, word[1], clouds, start_pose, att, c.description)
+                sensed.add(c.description)
+        out.append((c, parse_relation(c) if rel is None else rel))
+    return out, frozenset(sensed)
+
+
+def _with_sense(rel: Rotate | Orbit, x_sign: float, clouds: PartClouds, start_pose: Pose,
+                att: Attachment, text: str) -> Rotate | Orbit:
+    """``rel`` with ``|θ|`` signed so that its subject's start tangent has x-sign ``x_sign``."""
+    rs = _Resolver(clouds, start_pose, att, Kinematics(start_pose.rotation))
+    try:
+        p = rs.point_world(rel.a, INITIAL)
+        c0, u = _turn_axis(rel, rs)
+    except (GeometryError, PerceptionError, RelationError) as exc:
+        log.warning("%r: cannot tell the turn's sense from its direction word (%s)", text, exc)
+        return rel
+    t = np.cross(u, p - c0)
+    n = float(np.linalg.norm(t))
+    if n < 1e-6 or abs(float(t @ _X_AXIS)) < _SENSE_MIN_COS * n:
+        log.warning("%r: the direction word says nothing about this turn's sense (its start "
+                    "tangent is not along x)", text)
+        return rel
+    sign = x_sign * float(np.sign(t @ _X_AXIS))
+    log.info("%r: the direction word turns it by %+.0f degrees about its axis", text,
+             np.degrees(sign * abs(rel.angle_rad)))
+    return dataclasses.replace(rel, angle_rad=sign * abs(rel.angle_rad))
+
+
+MAX_LEAD_RAD = float(np.radians(30.0))
+"""The most a pushed turn is lengthened for the gap before contact."""
+
+
+def _led_turns(subgoals: Sequence[tuple[Constraint, Relation]], contact: ContactPush,
+               start_pose: Pose, gap_m: float) -> list[tuple[Constraint, Relation]]:
+    """The pushed part's turns lengthened by ``gap / r`` (``compile_stage``'s ``contact_gap_m``)."""
+    assert contact.arc is not None
+    c0, u, _ang = contact.arc
+    o = np.asarray(start_pose.translation, dtype=np.float64) - c0
+    r = float(np.linalg.norm(o - (o @ u) * u))
+    if r < 1e-3:
+        return list(subgoals)
+    lead = min(gap_m / r, MAX_LEAD_RAD)
+    out: list[tuple[Constraint, Relation]] = []
+    for c, rel in subgoals:
+        if isinstance(rel, Rotate | Orbit) and rel.a.part_ref == contact.part:
+            rel = dataclasses.replace(rel, angle_rad=rel.angle_rad + float(np.sign(rel.angle_rad)) * lead)
+            log.info("%r: turned %.1f degrees further (the gripper touches the part %.1f cm "
+                     "into the arc)", c.description, np.degrees(lead), gap_m * 100)
+        out.append((c, rel))
+    return out
+
+
 def _reversed_turn(rel: Relation, part: PartRef) -> Relation:
     """``rel`` with the angle negated when it turns (rotates, orbits) ``part``."""
     if isinstance(rel, Rotate | Orbit) and rel.a.part_ref == part:
@@ -1058,10 +1171,10 @@ def _reversed_turn(rel: Relation, part: PartRef) -> Relation:
 
 def _contact_or_none(
     subgoals: Sequence[tuple[Constraint, Relation]], att: Attachment, clouds: PartClouds,
-    start_pose: Pose,
+    start_pose: Pose, sensed: Collection[str] = (),
 ) -> ContactPush | None:
     try:
-        return contact_push(subgoals, att, clouds, start_pose)
+        return contact_push(subgoals, att, clouds, start_pose, sensed)
     except (GeometryError, PerceptionError) as exc:
         log.warning("no contact attachment: %s", exc)
         return None
