@@ -142,6 +142,14 @@ class ExecutorConfig:
         contact_probe_min_m: ... and turned the other way (one replan) when the part (its
             re-perceived cloud against the stage-start one) moved less than this (blocked: a
             closed door pushed inwards).
+        anchored_turn_hook: a move stage that turns a held part that cannot be lifted (an
+            anchored grasp) lets go of it and turns it as a pushed part, with the closed
+            gripper against it (:meth:`StageExecutor._unclamp_anchored_turn`).
+        contact_backoff_tries: a descent onto a contact point that stops more than
+            ``contact_backoff_stall_m`` above it (on the part) is tried again this many times,
+            each ``contact_backoff_m`` further back along the push line.
+        contact_backoff_stall_m: see ``contact_backoff_tries``.
+        contact_backoff_m: see ``contact_backoff_tries``.
         observe_rgb: render the colour image at each perception. Geometry needs only depth
             and segmentation; colour is for perceivers, planners or flow conditions that look
             at the image (a VLM selector, an image question). With False the executor asks
@@ -173,6 +181,10 @@ class ExecutorConfig:
     anchored_reach_m: float = 0.06
     contact_probe_m: float = 0.04
     contact_probe_min_m: float = 0.015
+    anchored_turn_hook: bool = True
+    contact_backoff_tries: int = 2
+    contact_backoff_stall_m: float = 0.02
+    contact_backoff_m: float = 0.015
     observe_rgb: bool = True
     solver: SolverConfig = field(default_factory=lambda: SolverConfig(translation_only=True))
 
@@ -424,6 +436,7 @@ class StageExecutor:
         self._closed = False
         self._compile_takes_home: bool | None = None
         self._compile_takes_contact = False
+        self._compile_takes_gap = False
         self._reverse_turns: set[int] = set()
         self._contact_ahead_m = 0.0
         self.home: Pose | None = None
@@ -876,6 +889,16 @@ class StageExecutor:
 
         res = solve_subgoal(list(compiled.subgoal), start, self.config.solver)
         contact = getattr(compiled, "contact", None)
+        if self._unclamp_anchored_turn(contact, record):
+            # the hand let go and rose: perceive and solve again from where it is now, the
+            # part as it is now (the grasp may have moved it) being its stage-start state
+            obs, clouds = self._fresh(parts)
+            start = obs.ee_pose
+            self._stage_start_clouds = {k: np.asarray(v).copy() for k, v in clouds.current.items()}
+            clouds = clouds.with_initial(self._stage_start_clouds)
+            compiled = self._compile(stage, clouds, start)
+            res = solve_subgoal(list(compiled.subgoal), start, self.config.solver)
+            contact = getattr(compiled, "contact", None)
         # A stage that pushes a part it does not hold: get in contact on the side opposite to
         # where the part must go, then solve again from there (the stage-start clouds,
         # "initial", stay those from before the approach).
@@ -883,7 +906,7 @@ class StageExecutor:
             obs, clouds = self._fresh(parts)
             start = obs.ee_pose
             clouds = clouds.with_initial(self._stage_start_clouds)
-            compiled = self._compile(stage, clouds, start)
+            compiled = self._compile(stage, clouds, start, contact_gap_m=self._contact_ahead_m)
             res = solve_subgoal(list(compiled.subgoal), start, self.config.solver)
         t2 = time.perf_counter()
         goal = Pose(np.asarray(start.rotation), np.asarray(res.pose.translation))
@@ -919,15 +942,29 @@ class StageExecutor:
             probe, rest = _split_at_distance(waypoints, np.asarray(start.translation),
                                              gap + self.config.contact_probe_m)
             if rest:
+                h_before = self._hand()
                 self._track(probe, record, closed=self._closed, label="move (probe the sense)")
+                advance = float((self._hand() - h_before) @ np.asarray(contact.direction))
                 moved = self._part_moved(contact.part)
                 record.solves[-1]["sense_probe_m"] = None if moved is None else round(moved, 4)
-                if moved is not None and moved < self.config.contact_probe_min_m:
+                record.solves[-1]["sense_probe_hand_m"] = round(advance, 4)
+                # blocked: the part did not move, or the hand got no further than the part
+                # (a closed door pushed inwards: its cloud's ICP shift is noisy under the hand)
+                blocked_hand = advance < gap + self.config.contact_probe_min_m
+                if (moved is not None and moved < self.config.contact_probe_min_m) or blocked_hand:
                     self._reverse_turns.add(id(stage))
+                    # back off upwards, so that the replan perceives the part without the
+                    # hand in front of it (an occluded handle's centroid is off)
+                    pose = self.observe_pose()
+                    up = np.asarray(pose.translation) + np.array(
+                        [0.0, 0.0, self.config.release_lift_m])
+                    self._track([Pose(np.asarray(pose.rotation), up)], record,
+                                closed=self._closed, label="back off (sense blocked)")
+                    shift = "?" if moved is None else f"{moved * 100:.1f}"
                     return False, (f"{contact.part.key} did not turn that way (it moved "
-                                   f"{moved * 100:.1f} cm while the hand went "
-                                   f"{(gap + self.config.contact_probe_m) * 100:.0f} cm along "
-                                   "the arc); the replan turns it the other way")
+                                   f"{shift} cm and the hand {advance * 100:.1f} cm of the "
+                                   f"{(gap + self.config.contact_probe_m) * 100:.0f} cm asked "
+                                   "along the arc); the replan turns it the other way")
                 waypoints = rest
         rep = self._track(waypoints, record, closed=self._closed, label="move")
         # The stage-end observation is taken when the next stage (or this one's replan) asks
@@ -942,6 +979,32 @@ class StageExecutor:
             return False, f"the sub-goal was not reached ({err * 100:.1f} cm off; " + (
                 "; ".join(rep.notes[-2:]) or "blocked") + ")"
         return True, "sub-goal reached" + ("" if res.satisfied else " (solve not satisfied)")
+
+    def _unclamp_anchored_turn(self, contact: Any, record: StageRecord) -> bool:
+        """Let go of a held part that cannot be lifted (an anchored grasp: a door's handle, a
+        faucet's lever) when the stage turns it about its hinge or base, so that the gripper
+        turns it as a pushed part (the closed-gripper hook of :meth:`_approach_contact`).
+
+        Fingers clamped on the part hold it at the gripper's fixed orientation while the part
+        must turn (the hand is translation-only): the turn stalls or the part slips, and open
+        fingers straddling it jam once it has turned far. So the fingers open, the hand rises
+        :attr:`ExecutorConfig.release_lift_m` off the part, and the stage goes on as a contact
+        push: the closed gripper is put against the part on the side opposite to its arc and
+        follows the arc. Returns whether it let go."""
+        att = self._attached
+        if (not self.config.anchored_turn_hook or att is None or not att.anchored
+                or contact is None or contact.arc is None or contact.part.obj != att.target.obj):
+            return False
+        self._open()
+        self._attached = None
+        pose = self.observe_pose()
+        up = np.asarray(pose.translation) + np.array([0.0, 0.0, self.config.release_lift_m])
+        self._track([Pose(np.asarray(pose.rotation), up)], record, closed=False,
+                    label="let go of the anchored part")
+        record.solves.append({"unclamp": (
+            f"let go of {att.target.key} (a part that does not lift) to turn it about its axis "
+            "by pushing: a clamped part cannot turn with a translation-only hand")})
+        return True
 
     def _part_moved(self, part: PartRef) -> float | None:
         """How far ``part`` moved since the stage start, metres: the translation that takes
@@ -1042,9 +1105,26 @@ class StageExecutor:
                    label="over the contact point")
         self._goto(c, rot, record, closed=closed, label="contact (descend)")
         entry["contact"]["approach"] = "from above, then lowered"
+        for k in range(cfg.contact_backoff_tries):
+            hand_z = float(self._hand()[2])
+            if hand_z <= c[2] + cfg.contact_backoff_stall_m:
+                break
+            # the descent stopped on the part (the fingers are wider than the free spot
+            # measured along the push line): rise, step further back along −d, lower again
+            c = c - cfg.contact_backoff_m * d
+            c[2] = max(c[2], cfg.min_grasp_z_m)
+            self._track([Pose(rot, np.array([*self._hand()[:2], safe_z]))], record,
+                        closed=closed, label="contact (rise to step back)")
+            self._goto(np.array([c[0], c[1], safe_z]), rot, record, closed=closed,
+                       label="over the contact point (stepped back)")
+            self._goto(c, rot, record, closed=closed, label="contact (descend again)")
+            self._contact_ahead_m += cfg.contact_backoff_m
+            entry["contact"]["contact_point_m"] = _vec(c)
+            entry["contact"]["stepped_back"] = k + 1
         return True
 
-    def _compile(self, stage: Stage, clouds: PartClouds, start: Pose) -> Any:
+    def _compile(self, stage: Stage, clouds: PartClouds, start: Pose,
+                 contact_gap_m: float = 0.0) -> Any:
         """``compile_fn`` of the stage, given the episode's :attr:`home` pose when it takes
         ``home`` (``compile_stage`` and the code-mode compiler do), and for a move stage
         ``contact_pushes=True`` when it takes that (``compile_stage``: a part the stage moves
@@ -1060,6 +1140,7 @@ class StageExecutor:
                 p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
             self._compile_takes_contact = "contact_pushes" in params or any(
                 p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+            self._compile_takes_gap = "contact_gap_m" in params
         kwargs: dict[str, Any] = {}
         if self._compile_takes_home and self.home is not None:
             kwargs["home"] = self.home
@@ -1067,6 +1148,8 @@ class StageExecutor:
             kwargs["contact_pushes"] = True
             if id(stage) in self._reverse_turns:
                 kwargs["reverse_open_turns"] = True
+            if contact_gap_m > 0.0 and self._compile_takes_gap:
+                kwargs["contact_gap_m"] = contact_gap_m  # the part lags the hand by the gap
         held = self.holding
         if self._attached is not None and self._attached.anchored and "contact_pushes" in kwargs:
             held = None  # an anchored part is pushed, turned about its axis, not carried
