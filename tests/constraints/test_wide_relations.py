@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from geomanip.constraints.compile import compile_stage
 from geomanip.constraints.region import (
+    REST_HEIGHT_M,
     box_signed_distance,
     contact_fn,
     inside_disk_fn,
@@ -487,6 +488,12 @@ def test_region_residual_gradients_match_finite_differences(p, c, which) -> None
                 o = np.array(p) - np.array(c)
                 q = np.sort(np.abs(np.abs(o) - np.array(half)))
                 if q[1] - q[0] < 1e-5 or np.min(np.abs(o)) < 1e-5:
+                    continue
+            if which == "rest":  # hinges have kinks on the box's side faces and the band's ends
+                o = np.array(p) - np.array(c)
+                ends = (half[2], half[2] + REST_HEIGHT_M)
+                if np.min(np.abs(np.abs(o[:2]) - np.array(half[:2]))) < 1e-5 or \
+                        min(abs(o[2] - e) for e in ends) < 1e-5:
                     continue
             assert grads[k][i] == pytest.approx(fd, abs=2e-5), (which, k, i)
 

@@ -141,6 +141,17 @@ class Intersect:
         return f"{self.a.text} {v} {self.b.text}"
 
 
+TOWARD_WORDS: dict[Side, str] = {
+    Side.LEFT: "to the left", Side.RIGHT: "to the right", Side.BACK: "toward the robot",
+    Side.FRONT: "away from the robot", Side.TOP: "upwards", Side.BOTTOM: "downwards",
+}  # fmt: skip
+"""The words a turn's world direction (:attr:`Rotate.toward`) is printed with."""
+
+
+def _toward_words(toward: Side | None) -> str:
+    return "" if toward is None else f" {TOWARD_WORDS[toward]}"
+
+
 @dataclass(frozen=True)
 class Rotate:
     """``a`` (its whole part, rigidly) turns about the line of ``axis`` by ``angle_rad``.
@@ -148,15 +159,22 @@ class Rotate:
     The line and the part's start pose come from the stage-start clouds (t = −2). Positive
     angles are counter-clockwise about the axis direction (right-hand rule); "clockwise"
     negates.
+
+    ``toward``: a world direction the description gives the turn ("by 90 degrees to the
+    left", "toward the robot", "upwards"): the way the subject's point sets off, which chooses
+    the sense at compile time (the start tangent ``sign(θ) u × (p − c)`` should point that
+    way); ``None`` when the text says none (then the sign of ``angle_rad`` alone, with
+    "clockwise" negating).
     """
 
     a: GeometricRef
     axis: GeometricRef
     angle_rad: float
+    toward: Side | None = None
 
     def describe(self, verb: str = "is") -> str:
         v = "rotates" if verb == "is" else f"{verb} rotating"
-        return f"{self.a.text} {v} around {self.axis.text} by {self.angle_rad!r} rad"
+        return f"{self.a.text} {v} around {self.axis.text} by {self.angle_rad!r} rad{_toward_words(self.toward)}"
 
 
 @dataclass(frozen=True)
@@ -164,16 +182,18 @@ class Orbit:
     """``a`` (its part, orientation unchanged) orbits ``center`` by ``angle_rad``.
 
     The orbit axis is ``center``'s direction when it names one (an axis, a normal), else the
-    world vertical, through ``center``'s point at the stage start.
+    world vertical, through ``center``'s point at the stage start. ``toward``: as
+    :attr:`Rotate.toward`.
     """
 
     a: GeometricRef
     center: GeometricRef
     angle_rad: float
+    toward: Side | None = None
 
     def describe(self, verb: str = "is") -> str:
         v = "orbits" if verb == "is" else f"{verb} orbiting"
-        return f"{self.a.text} {v} {self.center.text} by {self.angle_rad!r} rad"
+        return f"{self.a.text} {v} {self.center.text} by {self.angle_rad!r} rad{_toward_words(self.toward)}"
 
 
 @dataclass(frozen=True)

@@ -140,7 +140,8 @@ SUPPORTED_FORMS = """supported relations (A, B are "the <geometry> of the <part>
   A avoids collision with | does not touch | is clear of B [by at least 5 cm]   (default 3 cm)
   A presses | pushes B by 2 cm | B is pressed by 2 cm   (past B's point along A→B)
   A intersects B
-  A rotates around B by 30 degrees   (B an axis or normal; "clockwise" negates)
+  A rotates around B by 30 degrees   (B an axis or normal; "clockwise" negates; "to the left",
+      "to the right", "toward / away from the robot", "upwards" set the way A sets off)
   A orbits B by 30 degrees
   A moves towards | away from B [by 30 cm] | A approaches B
   A remains <any of the above>   (the path form)
@@ -555,6 +556,27 @@ NEAR_DISTANCE_M = 0.05
 """The distance of "A is near / close to / next to B" without a quantity: at most 5 cm."""
 
 
+_VERB_STEMS = (
+    "press", "depress", "push", "hit", "strike", "knock", "tap", "pound", "rotate", "turn", "tilt",
+    "spin", "twist", "orbit", "revolve", "circle", "move", "shift", "slide", "translate", "pull",
+    "lift", "lower", "raise", "bring", "touch", "rest", "return", "approach", "enter", "reach",
+    "intersect", "cross", "pierce", "avoid", "clear",
+)
+_NOUN_AFTER_ARTICLE = re.compile(
+    r"\b(?P<art>the|its|their)\s+(?P<w>(?:" + "|".join(_VERB_STEMS) + r")(?:e?s|ed|d|ing)?)\b"
+)
+"""A relation verb's word right after "the" / "its" / "their" is a noun of a reference ("the
+handle of the press", "the push button", "the turn"), never the relation's verb ("a" and "an"
+are left out: "the center of A orbits …" names an object A)."""
+
+
+def _verbs_only(text: str) -> str:
+    """``text`` with every relation-verb word that follows an article replaced by ``thing``,
+    for choosing the family (:func:`_family`): "the center of the handle of the press is at the
+    same height as …" is a level, not a press."""
+    return _NOUN_AFTER_ARTICLE.sub(lambda m: f"{m.group('art')} thing", text)
+
+
 def _error(description: str, why: str) -> RelationError:
     return RelationError(f"cannot read the constraint {description!r}: {why}\n{SUPPORTED_FORMS}")
 
@@ -636,7 +658,7 @@ def parse_description(description: str, refs: Sequence[GeometricRef] = ()) -> Re
     """
     norm = normalize_description(description)
     text = norm.text
-    family = _family(text)
+    family = _family(_verbs_only(text))
     reader = _Reader(refs)
     try:
         rel = _PARSERS[family](text, reader) if family else None
@@ -710,9 +732,39 @@ def _angle_sign(text: str) -> tuple[str, float]:
     return " ".join((text[: m.start()] + " " + text[m.end() :]).split()), sign
 
 
+_TURN_TOWARD: tuple[tuple[re.Pattern[str], Side], ...] = tuple(
+    (re.compile(r",?\s*\(?\s*\b(?:" + p + r")\b\s*\)?"), s)
+    for p, s in (
+        (r"(?:to|towards?)\s+(?:the\s+)?left(?:\s+side)?(?!\s+(?:of|end|edge|part|half)\b)|leftwards?", Side.LEFT),
+        (r"(?:to|towards?)\s+(?:the\s+)?right(?:\s+side)?(?!\s+(?:of|end|edge|part|half)\b)|rightwards?", Side.RIGHT),
+        (r"(?:towards?|to)\s+(?:the\s+)?(?:robot|viewer|camera|front edge of the table)|backwards?", Side.BACK),
+        (r"away\s+from\s+(?:the\s+)?(?:robot|viewer|camera)|forwards?", Side.FRONT),
+        (r"upwards?", Side.TOP),
+        (r"downwards?", Side.BOTTOM),
+    )
+)
+"""World direction words of a turn (x right, y away from the robot, z up): "to the left",
+"rightwards", "toward the robot" (−y), "away from the robot" (+y), "upwards" — not a side
+of a reference ("to the left of B", "the left end")."""
+
+
+def _turn_toward(text: str) -> tuple[str, Side | None]:
+    """``text`` without a turn's direction words, and the direction (the first written)."""
+    found: tuple[int, re.Match[str], Side] | None = None
+    for pattern, side in _TURN_TOWARD:
+        m = pattern.search(text)
+        if m is not None and (found is None or m.start() < found[0]):
+            found = (m.start(), m, side)
+    if found is None:
+        return text, None
+    _, m, side = found
+    return " ".join((text[: m.start()] + " " + text[m.end() :]).split()), side
+
+
 def _parse_turn(text: str, rd: _Reader, verb: re.Pattern[str], orbit: bool) -> Relation:
     body, band = _cut_quantity(text, Dimension.ANGLE)
     body, sign = _angle_sign(body)
+    body, toward = _turn_toward(body)
     m = verb.search(body)
     assert m is not None
     before, after = _split(body, m)
@@ -741,7 +793,7 @@ def _parse_turn(text: str, rd: _Reader, verb: re.Pattern[str], orbit: bool) -> R
     else:
         other = rd.ref(other_text)
         a = rd.subject("", [other])
-    return Orbit(a, other, angle) if orbit else Rotate(a, other, angle)
+    return Orbit(a, other, angle, toward) if orbit else Rotate(a, other, angle, toward)
 
 
 def _parse_rotate(text: str, rd: _Reader) -> Relation:
