@@ -73,4 +73,4 @@ def test_a_part_word_that_falls_back_to_the_whole_object_is_unknown():
     of the part word, and accepts a known part."""
     resolve_part("door-open", PartRef("handle", "door"))
     with pytest.raises(PerceptionError, match="falls back to the whole object"):
-        resolve_part("faucet-close", PartRef("grey column", "faucet"))
+        resolve_part("faucet-close", PartRef("propeller", "faucet"))
