@@ -73,3 +73,30 @@ def test_answer_server_serves_each_model_its_answer_and_404s_others() -> None:
         with pytest.raises(openai.NotFoundError):
             client.chat.completions.create(model="corpus:zzz", messages=[{"role": "user", "content": "?"}])
         assert server.requests == {"corpus:a": 2, "corpus:b": 1, "corpus:zzz": 1}
+
+
+def _fake_episode(ep) -> dict:  # type: ignore[no-untyped-def]
+    return {"success": True, "planned": True, "steps": 1}
+
+
+def test_a_resumed_run_reuses_only_rows_measured_on_the_same_code(tmp_path: Path) -> None:
+    """Rows carry the code's commit; a re-run on the same commit skips them, a result file
+    measured on other code (another commit, or none recorded) is measured afresh."""
+    from geomanip.bench.corpus_runner import code_commit
+
+    entries = [e for e in load_corpus(["dev"]) if e.id == "basketball-01/paper"]
+    out = tmp_path / "c.json"
+    first = run_corpus_benchmark(entries, out, seeds=[0], workers=1, progress=False,
+                                 episode_fn=_fake_episode)
+    assert first.ran == 2 and all(r["commit"] == code_commit() for r in first.rows)
+    assert first.summary["protocol"]["commit"] == code_commit()
+    same = run_corpus_benchmark(entries, out, seeds=[0], workers=1, progress=False,
+                                episode_fn=_fake_episode)
+    assert (same.ran, same.skipped) == (0, 2)
+    doc = json.loads(out.read_text())
+    for r in doc["rows"]:
+        r["commit"] = "0000000 (other code)"
+    out.write_text(json.dumps(doc))
+    other = run_corpus_benchmark(entries, out, seeds=[0], workers=1, progress=False,
+                                 episode_fn=_fake_episode)
+    assert (other.ran, other.skipped) == (2, 0)

@@ -50,6 +50,19 @@ EXTRA_SPLITS: tuple[str, ...] = ("firstsight", "firstsight2")
 sight on d6f0c7c; a dev split since, as fixes were made because of it) and firstsight2 (66 more,
 by a second red team, measured once on 79e67c5); see the corpus README."""
 
+SPLIT_NOTES: dict[str, str] = {
+    "firstsight": "firstsight: measured once at first sight on d6f0c7c (parse exact 86.8 %, "
+                  "success 21.1 % = 43/204; `benchmarks/results/corpus_firstsight.json`); the "
+                  "row above is after fixes its failures prompted — a dev split now.",
+    "firstsight2": "firstsight2: measured once at first sight on 79e67c5 (parse exact 92.4 %, "
+                   "success 34.8 % = 69/198; `benchmarks/results/corpus_firstsight2.json`); a "
+                   "later row is first sight only if no fix was made because of it.",
+}
+"""What a results table says beside a hand-written split's row: its one first-sight figure
+(left out of the table of that first-sight run itself, :data:`FIRST_SIGHT_COMMITS`)."""
+FIRST_SIGHT_COMMITS: dict[str, str] = {"firstsight": "d6f0c7c", "firstsight2": "79e67c5"}
+"""The commit each hand-written split was measured on at first sight."""
+
 DEFAULT_CAMERA = "corner"
 DEFAULT_SEEDS: tuple[int, ...] = (0, 1, 2)
 MODEL_PREFIX = "corpus:"
@@ -511,15 +524,17 @@ def markdown_table(summary: dict[str, Any], checks: Iterable[EntryCheck]) -> str
         "",
         f"Built-in programs, same tasks, camera and seeds: {lib['successes']}/{lib['episodes']} "
         f"episodes = **{_pct(lib['success_rate'])} %**.",
+        *[f"\n{note}" for s in summary["per_split"] if (note := SPLIT_NOTES.get(s, ""))
+          and not str(p.get("commit") or "").startswith(FIRST_SIGHT_COMMITS[s])],
         "",
-        "## Per task (both splits)",
+        "## Per task (all splits)",
         "",
         head.replace("| success % |", "| success % | built-in success % |"),
         rule + "---|",
     ]
     for t, g in summary["per_task"].items():
         lines.append(row(t, g) + f" {_pct(g['library']['success_rate'])} |")
-    lines += ["", "## Per layout (both splits)", "", head, rule,
+    lines += ["", "## Per layout (all splits)", "", head, rule,
               *[row(lay, g) for lay, g in summary["per_layout"].items()], "",
               "## Why episodes failed", "", "| cause | episodes |", "|---|---|"]
     lines += [f"| {c} | {n} |" for c, n in summary["episode_failure_causes"].items()] or ["| none | 0 |"]
@@ -577,6 +592,24 @@ def _load_rows(out: Path) -> dict[str, dict[str, Any]]:
     return rows
 
 
+def code_commit() -> str | None:
+    """The git commit of the checkout this package runs from (``git rev-parse HEAD``, with
+    ``+dirty`` when tracked files differ from it), or None outside a git checkout. Episode rows
+    carry it, so a resumed run reuses only rows measured on the same code."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[3]
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                                "--untracked-files=no"], capture_output=True, text=True,
+                               timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("+dirty" if dirty else "") if head else None
+
+
 def run_corpus_benchmark(
     entries: Sequence[CorpusEntry],
     out: Path,
@@ -597,6 +630,8 @@ def run_corpus_benchmark(
 
     Resumable: episodes already in ``out`` (or its journal) are skipped; a row is keyed by
     kind, entry (or task), camera and seed, and the answer server's port is not part of it.
+    Only rows measured on the same code (:func:`code_commit`, recorded in every row and in the
+    protocol) are reused: a run on another commit measures everything afresh.
     """
     from geomanip.bench.answer_server import AnswerServer
     from geomanip.bench.metaworld_runner import machine_info, write_json_atomic, write_text_atomic
@@ -609,7 +644,12 @@ def run_corpus_benchmark(
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     checks = {e.id: check_entry(e) for e in entries}
-    done = _load_rows(out)
+    commit = code_commit()
+    loaded = _load_rows(out)
+    done = {k: r for k, r in loaded.items() if commit is not None and r.get("commit") == commit}
+    if len(done) < len(loaded):
+        log.warning("%d earlier rows in %s were measured on other code (this checkout: %s); "
+                    "measuring them afresh", len(loaded) - len(done), out, commit or "unknown")
     prev_wall = 0.0  # a resumed run adds its wall time to the earlier invocations'
     if done and out.exists():
         prev_wall = float(json.loads(out.read_text())["summary"]["protocol"].get("wall_s") or 0.0)
@@ -621,7 +661,7 @@ def run_corpus_benchmark(
     protocol = {"camera": camera, "seeds": list(seeds), "max_replans": max_replans,
                 "max_steps": max_steps, "image_size": list(image_size), "repair_attempts": 1,
                 "cost_mode": "typed", "splits": sorted({e.split for e in entries}),
-                "tasks": tasks, "command": command}
+                "tasks": tasks, "command": command, "commit": commit}
     new_rows: list[dict[str, Any]] = []
     with AnswerServer({e.model: e.answer for e in entries}) as server:
         specs = [CorpusEpisode("library", t, seed=s, **common) for t in tasks  # type: ignore[arg-type]
@@ -638,6 +678,7 @@ def run_corpus_benchmark(
         journal = _journal(out)
 
         def record(row: dict[str, Any]) -> None:
+            row["commit"] = commit
             done[episode_key(row)] = row
             new_rows.append(row)
             with journal.open("a") as fh:

@@ -70,7 +70,7 @@ def corpus_section(results: dict[str, Any]) -> str:
     from geomanip.bench.corpus_runner import markdown_table
 
     md = _demote(markdown_table(results["summary"], []))
-    md = _drop_section(md, "Per layout (both splits)")
+    md = _drop_section(md, "Per layout (all splits)")
     return md.replace("Command:", "Results: `benchmarks/results/corpus.json` (per-layout rows "
                       "and per-entry failures in `corpus.md`). Command:", 1)
 
