@@ -43,12 +43,13 @@ sub-goals keep each as written. The compiled stage lists the descriptions so rea
 
 **The sense of a turn.** A rotation's or orbit's angle is counter-clockwise about its axis
 direction, "clockwise" negating (:class:`Rotate`); a perceived axis's sign is only the sign
-rule (a vertical one points up, so "clockwise" is as seen from above). A world direction word
-in a turn's description — "to the left", "to the right", "leftwards", "rightwards" — chooses
-the sense instead: the one whose start tangent ``sign(θ) u × (p − c)`` at the subject's
-stage-start point ``p`` (``c``, ``u`` the axis) points that way along x (left −x, right +x;
-left alone when the tangent is within 70° of vertical or of y: the word says nothing then,
-logged). The word is cut from the text before it is read (``…by 90 degrees to the left``).
+rule (a vertical one points up, so "clockwise" is as seen from above). A world direction of
+a turn — the parser's ``toward`` ("to the left", "toward the robot", "upwards"), or a
+"to the left / right", "leftwards / rightwards" this module cuts from the text when the
+parser leaves it in a reference — chooses the sense instead: the one whose start tangent
+``sign(θ) u × (p − c)`` at the subject's stage-start point ``p`` (``c``, ``u`` the axis) points
+that way (left −x, right +x, toward the robot −y, …; left alone when the tangent is more
+than 70° off it: the word says nothing then, logged).
 "Open" / "close" say no geometric sense: a pushed turn without a sense word is probed by the
 executor and turned the other way when blocked (``reverse_open_turns``).
 
@@ -221,6 +222,9 @@ class CompiledStage:
             if any (:func:`contact_push`).
         read_directly: the descriptions of sub-goals read as "directly" (a lone one-axis
             horizontal side relation, :func:`lone_sides_directly`).
+        hinged_angles: what became of each angle-only sub-goal on a part the gripper does not
+            hold ("<description>: a turn about … by θ", or why it was left as is;
+            :func:`hinged_angle_turns`).
     """
 
     stage: Stage
@@ -233,6 +237,7 @@ class CompiledStage:
     grasped: PartRef | None = None
     contact: ContactPush | None = None
     read_directly: tuple[str, ...] = ()
+    hinged_angles: tuple[str, ...] = ()
 
     @property
     def relations(self) -> tuple[Relation, ...]:
@@ -966,7 +971,10 @@ def compile_stage(
     contact: ContactPush | None = None
     subgoals, sensed = _sensed_turns(stage.subgoals, clouds, start_pose, att)
     paths = [(c, parse_relation(c)) for c in stage.paths]
+    hinged: tuple[str, ...] = ()
     if stage.kind is StageKind.MOVE and contact_pushes:
+        subgoals, hinged, turned = hinged_angle_turns(subgoals, att, clouds, start_pose)
+        sensed = sensed | turned
         contact = _contact_or_none(subgoals, att, clouds, start_pose, sensed)
         if contact is not None and reverse_open_turns and contact.arc is not None \
                 and not contact.sense_given:
@@ -1023,6 +1031,7 @@ def compile_stage(
         grasped=grasped,
         contact=contact,
         read_directly=read_directly,
+        hinged_angles=hinged,
     )
 
 
@@ -1070,6 +1079,140 @@ def lone_sides_directly(
     return out, (c.description,)
 
 
+_TURN_ANCHOR = re.compile(r"\b(?:hinges?|base|pivot|axle|joint)\b")
+"""Part words of what an articulated part turns about (a door's hinge, a faucet's base)."""
+
+
+def hinged_angle_turns(
+    subgoals: Sequence[tuple[Constraint, Relation]], att: Attachment, clouds: PartClouds,
+    start_pose: Pose,
+) -> tuple[list[tuple[Constraint, Relation]], tuple[str, ...], frozenset[str]]:
+    """Angle-only sub-goals on a part that does not move with the gripper, turned into a
+    rotation about the part's hinge or base where its object has one perceived.
+
+    A translation-only gripper cannot turn a free part by pushing it, but a hinged part turns
+    about its hinge: "the plane of the door is parallel to the plane of the front of the
+    cabinet" is the door's rotation about the hinge's axis (``c``, ``u``: the axis line of
+    the object's perceived part named hinge / base / pivot / axle / joint) by the angle ``φ``
+    that takes its direction ``a`` (a plane: its normal) to the goal: with ``a⊥``, ``b⊥`` the
+    components perpendicular to ``u``, ``φ`` is the signed angle about ``u`` from ``a⊥`` to
+    ``±b⊥`` (parallel) or to ``±u × b⊥`` (perpendicular); a plane of a part named by a side
+    word ("the plane of the front of the cabinet") has that side's normal (+y: a small
+    perceived part's PCA normal is unreliable). Of the candidates the one is taken
+    whose turn brings the part's centre closest to B's object (the centroid of all its
+    perceived parts — the executor also perceives "the body of" it — plus the distance to
+    B's plane for a plane: a door closes onto its cabinet, not away from it), plus 2 cm per
+    radian turned; when the two scores are within :data:`SENSE_TIE_M` the smaller turn is
+    taken with its sense open (the executor probes it and turns the other way when blocked),
+    else the sense is given. The result is
+    ``Rotate(the center of A, the axis of the hinge, φ)`` with a given sense, which the
+    contact push serves. An angle goal on an object with no hinge/base part in the clouds,
+    or on a direction along the axis, is left as is.
+
+    Returns the sub-goals, one note per angle-only sub-goal considered (what it became or
+    why not), and the descriptions turned with a given sense.
+    """
+    out: list[tuple[Constraint, Relation]] = []
+    notes: list[str] = []
+    turned: set[str] = set()
+    for c, rel in subgoals:
+        if not isinstance(rel, Angular) or not _is_constant(rel, att) or _is_robot(rel.a) \
+                or rel.a.part_ref not in clouds.current:
+            out.append((c, rel))
+            continue
+        new, note, sense = _hinged_turn(rel, clouds, start_pose, att)
+        notes.append(f"{c.description}: {note}")
+        if new is not None and sense:
+            turned.add(c.description)
+        if new is not None:
+            log.info("%r: %s", c.description, note)
+        else:
+            log.warning("%r: an angle goal on a part the gripper does not hold, left as is: %s",
+                        c.description, note)
+        out.append((c, rel if new is None else new))
+    return out, tuple(notes), frozenset(turned)
+
+
+def _side_of_part(ref: GeometricRef) -> Side | None:
+    """The side a part word names ("front" of "the plane of the front of the cabinet")."""
+    try:
+        return geometry_side(ref.part)
+    except GeometryError:
+        return None
+
+
+SENSE_TIE_M = 0.05
+"""Two hinged-turn candidates whose scores differ by less than this leave the sense open."""
+
+
+def _hinged_turn(rel: Angular, clouds: PartClouds, start_pose: Pose,
+                 att: Attachment) -> tuple[Rotate | None, str, bool]:
+    a = rel.a
+    anchors = sorted(p for p in clouds.current
+                     if p.obj == a.obj and p != a.part_ref and _TURN_ANCHOR.search(p.part))
+    if not anchors:
+        return None, (f"no hinge or base part of {a.obj!r} is perceived (a translation-only "
+                      "gripper cannot turn a free part by pushing)"), False
+    anchor = GeometricRef("axis", anchors[0].part, anchors[0].obj)
+    rs = _Resolver(clouds, start_pose, att, Kinematics(start_pose.rotation))
+    try:
+        c0, u = rs.line_world(anchor, CURRENT)
+        fa = rs.feature(a, rs._direction_word(a), CURRENT)
+        assert fa.direction is not None
+        va, plane_a = fa.direction, fa.kind is FeatureKind.PLANE
+        target: Vec | None = None
+        if rel.b is None:
+            vb, plane_b = WORLD_UP.copy(), False
+        else:
+            fixed = world_direction(rel.b.geometry)
+            if fixed is not None:
+                vb, plane_b = fixed, False
+            else:
+                fb = rs.feature(rel.b, rs._direction_word(rel.b), CURRENT)
+                assert fb.direction is not None
+                vb, plane_b = fb.direction, fb.kind is FeatureKind.PLANE
+                side = _side_of_part(rel.b) if plane_b else None
+                if side is not None:  # "the plane of the front of the cabinet": faces +y
+                    vb = np.asarray(side.vector, dtype=np.float64)
+            target = rs.interior(rel.b) if not _is_robot(rel.b) else None
+        centre = rs.point_world(GeometricRef("center", a.part, a.obj), CURRENT)
+    except (GeometryError, PerceptionError, RelationError) as exc:
+        return None, f"its geometry cannot be computed ({exc})", False
+    aligned = (rel.kind is AngleKind.PARALLEL) ^ plane_a ^ plane_b
+    a_p = va - (va @ u) * u
+    b_p = vb - (vb @ u) * u
+    if float(np.linalg.norm(a_p)) < 0.2 or float(np.linalg.norm(b_p)) < 0.2:
+        return None, f"its direction or the goal's lies along the axis of {anchor.text}: no turn about it serves", False
+    goal = b_p if aligned else np.cross(u, b_p)
+
+    def signed(x: Vec, y: Vec) -> float:
+        return float(np.arctan2(np.cross(x, y) @ u, x @ y))
+
+    phi0 = signed(a_p, goal)
+    cands = [phi0, phi0 - np.pi if phi0 > 0 else phi0 + np.pi]
+
+    def score(phi: float) -> float:
+        moved = rotate_about_line(centre, c0, u, phi)
+        d = 0.0
+        if target is not None:
+            off = moved - target
+            d = float(np.linalg.norm(off)) + (abs(float(off @ vb)) if plane_b else 0.0)
+        return d + 0.02 * abs(phi)
+
+    scores = [score(p) for p in cands]
+    open_sense = abs(scores[0] - scores[1]) < SENSE_TIE_M
+    phi = min(cands, key=abs) if open_sense else min(cands, key=score)
+    log.debug("hinged turn of %s: candidates %s (scores %s), centre %s, target %s, axis %s %s",
+              a.text, [round(float(np.degrees(p)), 1) for p in cands],
+              [round(score(p), 3) for p in cands], centre, target, c0, u)
+    subject = GeometricRef("center", a.part, a.obj)
+    tail = (" (the sense is open: both turns bring it about as near to B; the executor "
+            "probes it)") if open_sense else ""
+    return (Rotate(subject, anchor, float(phi)),
+            f"a turn of {subject.text} about {anchor.text} by {np.degrees(phi):+.1f} degrees{tail}",
+            not open_sense)
+
+
 _TURN_DIRECTION = re.compile(
     r",?\s*\b(?:(?:to|towards?|toward)\s+(?:the\s+)?(?P<a>left|right)(?:\s+side)?"
     r"|(?P<b>left|right)wards?)\b(?!\s+(?:of|end|side of|edge|part|handle|half)\b)"
@@ -1077,9 +1220,8 @@ _TURN_DIRECTION = re.compile(
 """A world direction word of a turn ("to the left", "rightwards"), not a part's side ("to the
 right of B", "the left end")."""
 
-_X_AXIS = np.array([1.0, 0.0, 0.0])
 _SENSE_MIN_COS = 0.34
-"""A direction word chooses a turn's sense when the start tangent is within 70° of ±x."""
+"""A direction word chooses a turn's sense when the start tangent is within 70° of ±it."""
 
 
 def turn_direction_word(description: str) -> tuple[str, float] | None:
@@ -1096,29 +1238,42 @@ def turn_direction_word(description: str) -> tuple[str, float] | None:
 def _sensed_turns(
     constraints: Sequence[Constraint], clouds: PartClouds, start_pose: Pose, att: Attachment,
 ) -> tuple[list[tuple[Constraint, Relation]], frozenset[str]]:
-    """Each constraint with its relation; a turn with a direction word (:func:`turn_direction_word`)
-    is read without the word and its angle's sign is the one whose start tangent points that
-    way along x (the module docstring). Also the descriptions whose sense was so chosen."""
+    """Each constraint with its relation; a turn with a world direction — the parser's
+    ``toward`` (:attr:`Rotate.toward`), else a direction word this module cuts
+    (:func:`turn_direction_word`) — has its angle signed so that its start tangent points
+    that way (the module docstring). Also the descriptions whose sense was so chosen."""
     out: list[tuple[Constraint, Relation]] = []
     sensed: set[str] = set()
     for c in constraints:
         word = turn_direction_word(c.description)
-        rel: Relation | None = None
-        if word is not None:
+        try:
+            rel: Relation = parse_relation(c)
+        except RelationError:
+            if word is None:
+                raise
+            rel = parse_relation(dataclasses.replace(c, description=word[0]))
+        toward = getattr(rel, "toward", None) if isinstance(rel, Rotate | Orbit) else None
+        direction: Vec | None = None
+        if isinstance(rel, Rotate | Orbit) and toward is not None:
+            direction = np.asarray(toward.vector, dtype=np.float64)
+        elif word is not None:
             try:
                 cand = parse_relation(dataclasses.replace(c, description=word[0]))
             except RelationError:
                 cand = None
             if isinstance(cand, Rotate | Orbit):
-                rel = _with_sense(cand, word[1], clouds, start_pose, att, c.description)
-                sensed.add(c.description)
-        out.append((c, parse_relation(c) if rel is None else rel))
+                rel, direction = cand, np.array([word[1], 0.0, 0.0])
+        if isinstance(rel, Rotate | Orbit) and direction is not None:
+            rel = _with_sense(rel, direction, clouds, start_pose, att, c.description)
+            sensed.add(c.description)
+        out.append((c, rel))
     return out, frozenset(sensed)
 
 
-def _with_sense(rel: Rotate | Orbit, x_sign: float, clouds: PartClouds, start_pose: Pose,
+def _with_sense(rel: Rotate | Orbit, direction: Vec, clouds: PartClouds, start_pose: Pose,
                 att: Attachment, text: str) -> Rotate | Orbit:
-    """``rel`` with ``|θ|`` signed so that its subject's start tangent has x-sign ``x_sign``."""
+    """``rel`` with ``|θ|`` signed so that its subject's start tangent points along the world
+    ``direction`` (unit)."""
     rs = _Resolver(clouds, start_pose, att, Kinematics(start_pose.rotation))
     try:
         p = rs.point_world(rel.a, INITIAL)
@@ -1128,11 +1283,11 @@ def _with_sense(rel: Rotate | Orbit, x_sign: float, clouds: PartClouds, start_po
         return rel
     t = np.cross(u, p - c0)
     n = float(np.linalg.norm(t))
-    if n < 1e-6 or abs(float(t @ _X_AXIS)) < _SENSE_MIN_COS * n:
+    if n < 1e-6 or abs(float(t @ direction)) < _SENSE_MIN_COS * n:
         log.warning("%r: the direction word says nothing about this turn's sense (its start "
-                    "tangent is not along x)", text)
+                    "tangent is not along it)", text)
         return rel
-    sign = x_sign * float(np.sign(t @ _X_AXIS))
+    sign = float(np.sign(t @ direction))
     log.info("%r: the direction word turns it by %+.0f degrees about its axis", text,
              np.degrees(sign * abs(rel.angle_rad)))
     return dataclasses.replace(rel, angle_rad=sign * abs(rel.angle_rad))
