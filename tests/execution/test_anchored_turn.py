@@ -170,3 +170,23 @@ def test_the_wrong_direction_word_does_not_close_the_faucet() -> None:
     does not succeed: the word, not a probe, chose the sense."""
     res = _run("faucet-close", 2, FAUCET_GRASP_TURN.format(state="off", word="right"))
     assert not res.success
+
+
+DOOR_CLOSE_ANGLE = """- "close the door":
+  - "shut the door" stage: (stage 1)
+    - <"sub-goal constraints", "the plane of the door", "the plane of the front of the cabinet", "the plane of the door is parallel to the plane of the front of the cabinet">
+"""
+
+
+def test_door_close_by_an_angle_goal_on_the_door() -> None:
+    """'the plane of the door is parallel to the plane of the front of the cabinet' with
+    nothing held: the door's hinge is perceived, the angle goal becomes a ~90° turn about it
+    (recorded), the gripper pushes the door shut. (In MetaWorld the two senses score within
+    SENSE_TIE_M — the perceived safe front gives no side — so the sense is left to the probe
+    and the smaller turn goes first.)"""
+    res = _run("door-close", 0, DOOR_CLOSE_ANGLE)
+    assert res.success, [(s["stage"], s["message"]) for s in res.stages]
+    notes = [n for so in _solves(res) for n in so.get("hinged_angles", ())]
+    assert notes and "about the axis of the hinge of the door" in notes[0]
+    contact = next(so["contact"] for so in _solves(res) if "contact" in so)
+    assert abs(abs(contact["angle_deg"]) - 90.0) < 10.0

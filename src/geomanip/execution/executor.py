@@ -68,7 +68,7 @@ from geomanip.execution.replan import ReplanBudget, estimate_translation
 from geomanip.execution.stage_machine import StageContext, StageOutcome
 from geomanip.geometry.clouds import PartClouds
 from geomanip.geometry.pose import Pose
-from geomanip.program.ir import PartRef, Stage, StageKind, TaskProgram
+from geomanip.program.ir import ROBOT_OBJECT, PartRef, Stage, StageKind, TaskProgram
 from geomanip.solver.config import SolverConfig
 
 log = logging.getLogger(__name__)
@@ -869,10 +869,76 @@ class StageExecutor:
                 return
             before = now
 
+    def _anchor_parts(self, stage: Stage, parts: Sequence[PartRef]) -> tuple[PartRef, ...]:
+        """The hinge and base of each object whose part a move stage's angle-only sub-goal
+        names, unless held or already read, and the body of the goal's object: perceived
+        where the scene has them, so that ``compile_stage`` can turn the angle goal into a
+        turn about them, towards the goal's object
+        (:func:`~geomanip.constraints.compile.hinged_angle_turns`)."""
+        from geomanip.constraints.relation_types import Angular
+        from geomanip.constraints.relations import parse_relation
+
+        self._init_compile_flags()
+        if stage.kind is not StageKind.MOVE or not self._compile_takes_contact:
+            return ()
+        held_obj = self._attached.target.obj if self._attached else None
+        out: list[PartRef] = []
+        for c in stage.subgoals:
+            try:
+                rel = parse_relation(c)
+            except GeomanipError:
+                continue
+            if not isinstance(rel, Angular) or rel.a.obj in (ROBOT_OBJECT, held_obj):
+                continue
+            out += [PartRef(w, rel.a.obj) for w in ("hinge", "base")]
+            if rel.b is not None and rel.b.obj != ROBOT_OBJECT:
+                out.append(PartRef("body", rel.b.obj))  # where B's object is (the sense)
+        have = set(parts)
+        return tuple(p for p in dict.fromkeys(out) if p not in have)
+
+    def _label_of(self, part: PartRef) -> str | None:
+        """The label the last perception of ``part`` selected, if any."""
+        for rep in reversed(self.perception_reports):
+            for entry in rep.get("parts") or ():
+                if entry.get("part") == part.key and entry.get("label"):
+                    return str(entry["label"])
+        return None
+
+    def _fallback_anchors(self, anchors: Sequence[PartRef], clouds: PartClouds) -> set[PartRef]:
+        """The anchors perceived as some other part of their object (the same label: "the base
+        of the door" is no part of a door and falls back to its panel)."""
+        out: set[PartRef] = set()
+        for p in anchors:
+            if p not in clouds.current:
+                continue
+            label = self._label_of(p)
+            others = {self._label_of(q) for q in clouds.current
+                      if q.obj == p.obj and q not in anchors}
+            if label is None or label in others:
+                out.add(p)
+        return out
+
+    def _fresh_stage(self, parts: Sequence[PartRef],
+                     anchors: Sequence[PartRef]) -> tuple[Observation, PartClouds]:
+        """:meth:`_fresh` of a move stage's ``parts`` and, where perceived as themselves, its
+        optional ``anchors`` (:meth:`_anchor_parts`, :meth:`_fallback_anchors`)."""
+        if not anchors:
+            return self._fresh(parts)
+        obs, clouds = self._fresh_optional(parts, anchors)
+        dropped = self._fallback_anchors(anchors, clouds)
+        if dropped:
+            clouds = PartClouds(current={k: v for k, v in clouds.current.items() if k not in dropped},
+                                initial=clouds.initial)
+        return obs, clouds
+
     def _move_once(self, stage: Stage, record: StageRecord) -> tuple[bool, str]:
         parts = self._stage_parts(stage)
         attached = set(self._attached.clouds) if self._attached else set()
-        if any(p not in attached for p in parts):
+        anchors = self._anchor_parts(stage, parts)
+        if anchors:
+            obs, clouds = self._fresh_stage(parts, anchors)
+            start = obs.ee_pose
+        elif any(p not in attached for p in parts):
             obs, clouds = self._fresh(parts)
             start = obs.ee_pose
         else:  # only the robot and carried parts: proprioception is the whole observation
@@ -892,7 +958,7 @@ class StageExecutor:
         if self._unclamp_anchored_turn(contact, record):
             # the hand let go and rose: perceive and solve again from where it is now, the
             # part as it is now (the grasp may have moved it) being its stage-start state
-            obs, clouds = self._fresh(parts)
+            obs, clouds = self._fresh_stage(parts, anchors)
             start = obs.ee_pose
             self._stage_start_clouds = {k: np.asarray(v).copy() for k, v in clouds.current.items()}
             clouds = clouds.with_initial(self._stage_start_clouds)
@@ -903,7 +969,7 @@ class StageExecutor:
         # where the part must go, then solve again from there (the stage-start clouds,
         # "initial", stay those from before the approach).
         if contact is not None and self._approach_contact(contact, res, start, clouds, record):
-            obs, clouds = self._fresh(parts)
+            obs, clouds = self._fresh_stage(parts, anchors)
             start = obs.ee_pose
             clouds = clouds.with_initial(self._stage_start_clouds)
             compiled = self._compile(stage, clouds, start, contact_gap_m=self._contact_ahead_m)
@@ -926,6 +992,8 @@ class StageExecutor:
             "path_satisfied": True if path is None else bool(path.satisfied),
             "path_waypoints": 1 if path is None else len(path.waypoints),
         })
+        if getattr(compiled, "hinged_angles", ()):
+            record.solves[-1]["hinged_angles"] = list(compiled.hinged_angles)
         if getattr(compiled, "read_directly", ()):
             # a lone one-axis side relation was read as "directly" (compile_stage)
             record.solves[-1]["read_directly"] = list(compiled.read_directly)
@@ -1123,24 +1191,29 @@ class StageExecutor:
             entry["contact"]["stepped_back"] = k + 1
         return True
 
+    def _init_compile_flags(self) -> None:
+        """Which keywords ``compile_fn`` takes (``home``, ``contact_pushes``, ``contact_gap_m``)."""
+        if self._compile_takes_home is not None:
+            return
+        import inspect
+
+        try:
+            params = inspect.signature(self.compile_fn).parameters
+        except (TypeError, ValueError):
+            params = {}  # type: ignore[assignment]
+        self._compile_takes_home = "home" in params or any(
+            p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+        self._compile_takes_contact = "contact_pushes" in params or any(
+            p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+        self._compile_takes_gap = "contact_gap_m" in params
+
     def _compile(self, stage: Stage, clouds: PartClouds, start: Pose,
                  contact_gap_m: float = 0.0) -> Any:
         """``compile_fn`` of the stage, given the episode's :attr:`home` pose when it takes
         ``home`` (``compile_stage`` and the code-mode compiler do), and for a move stage
         ``contact_pushes=True`` when it takes that (``compile_stage``: a part the stage moves
         but the hand does not hold is pushed, :meth:`_approach_contact`)."""
-        if self._compile_takes_home is None:
-            import inspect
-
-            try:
-                params = inspect.signature(self.compile_fn).parameters
-            except (TypeError, ValueError):
-                params = {}  # type: ignore[assignment]
-            self._compile_takes_home = "home" in params or any(
-                p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
-            self._compile_takes_contact = "contact_pushes" in params or any(
-                p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
-            self._compile_takes_gap = "contact_gap_m" in params
+        self._init_compile_flags()
         kwargs: dict[str, Any] = {}
         if self._compile_takes_home and self.home is not None:
             kwargs["home"] = self.home
