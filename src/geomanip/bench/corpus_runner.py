@@ -45,7 +45,7 @@ log = logging.getLogger(__name__)
 
 SPLITS: tuple[str, ...] = ("dev", "heldout")
 """The corpus's splits: dev (readable while developing) and heldout (never tuned against)."""
-EXTRA_SPLITS: tuple[str, ...] = ("firstsight", "firstsight2")
+EXTRA_SPLITS: tuple[str, ...] = ("firstsight", "firstsight2", "firstsight3")
 """Splits loaded only when named: firstsight (68 hand-written answers, measured once at first
 sight on d6f0c7c; a dev split since, as fixes were made because of it) and firstsight2 (66 more,
 by a second red team, measured once on 79e67c5); see the corpus README."""
