@@ -18,6 +18,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
 
+from geomanip.bench.answer_server import completion as completion_body
 from geomanip.llm.config import LLMConfig
 
 CHAT_PATH = "/v1/chat/completions"
@@ -60,25 +61,6 @@ def delayed(seconds: float, text: str) -> Step:
 def malformed(body: bytes = b'{"choices": [') -> Step:
     """A 200 answer whose body is not a usable completion."""
     return Step(raw=body)
-
-
-def completion_body(text: str, model: str, number: int) -> dict[str, Any]:
-    """The OpenAI chat-completion response shape for one answer."""
-    return {
-        "id": f"chatcmpl-test-{number}",
-        "object": "chat.completion",
-        "created": 1_700_000_000 + number,
-        "model": model,
-        "choices": [
-            {
-                "index": 0,
-                "message": {"role": "assistant", "content": text},
-                "finish_reason": "stop",
-                "logprobs": None,
-            }
-        ],
-        "usage": {"prompt_tokens": 1, "completion_tokens": 1, "total_tokens": 2},
-    }
 
 
 class ScriptedServer:

@@ -26,9 +26,9 @@ CHAT_PATH = "/v1/chat/completions"
 
 
 def completion(text: str, model: str, number: int) -> dict[str, Any]:
-    """The OpenAI chat-completion response shape for one answer."""
+    """The OpenAI chat-completion response shape for one answer (also the test server's)."""
     return {
-        "id": f"chatcmpl-corpus-{number}",
+        "id": f"chatcmpl-geomanip-{number}",
         "object": "chat.completion",
         "created": 1_700_000_000 + number,
         "model": model,

@@ -392,10 +392,9 @@ def _run_guarded(fn: Callable[[CorpusEpisode], dict[str, Any]], ep: CorpusEpisod
 
 
 def _worker_init() -> None:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from geomanip.bench.metaworld_runner import worker_init
+
+    worker_init()
     logging.getLogger("geomanip").setLevel(logging.ERROR)
 
 

@@ -269,7 +269,8 @@ def _run_guarded(fn: EpisodeFn, spec: EpisodeSpec) -> dict[str, Any]:
     return row
 
 
-def _worker_init() -> None:
+def worker_init() -> None:
+    """A benchmark worker process's environment: headless EGL rendering, one BLAS thread."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -649,7 +650,7 @@ def _run_pool(
     while queue or suspects:
         solo = bool(suspects)
         limit = 1 if solo else workers
-        pool = ProcessPoolExecutor(max_workers=limit, mp_context=ctx, initializer=_worker_init)
+        pool = ProcessPoolExecutor(max_workers=limit, mp_context=ctx, initializer=worker_init)
         in_flight: dict[Future[dict[str, Any]], EpisodeSpec] = {}
         broken = False
         try:
