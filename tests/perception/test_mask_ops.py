@@ -189,12 +189,17 @@ def test_depth_layers_are_nonempty_submasks_at_their_end_of_the_part(mask: np.nd
         assert out.any() and not np.any(out & ~mask), name
     assert z[layers["top surface"]].min() >= z[layers["bottom surface"]].min()
     assert z[layers["top surface"]].max() >= z[layers["bottom surface"]].max()
-    assert depth[layers["front face"]].min() <= depth[layers["back face"]].min()
+    # front/back are by distance from the camera (not depth along the axis: an off-axis pixel
+    # of smaller depth can be farther away)
+    k = obs.intrinsics
+    v, u = np.indices(depth.shape)
+    dist = depth * np.sqrt(1.0 + ((u - k.cx) / k.fx) ** 2 + ((v - k.cy) / k.fy) ** 2)
+    assert dist[layers["front face"]].min() <= dist[layers["back face"]].min()
     # the layers are measured from the 1st/99th percentiles (robust to one stray pixel), so the
-    # mean they bracket is that of the depths clipped to that range
-    lo, hi = np.percentile(depth[mask], [1.0, 99.0])
-    robust = np.clip(depth[mask], lo, hi).mean()
-    front, back = np.clip(depth[layers["front face"]], lo, hi), np.clip(depth[layers["back face"]], lo, hi)
+    # mean they bracket is that of the distances clipped to that range
+    lo, hi = np.percentile(dist[mask], [1.0, 99.0])
+    robust = np.clip(dist[mask], lo, hi).mean()
+    front, back = np.clip(dist[layers["front face"]], lo, hi), np.clip(dist[layers["back face"]], lo, hi)
     assert front.mean() <= robust + 1e-6 and robust <= back.mean() + 1e-6
 
 
