@@ -15,7 +15,8 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from geomanip.constraints.compile import compile_stage, turn_direction_word  # noqa: E402
+from geomanip.constraints.compile import compile_stage  # noqa: E402
+from geomanip.constraints.relations import turn_toward  # noqa: E402
 from geomanip.execution.episode import (  # noqa: E402
     EpisodeConfig,
     close_cached_envs,
@@ -46,7 +47,8 @@ def _close_envs():
 ])
 def test_turn_direction_words_are_cut_and_signed(text: str, cut: str, sign: float) -> None:
     """A turn's world direction word is cut from the text and gives the x sign."""
-    assert turn_direction_word(text) == (cut, sign)
+    rest, side = turn_toward(text)
+    assert rest == cut and side is not None and side.vector[0] == sign
 
 
 @pytest.mark.parametrize("text", [
@@ -56,7 +58,7 @@ def test_turn_direction_words_are_cut_and_signed(text: str, cut: str, sign: floa
 ])
 def test_side_words_of_parts_are_not_turn_directions(text: str) -> None:
     """'to the right of B', 'the right end', 'the left side of' name places, not a sense."""
-    assert turn_direction_word(text) is None
+    assert turn_toward(text) == (text, None)
 
 
 def _faucet(desc: str):

@@ -432,7 +432,7 @@ def contact_push(
     served by pushing with a translation-only gripper), its subject — the first reference, a
     colinear relation's point — is the pushed part. Every such sub-goal on the same object
     is a reason; sub-goals on other objects are left as they are (logged). ``sensed``: the
-    descriptions whose turn sense a direction word chose (:func:`turn_direction_word`).
+    descriptions whose turn sense a direction word chose (``Rotate.toward``).
     """
     found: PartRef | None = None
     reasons: list[str] = []
@@ -1213,57 +1213,23 @@ def _hinged_turn(rel: Angular, clouds: PartClouds, start_pose: Pose,
             not open_sense)
 
 
-_TURN_DIRECTION = re.compile(
-    r",?\s*\b(?:(?:to|towards?|toward)\s+(?:the\s+)?(?P<a>left|right)(?:\s+side)?"
-    r"|(?P<b>left|right)wards?)\b(?!\s+(?:of|end|side of|edge|part|handle|half)\b)"
-)
-"""A world direction word of a turn ("to the left", "rightwards"), not a part's side ("to the
-right of B", "the left end")."""
-
 _SENSE_MIN_COS = 0.34
 """A direction word chooses a turn's sense when the start tangent is within 70° of ±it."""
-
-
-def turn_direction_word(description: str) -> tuple[str, float] | None:
-    """``(description without the word, world x sign)`` for a turn's direction word ("…by
-    90 degrees to the left" → −1), or ``None``."""
-    m = _TURN_DIRECTION.search(description)
-    if m is None:
-        return None
-    word = m.group("a") or m.group("b")
-    text = " ".join((description[: m.start()] + " " + description[m.end():]).split())
-    return text, -1.0 if word == "left" else 1.0
 
 
 def _sensed_turns(
     constraints: Sequence[Constraint], clouds: PartClouds, start_pose: Pose, att: Attachment,
 ) -> tuple[list[tuple[Constraint, Relation]], frozenset[str]]:
-    """Each constraint with its relation; a turn with a world direction — the parser's
-    ``toward`` (:attr:`Rotate.toward`), else a direction word this module cuts
-    (:func:`turn_direction_word`) — has its angle signed so that its start tangent points
-    that way (the module docstring). Also the descriptions whose sense was so chosen."""
+    """Each constraint with its relation; a turn with a world direction (the parser's
+    ``toward``, :attr:`Rotate.toward`: "…by 90 degrees to the left") has its angle signed so
+    that its start tangent points that way (the module docstring). Also the descriptions whose
+    sense was so chosen."""
     out: list[tuple[Constraint, Relation]] = []
     sensed: set[str] = set()
     for c in constraints:
-        word = turn_direction_word(c.description)
-        try:
-            rel: Relation = parse_relation(c)
-        except RelationError:
-            if word is None:
-                raise
-            rel = parse_relation(dataclasses.replace(c, description=word[0]))
-        toward = getattr(rel, "toward", None) if isinstance(rel, Rotate | Orbit) else None
-        direction: Vec | None = None
-        if isinstance(rel, Rotate | Orbit) and toward is not None:
-            direction = np.asarray(toward.vector, dtype=np.float64)
-        elif word is not None:
-            try:
-                cand = parse_relation(dataclasses.replace(c, description=word[0]))
-            except RelationError:
-                cand = None
-            if isinstance(cand, Rotate | Orbit):
-                rel, direction = cand, np.array([word[1], 0.0, 0.0])
-        if isinstance(rel, Rotate | Orbit) and direction is not None:
+        rel: Relation = parse_relation(c)
+        if isinstance(rel, Rotate | Orbit) and rel.toward is not None:
+            direction = np.asarray(rel.toward.vector, dtype=np.float64)
             rel = _with_sense(rel, direction, clouds, start_pose, att, c.description)
             sensed.add(c.description)
         out.append((c, rel))

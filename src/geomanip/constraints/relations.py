@@ -735,8 +735,8 @@ def _angle_sign(text: str) -> tuple[str, float]:
 _TURN_TOWARD: tuple[tuple[re.Pattern[str], Side], ...] = tuple(
     (re.compile(r",?\s*\(?\s*\b(?:" + p + r")\b\s*\)?"), s)
     for p, s in (
-        (r"(?:to|towards?)\s+(?:the\s+)?left(?:\s+side)?(?!\s+(?:of|end|edge|part|half)\b)|leftwards?", Side.LEFT),
-        (r"(?:to|towards?)\s+(?:the\s+)?right(?:\s+side)?(?!\s+(?:of|end|edge|part|half)\b)|rightwards?", Side.RIGHT),
+        (r"(?:to|towards?)\s+(?:the\s+)?left(?:\s+side)?(?!\s+(?:of|end|side of|edge|part|handle|half)\b)|leftwards?", Side.LEFT),
+        (r"(?:to|towards?)\s+(?:the\s+)?right(?:\s+side)?(?!\s+(?:of|end|side of|edge|part|handle|half)\b)|rightwards?", Side.RIGHT),
         (r"(?:towards?|to)\s+(?:the\s+)?(?:robot|viewer|camera|front edge of the table)|backwards?", Side.BACK),
         (r"away\s+from\s+(?:the\s+)?(?:robot|viewer|camera)|forwards?", Side.FRONT),
         (r"upwards?", Side.TOP),
@@ -748,7 +748,7 @@ _TURN_TOWARD: tuple[tuple[re.Pattern[str], Side], ...] = tuple(
 of a reference ("to the left of B", "the left end")."""
 
 
-def _turn_toward(text: str) -> tuple[str, Side | None]:
+def turn_toward(text: str) -> tuple[str, Side | None]:
     """``text`` without a turn's direction words, and the direction (the first written)."""
     found: tuple[int, re.Match[str], Side] | None = None
     for pattern, side in _TURN_TOWARD:
@@ -764,7 +764,7 @@ def _turn_toward(text: str) -> tuple[str, Side | None]:
 def _parse_turn(text: str, rd: _Reader, verb: re.Pattern[str], orbit: bool) -> Relation:
     body, band = _cut_quantity(text, Dimension.ANGLE)
     body, sign = _angle_sign(body)
-    body, toward = _turn_toward(body)
+    body, toward = turn_toward(body)
     m = verb.search(body)
     assert m is not None
     before, after = _split(body, m)
