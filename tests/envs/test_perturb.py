@@ -244,3 +244,24 @@ def test_observe_before_reset_is_an_env_error(env: MetaWorldEnv) -> None:
     """A fresh wrapper has no episode seed: observing is a clear EnvError."""
     with pytest.raises(EnvError, match="reset"):
         PerturbedEnv(env, CameraPerturbation(depth_scale=1.02)).observe("corner")
+
+
+def test_episode_config_perturb_wraps_the_env_and_shares_the_cached_one() -> None:
+    """EpisodeConfig.perturb puts the env behind PerturbedEnv; cached_env reuses one base env
+    across perturbations (and hands it out bare when there is none)."""
+    from geomanip.execution.episode import EpisodeConfig, cached_env, close_cached_envs
+
+    try:
+        base = cached_env(EpisodeConfig("button-press", 0, image_size=SIZE))
+        a = cached_env(EpisodeConfig("button-press", 0, image_size=SIZE, perturb="depth-scale=1.03"))
+        b = cached_env(EpisodeConfig("button-press", 0, image_size=SIZE,
+                                     perturb="extrinsic-rot-deg=2"))
+        assert not isinstance(base, PerturbedEnv)
+        assert isinstance(a, PerturbedEnv) and isinstance(b, PerturbedEnv)
+        assert a.env is base and b.env is base
+        assert a.perturbation == CameraPerturbation(depth_scale=1.03)
+        assert b.perturbation == CameraPerturbation(extrinsic_rot_deg=2.0)
+        with pytest.raises(ConfigError, match="valid keys"):
+            cached_env(EpisodeConfig("button-press", 0, image_size=SIZE, perturb="depth=1"))
+    finally:
+        close_cached_envs()

@@ -54,6 +54,9 @@ class EpisodeConfig:
         max_steps: environment steps allowed (MetaWorld's horizon is 500).
         image_size: (width, height) of the rendered images, pixels.
         video: record display frames (from the same camera, upright) for a video.
+        perturb: camera errors as a canonical spec (``CameraPerturbation.spec``, e.g.
+            ``"depth-scale=1.03,extrinsic-rot-deg=2"``; ``""``: none): the environment's
+            observations are perturbed by :class:`~geomanip.envs.perturb.PerturbedEnv`.
     """
 
     task: str
@@ -63,6 +66,7 @@ class EpisodeConfig:
     max_steps: int = 500
     image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE
     video: bool = False
+    perturb: str = ""
 
 
 @dataclass
@@ -131,6 +135,7 @@ class EpisodeResult:
                 "max_replans": self.config.max_replans,
                 "max_steps": self.config.max_steps,
                 "image_size": list(self.config.image_size),
+                "perturb": self.config.perturb,
             },
             "program": {"source": self.program_source, "text": self.program_text,
                         "object_names": self.object_names, "dropped": self.program_dropped,
@@ -239,24 +244,38 @@ def make_env(config: EpisodeConfig) -> Any:
         env.close()
         raise ConfigError(f"unknown camera {config.camera!r}; valid cameras: "
                           + ", ".join(env.cameras))
-    return env
+    return _perturbed(env, config)
+
+
+def _perturbed(env: Any, config: EpisodeConfig) -> Any:
+    """``env`` behind :class:`~geomanip.envs.perturb.PerturbedEnv` when ``config.perturb``
+    is set (raises ConfigError for a bad spec)."""
+    if not config.perturb:
+        return env
+    from geomanip.envs.perturb import CameraPerturbation, PerturbedEnv
+
+    return PerturbedEnv(env, CameraPerturbation.parse(config.perturb))
 
 
 def cached_env(config: EpisodeConfig) -> Any:
     """The process's environment for ``config``'s task and settings, built on first use (a
-    benchmark worker builds one environment per task and reuses it across seeds)."""
+    benchmark worker builds one environment per task and reuses it across seeds and camera
+    perturbations; a perturbed config gets the cached environment behind a fresh
+    :class:`~geomanip.envs.perturb.PerturbedEnv`)."""
     size = (int(config.image_size[0]), int(config.image_size[1]))
     key = (config.task, size, config.max_steps, config.video, config.camera if config.video else "")
     env = _ENV_CACHE.get(key)
     if env is None:
         close_cached_envs()  # one environment per process at a time
-        env = make_env(config)
+        import dataclasses
+
+        env = make_env(dataclasses.replace(config, perturb=""))
         _ENV_CACHE[key] = env
         global _ATEXIT
         if not _ATEXIT:  # registered after the GL backend's own exit hook, so it runs first
             atexit.register(close_cached_envs)
             _ATEXIT = True
-    return env
+    return _perturbed(env, config)
 
 
 # --------------------------------------------------------------------------- the episode
