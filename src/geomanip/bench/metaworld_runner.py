@@ -108,6 +108,8 @@ class BenchProtocol:
         max_steps: environment steps per episode.
         image_size: (width, height) of the rendered images, pixels.
         expert: whether to run the scripted experts on the same tasks and seeds.
+        perturb: camera errors of every GeoManip episode, a canonical
+            :class:`~geomanip.envs.perturb.CameraPerturbation` spec (``""``: none).
     """
 
     tasks: tuple[str, ...] = ALL_TASKS
@@ -118,6 +120,7 @@ class BenchProtocol:
     image_size: tuple[int, int] = (320, 240)
     expert: bool = True
     planner: PlannerSpec = field(default_factory=PlannerSpec)
+    perturb: str = ""
 
     def to_json(self) -> dict[str, Any]:
         """The protocol as recorded in the summary."""
@@ -129,6 +132,7 @@ class BenchProtocol:
             "max_steps": self.max_steps,
             "image_size": list(self.image_size),
             "planner": self.planner.to_json(),
+            "perturb": self.perturb,
         }
 
 
@@ -145,6 +149,7 @@ class EpisodeSpec:
         max_steps: steps allowed.
         image_size: (width, height) in pixels.
         planner: where the episode's program comes from (the built-in library by default).
+        perturb: the camera perturbation's canonical spec (``""``: none).
     """
 
     kind: str
@@ -155,12 +160,14 @@ class EpisodeSpec:
     max_steps: int = 500
     image_size: tuple[int, int] = (320, 240)
     planner: PlannerSpec = field(default_factory=PlannerSpec)
+    perturb: str = ""
 
     @property
     def key(self) -> str:
-        """Identity of the episode in the journal: ``kind|task|camera|seed[|planner]``."""
+        """Identity of the episode in the journal: ``kind|task|camera|seed[|planner][|perturb=…]``."""
         return row_key({"kind": self.kind, "task": self.task, "camera": self.camera,
-                        "seed": self.seed, "planner": self.planner.name})
+                        "seed": self.seed, "planner": self.planner.name,
+                        "perturb": self.perturb})
 
 
 EpisodeFn = Callable[[EpisodeSpec], dict[str, Any]]
@@ -171,10 +178,14 @@ module-level function so a spawned worker can import it."""
 def row_key(row: dict[str, Any]) -> str:
     """The identity of a row: ``kind|task|camera|seed``, plus ``|<planner>`` for a GeoManip
     episode whose program did not come from the built-in library (so a resumed run never
-    mixes an LLM-planned episode with a library one)."""
+    mixes an LLM-planned episode with a library one), plus ``|perturb=<spec>`` for one run
+    under a camera perturbation."""
     key = f"{row['kind']}|{row['task']}|{row.get('camera') or '-'}|{int(row['seed'])}"
     planner = row.get("planner") or "library"
-    return key if row["kind"] == "expert" or planner == "library" else f"{key}|{planner}"
+    if row["kind"] != "expert" and planner != "library":
+        key = f"{key}|{planner}"
+    perturb = row.get("perturb") or ""
+    return f"{key}|perturb={perturb}" if perturb and row["kind"] != "expert" else key
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -214,7 +225,8 @@ def episode_specs(protocol: BenchProtocol) -> list[EpisodeSpec]:
     if protocol.expert:
         specs += [EpisodeSpec("expert", t, None, s, **common)  # type: ignore[arg-type]
                   for t in protocol.tasks for s in protocol.seeds]
-    specs += [EpisodeSpec("geomanip", t, c, s, **common, planner=protocol.planner)  # type: ignore[arg-type]
+    specs += [EpisodeSpec("geomanip", t, c, s, **common, planner=protocol.planner,  # type: ignore[arg-type]
+                          perturb=protocol.perturb)
               for t in protocol.tasks for c in protocol.cameras for s in protocol.seeds]
     return specs
 
@@ -237,6 +249,7 @@ def default_episode(spec: EpisodeSpec) -> dict[str, Any]:
         max_replans=spec.max_replans,
         max_steps=spec.max_steps,
         image_size=spec.image_size,
+        perturb=spec.perturb,
     )
     if spec.planner.name == "library":
         return run_metaworld_episode(config).bench_row()
@@ -257,6 +270,8 @@ def _run_guarded(fn: EpisodeFn, spec: EpisodeSpec) -> dict[str, Any]:
     t0 = time.perf_counter()
     row: dict[str, Any] = {"kind": spec.kind, "task": spec.task, "camera": spec.camera,
                            "seed": spec.seed}
+    if spec.perturb:
+        row["perturb"] = spec.perturb
     try:
         fields = fn(spec)
         row.update(fields)
@@ -390,7 +405,8 @@ def summarize(
     """
     tasks, cameras, seeds = protocol.tasks, protocol.cameras, set(protocol.seeds)
     mine = [r for r in rows if r["kind"] == "geomanip" and r["task"] in tasks
-            and r.get("camera") in cameras and int(r["seed"]) in seeds]
+            and r.get("camera") in cameras and int(r["seed"]) in seeds
+            and (r.get("perturb") or "") == protocol.perturb]
     experts = [r for r in rows if r["kind"] == "expert" and r["task"] in tasks
                and int(r["seed"]) in seeds]
     per_cell: dict[str, dict[str, float]] = {}
@@ -458,7 +474,8 @@ def markdown_table(summary: dict[str, Any]) -> str:
         f"≤ {proto['max_steps']} steps, ≤ {proto['max_replans']} replans; one camera per episode; "
         "a program is never edited during an episode.",
         f"Episodes: {summary['episodes']} of {summary['episodes_expected']}, "
-        f"errors: {summary['errors']}.",
+        f"errors: {summary['errors']}."
+        + (f" Camera perturbation: `{proto['perturb']}`." if proto.get("perturb") else ""),
         "",
         "## The paper's six tasks (success %; ours: the mean over the cameras, and the best "
         "camera per task, which is how the paper reports)",
@@ -577,6 +594,36 @@ def run_benchmark(
         retry_errors: re-run episodes whose recorded row is an error.
         max_attempts: tries per episode when its worker process dies outright.
     """
+
+    def write(rows: list[dict[str, Any]]) -> dict[str, Any]:
+        summary = summarize(rows, protocol, machine_info(workers))
+        write_json_atomic(out, {"summary": summary, "rows": rows})
+        if markdown is not None:
+            write_text_atomic(Path(markdown), markdown_table(summary))
+        return summary
+
+    return run_episodes(episode_specs(protocol), Path(out), write, workers=workers,
+                        episode_fn=episode_fn, progress=progress, retry_errors=retry_errors,
+                        max_attempts=max_attempts)
+
+
+def run_episodes(
+    specs: Sequence[EpisodeSpec],
+    out: Path,
+    write: Callable[[list[dict[str, Any]]], dict[str, Any]],
+    *,
+    workers: int = 1,
+    episode_fn: EpisodeFn = default_episode,
+    progress: bool = True,
+    retry_errors: bool = False,
+    max_attempts: int = 2,
+    desc: str = "metaworld",
+) -> BenchOutcome:
+    """The machinery of every episode benchmark: run the ``specs`` not yet recorded in ``out``
+    (or its journal) in ``workers`` processes, journal each finished row, and at the end (also
+    after an interruption) call ``write(rows)`` with every row recorded for ``out``, sorted; it
+    writes the result file(s) and returns the summary. See :func:`run_benchmark` for the
+    arguments; the journal is deleted once a run has finished and ``write`` returned."""
     if workers < 1:
         raise ConfigError(f"--workers must be ≥ 1, got {workers}")
     out = Path(out)
@@ -585,14 +632,13 @@ def run_benchmark(
     done = load_rows(out)
     if retry_errors:
         done = {k: r for k, r in done.items() if not r.get("error")}
-    specs = episode_specs(protocol)
     pending = [s for s in specs if s.key not in done]
     skipped = len(specs) - len(pending)
     log.info("%d episodes to run, %d already recorded in %s", len(pending), skipped, out)
 
     from tqdm import tqdm
 
-    bar = tqdm(total=len(specs), initial=skipped, desc="metaworld", unit="ep",
+    bar = tqdm(total=len(specs), initial=skipped, desc=desc, unit="ep",
                disable=not progress, dynamic_ncols=True)
     new_rows: list[dict[str, Any]] = []
 
@@ -617,17 +663,15 @@ def run_benchmark(
     finally:
         bar.close()
         rows = sorted(done.values(), key=_sort_key)
-        summary = summarize(rows, protocol, machine_info(workers))
-        write_json_atomic(out, {"summary": summary, "rows": rows})
-        if markdown is not None:
-            write_text_atomic(Path(markdown), markdown_table(summary))
+        summary = write(rows)
         if finished:  # every row is in the result file now; the journal is redundant
             jpath.unlink(missing_ok=True)
     return BenchOutcome(summary=summary, ran=len(new_rows), skipped=skipped, rows=rows)
 
 
-def _sort_key(row: dict[str, Any]) -> tuple[str, str, str, int]:
-    return (row["kind"], row["task"], row.get("camera") or "", int(row["seed"]))
+def _sort_key(row: dict[str, Any]) -> tuple[str, str, str, str, int]:
+    return (row["kind"], row.get("perturb") or "", row["task"], row.get("camera") or "",
+            int(row["seed"]))
 
 
 def _run_pool(
@@ -696,6 +740,8 @@ def _run_pool(
 def _error_row(spec: EpisodeSpec, error: str) -> dict[str, Any]:
     row = {"kind": spec.kind, "task": spec.task, "camera": spec.camera, "seed": spec.seed,
            "success": False, "steps": None, "wall_s": None, "error": error}
+    if spec.perturb:
+        row["perturb"] = spec.perturb
     return row
 
 

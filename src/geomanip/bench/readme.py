@@ -102,11 +102,21 @@ def sandbox_section(results: dict[str, Any]) -> str:
     )
 
 
+def perturb_section(results: dict[str, Any]) -> str:
+    """The camera-perturbation grid: one row per perturbation (and other camera), one column
+    per task, overall, the target and whether it is met; the command is in the table."""
+    from geomanip.bench.perturb_runner import markdown_table
+
+    return _demote(markdown_table(results["summary"])).replace(
+        "Command:", "Results: `benchmarks/results/perturb.json`. Command:", 1)
+
+
 SECTIONS: dict[str, Callable[[dict[str, Any]], str]] = {
     "solver": solver_section,
     "metaworld": metaworld_section,
     "corpus": corpus_section,
     "sandbox": sandbox_section,
+    "perturb": perturb_section,
 }
 """README section name → renderer of ``benchmarks/results/<name>.json``."""
 

@@ -7,6 +7,11 @@ Runs every task × camera × seed episode (and the scripted experts on the same 
 in worker processes with a progress bar, appending each finished episode to a journal; a re-run
 with the same ``--out`` skips what is done. Writes the result JSON (rows + summary) and a
 Markdown table beside the paper's Table 1 (``--markdown``, default: the JSON path with ``.md``).
+
+``--perturb SPEC`` runs the same benchmark with the cameras' reports perturbed (depth noise,
+dropout, scale, extrinsic error; :mod:`geomanip.envs.perturb`), into
+``benchmarks/results/perturb-metaworld.json`` unless ``--out`` says otherwise; the scoring is
+never perturbed. ``geomanip bench perturb`` runs a grid of perturbations.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from geomanip.errors import ConfigError
 log = logging.getLogger(__name__)
 
 DEFAULT_OUT = "benchmarks/results/metaworld.json"
+DEFAULT_PERTURBED_OUT = "benchmarks/results/perturb-metaworld.json"
 
 
 def register(subparsers: Any, bench_subparsers: Any) -> None:
@@ -39,7 +45,8 @@ def register(subparsers: Any, bench_subparsers: Any) -> None:
     p.add_argument("--seeds", default="0-24", help="seeds, e.g. 0-24 or 0,3,5-7 (default 0-24)")
     p.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 2) - 1),
                    help="worker processes, one environment each (default: CPUs − 1)")
-    p.add_argument("--out", default=DEFAULT_OUT, help=f"result JSON (default {DEFAULT_OUT})")
+    p.add_argument("--out", default=None,
+                   help=f"result JSON (default {DEFAULT_OUT}; with --perturb {DEFAULT_PERTURBED_OUT})")
     p.add_argument("--markdown", default=None,
                    help="Markdown table (default: the --out path with .md)")
     p.add_argument("--max-replans", type=int, default=5, help="replans per episode (default 5)")
@@ -50,6 +57,11 @@ def register(subparsers: Any, bench_subparsers: Any) -> None:
     p.add_argument("--retry-errors", action="store_true",
                    help="re-run episodes recorded as errors")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from geomanip.envs.perturb import valid_keys
+
+    p.add_argument("--perturb", default="", metavar="SPEC",
+                   help="perturb what the cameras report, e.g. 'depth-noise=0.01,"
+                   f"extrinsic-rot-deg=3' (keys: {valid_keys()}; default: none)")
     from geomanip.commands.planner_args import add_planner_arguments
 
     add_planner_arguments(p)
@@ -76,13 +88,16 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"unknown camera(s) {', '.join(bad)}; valid cameras: "
                           f"{', '.join(PERCEPTION_CAMERAS)}")
     check_limits(args.max_replans, args.max_steps)
+    from geomanip.envs.perturb import canonical_spec
+
+    perturb = canonical_spec(args.perturb)
+    out = Path(args.out or (DEFAULT_PERTURBED_OUT if perturb else DEFAULT_OUT))
     protocol = BenchProtocol(
         tasks=tasks, cameras=tuple(args.cameras), seeds=parse_seeds(args.seeds),
         max_replans=args.max_replans, max_steps=args.max_steps,
         image_size=parse_image_size(args.image_size), expert=not args.no_expert,
-        planner=planner_spec_from_args(args, Path(args.out).parent / "llm"),
+        planner=planner_spec_from_args(args, out.parent / "llm"), perturb=perturb,
     )
-    out = Path(args.out)
     md = Path(args.markdown) if args.markdown else out.with_suffix(".md")
     res = run_benchmark(protocol, out, workers=args.workers, markdown=md,
                         progress=not args.no_progress, retry_errors=args.retry_errors)
