@@ -75,6 +75,13 @@ class Observation:
         ee_pose: the gripper pose (see ``geomanip.geometry.pose`` for the gripper frame).
         gripper_opening: 0 (closed) … 1 (fully open).
         step: environment steps taken so far in the episode.
+        robot_mask: (H, W) bool, the pixels showing the robot itself (a segmenter's "robot"
+            class), or ``None`` when the adapter does not give it.
+        robot_points: (N, 3) world points on the robot's surface at this instant, from its
+            description (link shapes) and joint state — proprioception, not a measurement —
+            or ``None``. With ``robot_mask`` it lets the camera be checked against the robot
+            (:mod:`geomanip.perception.calibration`).
+        robot_normals: (N, 3) unit surface normals at ``robot_points``, or ``None``.
     """
 
     camera: str
@@ -87,6 +94,9 @@ class Observation:
     ee_pose: Pose
     gripper_opening: float
     step: int = 0
+    robot_mask: NDArray[np.bool_] | None = None
+    robot_points: NDArray[np.float64] | None = None
+    robot_normals: NDArray[np.float64] | None = None
 
     def require_rgb(self, who: str) -> NDArray[np.uint8]:
         """The colour image, for a consumer that cannot work without it.
