@@ -265,3 +265,17 @@ def test_episode_config_perturb_wraps_the_env_and_shares_the_cached_one() -> Non
             cached_env(EpisodeConfig("button-press", 0, image_size=SIZE, perturb="depth=1"))
     finally:
         close_cached_envs()
+
+
+def test_forwarded_methods_keep_the_wrapped_signatures(env: MetaWorldEnv) -> None:
+    """Callers inspect signatures (the executor passes tolerances only to an execute that takes
+    them, and rgb=False only to an observe that takes it): the wrapper must not hide them."""
+    import inspect
+
+    wrapped = PerturbedEnv(env, CameraPerturbation(extrinsic_trans_m=0.02))
+    for name in ("execute", "grasp", "release", "hold", "holding", "ee_pose", "success"):
+        assert inspect.signature(getattr(wrapped, name)) == inspect.signature(getattr(env, name))
+    assert "rgb" in inspect.signature(wrapped.observe).parameters
+    wrapped.reset(0)
+    assert wrapped.observe("corner", rgb=False).rgb is None
+    assert wrapped.observe("corner").rgb is not None

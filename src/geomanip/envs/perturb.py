@@ -31,6 +31,7 @@ images and poses.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import zlib
 from collections.abc import Mapping, Sequence
@@ -42,9 +43,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from geomanip.envs.base import ExecutionReport, Observation
+from geomanip.envs.base import Observation
 from geomanip.errors import ConfigError, EnvError
-from geomanip.geometry.pose import Pose
 
 MIN_REPORTED_DEPTH_M = 1e-4
 """A noisy depth is clipped up to this (a return never reads as "no return" by noise)."""
@@ -272,7 +272,8 @@ class PerturbedEnv:
 
     Everything but :meth:`observe` (and, while the wrapped environment has it, the depth of
     ``isolated_view``, which is a render of the same camera) is the wrapped environment's own:
-    attributes and methods not defined here are forwarded unchanged.
+    attributes and methods not defined here are forwarded unchanged — the wrapped object's own
+    bound methods, with their own signatures.
     """
 
     def __init__(self, env: Any, perturbation: CameraPerturbation) -> None:
@@ -281,6 +282,7 @@ class PerturbedEnv:
         self._seed: int | None = None
         self._drawn: dict[str, ExtrinsicError] = {}
         self._frame_rngs: dict[str, np.random.Generator] = {}
+        self._observe_takes_rgb: bool | None = None
 
     # -- the adapter interface: forwarded
     @property
@@ -310,31 +312,20 @@ class PerturbedEnv:
         self._drawn = {}
         self._frame_rngs = {}
 
-    def execute(self, waypoints: Sequence[Pose], **kwargs: Any) -> ExecutionReport:
-        report: ExecutionReport = self.env.execute(waypoints, **kwargs)
-        return report
-
-    def grasp(self, *args: Any, **kwargs: Any) -> bool:
-        return bool(self.env.grasp(*args, **kwargs))
-
-    def release(self, *args: Any, **kwargs: Any) -> None:
-        self.env.release(*args, **kwargs)
-
-    def success(self) -> bool:
-        return bool(self.env.success())
-
-    def close(self) -> None:
-        self.env.close()
+    # Acting, proprioception and scoring (execute, grasp, release, hold, holding, ee_pose,
+    # success, close, …) are NOT wrapped: :meth:`__getattr__` hands out the wrapped
+    # environment's own bound methods, so that their signatures — which callers inspect, e.g.
+    # the executor passes ``tolerance_m`` only to an ``execute`` that takes it — are the same.
 
     def __enter__(self) -> PerturbedEnv:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self.close()
+        self.env.close()
 
     def __getattr__(self, name: str) -> Any:
         # Only reached for names not found on the wrapper itself.
-        if name in ("env", "perturbation", "_seed", "_drawn", "_frame_rngs"):
+        if name in ("env", "perturbation", "_seed", "_drawn", "_frame_rngs", "_observe_takes_rgb"):
             raise AttributeError(name)
         attr = getattr(self.env, name)
         if name == "isolated_view" and self.perturbation.touches_depth:
@@ -363,11 +354,18 @@ class PerturbedEnv:
             self._drawn[camera] = err
         return err
 
-    def observe(self, camera: str, **kwargs: Any) -> Observation:
-        """The wrapped observation with perturbed depth and reported camera pose."""
+    def observe(self, camera: str, *, rgb: bool = True) -> Observation:
+        """The wrapped observation with perturbed depth and reported camera pose (``rgb`` is
+        passed on when the wrapped ``observe`` takes it)."""
         if self._seed is None:
             raise EnvError("call reset(seed) before observing a perturbed environment")
-        obs: Observation = self.env.observe(camera, **kwargs)
+        if self._observe_takes_rgb is None:
+            try:
+                self._observe_takes_rgb = "rgb" in inspect.signature(self.env.observe).parameters
+            except (TypeError, ValueError):
+                self._observe_takes_rgb = False
+        obs: Observation = (self.env.observe(camera, rgb=rgb) if self._observe_takes_rgb
+                            else self.env.observe(camera))
         changes: dict[str, Any] = {}
         if self.perturbation.touches_depth:
             changes["depth_m"] = self.perturb_depth(camera, obs.depth_m)
