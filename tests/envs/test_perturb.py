@@ -279,3 +279,29 @@ def test_forwarded_methods_keep_the_wrapped_signatures(env: MetaWorldEnv) -> Non
     wrapped.reset(0)
     assert wrapped.observe("corner", rgb=False).rgb is None
     assert wrapped.observe("corner").rgb is not None
+
+
+@pytest.mark.parametrize("task", ["basketball", "door-open"])
+def test_an_identity_wrapper_changes_no_episode(task: str) -> None:
+    """A whole episode through PerturbedEnv with no perturbation is step-for-step the
+    unwrapped one (the wrapper adds nothing of its own to acting or perceiving)."""
+    from geomanip.execution.episode import EpisodeConfig, run_metaworld_episode
+
+    base = MetaWorldEnv(task)
+    try:
+        config = EpisodeConfig(task, 1, camera="corner2")
+        plain = run_metaworld_episode(config, env=base).to_json()
+        wrapped = run_metaworld_episode(config, env=PerturbedEnv(base, CameraPerturbation())).to_json()
+    finally:
+        base.close()
+    for key in ("success", "steps", "replans", "stages", "flow", "error"):
+        assert _untimed(wrapped[key]) == _untimed(plain[key]), key
+
+
+def _untimed(value: object) -> object:
+    """``value`` without its wall-time fields (keys ending in ``_s``), recursively."""
+    if isinstance(value, dict):
+        return {k: _untimed(v) for k, v in value.items() if not str(k).endswith("_s")}
+    if isinstance(value, list):
+        return [_untimed(v) for v in value]
+    return value
