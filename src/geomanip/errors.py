@@ -54,6 +54,12 @@ class PerceptionError(GeomanipError):
     """A part could not be found or back-projected from the observation."""
 
 
+class PartUnseenError(PerceptionError):
+    """A part the scene has is not seen by the camera now (no visible pixel with valid depth:
+    hidden behind another object, the hand or the fingers). Unlike a name no object answers
+    to, it may be seen again, or be remembered from an earlier view."""
+
+
 class EnvError(GeomanipError):
     """An environment could not be created, reset or stepped."""
 

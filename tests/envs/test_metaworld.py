@@ -211,7 +211,37 @@ def test_grasp_detects_the_ball_and_not_air(basketball: MetaWorldEnv) -> None:
     assert not basketball.holding()
 
 
-def test_grasping_the_small_cube_is_detected_by_touch() -> None:
+@pytest.mark.parametrize("task", ["basketball", "hammer", "assembly"])
+def test_grasp_feels_each_object_the_fingers_stop_on(task: str) -> None:
+    """In the library episode of each task that grasps something the fingers can feel (the
+    ball, the hammer's handle, the ring's handle), ``grasp()`` — opening only — says True at
+    the grasp and False on empty air with the same closing."""
+    from geomanip.execution.episode import EpisodeConfig, run_metaworld_episode
+
+    env = MetaWorldEnv(task, camera_size=(320, 240))
+    answers: list[bool] = []
+    inner = env.grasp
+
+    def recording(*args: object, **kwargs: object) -> bool:
+        ok = inner(*args, **kwargs)  # type: ignore[arg-type]
+        answers.append(ok)
+        return ok
+
+    try:
+        env.grasp = recording  # type: ignore[method-assign]
+        res = run_metaworld_episode(EpisodeConfig(task=task, seed=0, camera="corner"), env=env)
+        assert res.success and answers and answers[0] is True, (task, answers)
+        env.reset(0)
+        assert inner() is False  # the same close on nothing: the opening reaches empty-closed
+        assert env.gripper_opening() < EMPTY_CLOSED_OPENING + GRASP_MARGIN
+    finally:
+        env.close()
+
+
+def test_the_small_cube_is_too_thin_to_feel_so_vision_verifies_it() -> None:
+    """The 4 cm cube is held by the fingertips with both finger joints at their limits: the
+    opening is the empty one, so ``grasp()`` says False and ``holding()`` too — yet the cube
+    rises with the hand, which only the image can tell (the executor's check)."""
     env = MetaWorldEnv("shelf-place", camera_size=(64, 48))
     try:
         env.reset(0)
@@ -220,15 +250,27 @@ def test_grasping_the_small_cube_is_detected_by_touch() -> None:
             [Pose(GRIPPER_ROTATION, cube + [0, 0, 0.1]), Pose(GRIPPER_ROTATION, cube + [0, 0, 0.02])],
             gripper_closed=False,
         )
-        assert env.grasp() is True
-        env.hold(10, gripper_closed=True)  # let the squeeze settle
-        assert env.holding()
-        assert env.gripper_opening() < EMPTY_CLOSED_OPENING + GRASP_MARGIN  # opening alone would miss it
+        assert env.grasp() is False
+        assert abs(env.gripper_opening() - EMPTY_CLOSED_OPENING) < 0.02
         env.execute([Pose(GRIPPER_ROTATION, env.ee_pose().translation + [0, 0, 0.1])], gripper_closed=True)
-        assert env.holding()
+        assert not env.holding()
         assert env.ground_truth.object_positions()[0][2] > cube[2] + 0.05
     finally:
         env.close()
+
+
+def test_the_adapter_has_no_see_through_render_and_no_contact_sensor(basketball: MetaWorldEnv) -> None:
+    """Nothing renders a part alone and nothing reads which bodies the pads touch."""
+    import inspect
+
+    from geomanip.envs.render import SceneRenderer
+
+    for name in ("isolated_view", "part_is_static", "_pads_touch_same_object", "_isolated_cache"):
+        assert not hasattr(basketball, name), name
+    assert set(inspect.signature(SceneRenderer.render).parameters) == {"self", "data", "camera", "rgb"}
+    source = inspect.getsource(MetaWorldEnv)
+    for word in ("data.contact", ".ncon", "only_geoms"):
+        assert word not in source, word
 
 
 def test_pressing_the_button_raises_success() -> None:
@@ -245,19 +287,6 @@ def test_pressing_the_button_raises_success() -> None:
         assert not report.reached  # the button stops the hand: the last waypoint stalls
     finally:
         env.close()
-
-
-def test_isolated_view_contains_the_visible_mask(basketball: MetaWorldEnv) -> None:
-    basketball.reset(0)
-    obs = basketball.observe("corner")
-    hoop = next(c for c in obs.candidates if c.label == "hooplink")
-    visible = obs.segmentation == hoop.segment_id
-    mask, depth = basketball.isolated_view("corner", [hoop.segment_id])
-    assert np.all(mask[visible])
-    assert mask.sum() >= visible.sum()
-    np.testing.assert_allclose(depth[visible], obs.depth_m[visible], atol=1e-5)
-    # rendering alone restores the scene: the next observation is unchanged
-    np.testing.assert_array_equal(basketball.observe("corner").segmentation, obs.segmentation)
 
 
 def test_video_frames_are_upright_and_recorded() -> None:
@@ -318,38 +347,6 @@ def test_first_observation_after_reset_shows_the_new_layout(task: str, label: st
         assert (first ^ old).sum() > 0.5 * first.sum()  # not the previous one
     finally:
         env.close()
-
-
-def test_isolated_view_of_a_static_part_is_rendered_once_per_episode() -> None:
-    """The assembly's peg hangs on a body welded to the world: its isolated view is cached
-    (equal to a fresh render, a copy each time) until reset; a movable part (the ring) is not.
-    The door's hinge part is on the door's own (rotating) body, so it is not static."""
-    env = MetaWorldEnv("assembly", camera_size=(160, 120))
-    try:
-        env.reset(0)
-        peg = env._part_by_label("peg").segment_id
-        ring = env._part_by_label("asmbly_peg.ring").segment_id
-        assert env.part_is_static(peg) and not env.part_is_static(ring)
-        mask, depth = env.isolated_view("corner", [peg])
-        assert mask.sum() > 0
-        mask[:] = False  # callers get copies: the cache is not changed through them
-        again_mask, again_depth = env.isolated_view("corner", [peg])
-        env._isolated_cache.clear()
-        fresh_mask, fresh_depth = env.isolated_view("corner", [peg])
-        np.testing.assert_array_equal(again_mask, fresh_mask)
-        np.testing.assert_array_equal(again_depth, fresh_depth)
-        assert ("corner", (peg,)) in env._isolated_cache
-        env.isolated_view("corner", [ring])
-        assert ("corner", (ring,)) not in env._isolated_cache
-        env.reset(1)
-        assert not env._isolated_cache
-    finally:
-        env.close()
-    door = MetaWorldEnv("door-open", camera_size=(32, 24))
-    try:
-        assert not door.part_is_static(door._part_by_label("door_link.hinge").segment_id)
-    finally:
-        door.close()
 
 
 def test_tracking_stops_at_the_first_success() -> None:

@@ -58,18 +58,19 @@ def test_corner_cameras_are_upside_down_and_upright_turns_them(env: MetaWorldEnv
     np.testing.assert_array_equal(upright(image, flipped_T), image)
 
 
-def test_isolated_render_hides_everything_else_and_restores_groups(env: MetaWorldEnv) -> None:
+def test_a_render_without_colour_gives_none_and_the_same_geometry(env: MetaWorldEnv) -> None:
+    """``rgb=False`` gives no colour image (``None``, not a black one) and exactly the depth and
+    geom ids of the full render; the renderer has no way to draw a part alone."""
+    import inspect
+
     model, data = env._mw.model, env._mw.data
-    groups = model.geom_group.copy()
     with SceneRenderer(model, 80, 60) as renderer:
         full = renderer.render(data, "corner")
-        button = env._part_by_label("button").geom_ids
-        alone = renderer.render(data, "corner", rgb=False, only_geoms=button)
-    np.testing.assert_array_equal(model.geom_group, groups)
-    assert set(np.unique(alone.geom_ids)) <= {-1, *button}
-    assert np.all(alone.depth_m[alone.geom_ids < 0] == 0)
-    assert alone.rgb is None  # no colour asked for: none given, not a black image
-    assert (full.geom_ids >= 0).sum() > (alone.geom_ids >= 0).sum() > 0
+        bare = renderer.render(data, "corner", rgb=False)
+    assert bare.rgb is None and full.rgb is not None
+    np.testing.assert_array_equal(bare.depth_m, full.depth_m)
+    np.testing.assert_array_equal(bare.geom_ids, full.geom_ids)
+    assert set(inspect.signature(SceneRenderer.render).parameters) == {"self", "data", "camera", "rgb"}
 
 
 def test_closed_renderer_refuses_to_render(env: MetaWorldEnv) -> None:

@@ -127,6 +127,28 @@ def test_translation_icp_recovers_motion_from_a_partial_view() -> None:
     assert centroid_error > 5e-3  # the naive estimate is visibly off
 
 
+def test_near_path_agrees_with_a_brute_force_distance() -> None:
+    """_near_path (points near a polyline shifted by any offset) equals the brute-force
+    minimum point-to-segment distance over every offset, on random clouds and paths."""
+    from geomanip.execution.executor import _near_path
+
+    rng = np.random.default_rng(3)
+
+    def seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+        t = np.clip((p - a) @ (b - a) / max(float((b - a) @ (b - a)), 1e-12), 0.0, 1.0)
+        return float(np.linalg.norm(p - a - t * (b - a)))
+
+    for _ in range(40):
+        pts = rng.uniform(-0.2, 0.2, size=(30, 3))
+        path = rng.uniform(-0.2, 0.2, size=(int(rng.integers(1, 4)), 3))
+        offs = rng.uniform(-0.05, 0.05, size=(int(rng.integers(1, 5)), 3))
+        radius = float(rng.uniform(0.005, 0.08))
+        best = min(
+            (seg_dist(p, q[0], q[0]) if len(q) == 1 else min(seg_dist(p, q[i], q[i + 1]) for i in range(len(q) - 1)))
+            for p in pts for q in (path + o for o in offs))
+        assert _near_path(pts, path, radius, offs) == (best <= radius)
+
+
 def test_replan_budget_is_bounded() -> None:
     """The budget allows exactly ``limit`` replans and records why each was made."""
     b = ReplanBudget(2)
@@ -137,12 +159,12 @@ def test_replan_budget_is_bounded() -> None:
 class _SensorsOnly:
     """The environment seen through its adapter interface only: the simulator (``_mw``) and
     its ground truth are out of reach, so an episode that succeeds through this proxy took
-    its geometry from the camera (plus the recorded ground-truth-mask fallback)."""
+    its geometry from the camera (no render of a part alone, no contact list)."""
 
     ALLOWED = frozenset({
         "name", "cameras", "translation_only", "reset", "observe", "execute", "grasp",
         "release", "success", "steps", "max_steps", "close", "ee_pose", "holding", "hold",
-        "candidate_parts", "isolated_view", "frames", "gripper_opening",
+        "candidate_parts", "frames", "gripper_opening",
         "part_lifts",  # a model property (free joint or not), like candidate_parts: no state
     })
 
@@ -164,6 +186,57 @@ def test_geometry_comes_only_from_the_adapter_interface() -> None:
     env = _SensorsOnly(cached_env(config))
     res = run_metaworld_episode(config, env=env)
     assert res.success
+
+
+def test_a_part_hidden_under_the_held_hammer_is_remembered() -> None:
+    """The nail's head is hidden under the hammer from ``corner`` (no visible pixel at the
+    strike): through the sensors-only proxy the episode succeeds with the nail's cloud from
+    memory (its last view, before the hand came near), recorded as remembered."""
+    from geomanip.execution.episode import cached_env
+
+    config = EpisodeConfig(task="hammer", seed=7, camera="corner")
+    res = run_metaworld_episode(config, env=_SensorsOnly(cached_env(config)))
+    assert res.success and not res.error
+    recalled = [(rep["step"], r) for rep in res.perception for r in rep.get("remembered", ())]
+    assert any(r["part"] == "the head of the nail" and r["pixels_now"] == 0
+               for _, r in recalled), recalled
+    assert all(r["last_seen_step"] < step for step, r in recalled)
+
+
+class _HidePart:
+    """The environment with one candidate erased from every observation (never seen)."""
+
+    def __init__(self, env: object, label: str) -> None:
+        self._env = env
+        self._label = label
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._env, name)
+
+    def observe(self, camera: str, **kwargs: object) -> object:
+        import dataclasses
+
+        from geomanip.envs.base import BACKGROUND
+
+        obs = self._env.observe(camera, **kwargs)  # type: ignore[attr-defined]
+        sid = [c.segment_id for c in obs.candidates if c.label == self._label]
+        seg = np.where(np.isin(obs.segmentation, sid), BACKGROUND, obs.segmentation)
+        return dataclasses.replace(obs, segmentation=seg, candidates=tuple(
+            c for c in obs.candidates if c.label != self._label))
+
+
+def test_a_part_never_seen_is_a_clean_stage_failure_after_looking_again() -> None:
+    """A part no observation ever shows (the assembly's peg, erased from every image) is not
+    an error escaping the episode: the arm moves out of the way to look again (one replan),
+    then the stage that reads it fails, saying the part was not seen."""
+    from geomanip.execution.episode import cached_env
+
+    config = EpisodeConfig(task="assembly", seed=0, camera="corner")
+    res = run_metaworld_episode(config, env=_HidePart(cached_env(config), "peg"))
+    assert not res.success and not res.error
+    assert any("look again" in why for why in res.replan_reasons), res.replan_reasons
+    failed = [s for s in res.stages if not s["ok"]]
+    assert failed and "not seen" in failed[-1]["message"], failed[-1]["message"]
 
 
 class _RecordingEnv:

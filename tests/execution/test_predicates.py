@@ -90,6 +90,9 @@ def test_grasped_needs_fingers_closed_on_something_and_the_grasp_record():
     assert not ask("the basketball is grasped", closed_empty)  # fingers closed on nothing
     touching = scene(clouds, robot(closed=True, opening=0.31, holding=BALL, touch=True))
     assert ask("the basketball is grasped", touching)  # a thin part stops the fingers early
+    unfelt = scene(clouds, RobotState(Pose(np.eye(3), np.array([0.0, 0.6, 0.3])), 0.29, True,
+                                      BALL, False, held_unfelt=True, empty_closed_opening=0.3))
+    assert ask("the basketball is grasped", unfelt)  # too thin to feel: vision verified it
     other = scene(clouds, robot(closed=True, opening=0.45, holding=HANDLE))
     assert not ask("the basketball is grasped", other) and ask("the ball is released", other)
     opened = scene(clouds, robot(closed=False, opening=1.0, holding=None))

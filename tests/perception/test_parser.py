@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 
 import numpy as np
 import pytest
 
-from geomanip.envs.base import Observation
+from geomanip.envs.base import BACKGROUND, Observation
 from geomanip.envs.metaworld import MetaWorldEnv
-from geomanip.errors import PerceptionError
+from geomanip.errors import PartUnseenError, PerceptionError
 from geomanip.perception.mask_ops import apply_mask_op
-from geomanip.perception.parser import GeometryParser
+from geomanip.perception.parser import TINY_PART_NOTE, GeometryParser
 from geomanip.perception.selection import LabelSelector, Selection
 from geomanip.program.ir import PartRef
 
@@ -36,7 +37,7 @@ def env() -> Iterator[MetaWorldEnv]:
 
 def parser_for(env: MetaWorldEnv, **kwargs: object) -> GeometryParser:
     selector = LabelSelector.for_metaworld(env.name, env.candidate_parts())
-    return GeometryParser(selector, fallback=env, **kwargs)  # type: ignore[arg-type]
+    return GeometryParser(selector, **kwargs)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("camera", ["corner", "corner2", "corner3"])
@@ -55,37 +56,57 @@ def test_ball_and_rim_clouds_match_the_simulator(env: MetaWorldEnv, camera: str)
     assert [p.label for p in report.parts[:2]] == ["basketball", "hooplink"]
 
 
-def test_small_masks_fall_back_to_ground_truth_and_say_so(env: MetaWorldEnv) -> None:
+def test_tiny_parts_keep_exactly_their_visible_pixels_and_say_so(env: MetaWorldEnv) -> None:
+    """A part below ``min_pixels`` is recorded as the tiny-part case and its cloud is exactly
+    the one its visible pixels give (nothing rendered alone, nothing added)."""
     env.reset(0)
     obs = env.observe("corner")
     clouds, report = parser_for(env, min_pixels=10**6).parse([BALL, RIM], obs)
     assert set(report.fallback_parts) == {BALL, RIM}
-    assert all("ground-truth" in p.note for p in report.parts)
+    assert all(TINY_PART_NOTE in p.note for p in report.parts)
     record = report.to_json()
     assert sorted(record["gt_mask_parts"]) == sorted([BALL.key, RIM.key])
     assert all(entry["gt_mask_fallback"] for entry in record["parts"])
-    # The isolated render sees the same ball: the fit still lands on the true centre.
-    assert np.linalg.norm(sphere_fit(clouds.get(BALL)) - env.ground_truth.body_position("bsktball")) < 0.002
-    # Without a fallback source, the selected mask is used and nothing is marked.
-    plain = GeometryParser(LabelSelector.for_metaworld("basketball"), min_pixels=10**6)
-    clouds2, report2 = plain.parse([BALL], obs)
-    assert report2.fallback_parts == ()
-    assert len(clouds2.get(BALL)) == report2.parts[0].points > 0
+    plain, plain_report = parser_for(env).parse([BALL, RIM], obs)
+    assert plain_report.fallback_parts == ()
+    for part in (BALL, RIM):
+        np.testing.assert_array_equal(clouds.get(part), plain.get(part))
+    assert all(len(clouds.get(p.part)) <= p.selected_pixels for p in report.parts)
 
 
-def test_occluded_part_uses_the_fallback() -> None:
+def test_a_part_hidden_behind_the_arm_keeps_only_what_the_camera_sees() -> None:
+    """From corner3 the arm hides most of the handle-press grip: the part is tiny, and every
+    point of its cloud is one of its visible pixels (no more points than pixels), on the grip."""
     env = MetaWorldEnv("handle-press", camera_size=(320, 240))
     try:
         env.reset(0)
         grip = PartRef("grip", "red handle")
-        obs = env.observe("corner3")  # the arm hides most of the grip from this camera
+        obs = env.observe("corner3")
         clouds, report = parser_for(env).parse([grip], obs)
         (parsed,) = report.parts
-        assert parsed.selected_pixels < 30 and parsed.used_fallback
+        assert 0 < parsed.selected_pixels < 30 and parsed.used_fallback
+        assert 0 < len(clouds.get(grip)) <= parsed.selected_pixels
         truth = env.ground_truth.geom_position("handle_link.grip")
-        assert np.linalg.norm(clouds.get(grip).mean(axis=0) - truth) < 0.03
+        assert np.linalg.norm(clouds.get(grip) - truth, axis=1).max() < 0.12
     finally:
         env.close()
+
+
+def test_a_part_with_no_visible_pixel_is_unseen_never_rendered_alone(env: MetaWorldEnv) -> None:
+    """A part none of whose pixels the camera sees raises :class:`PartUnseenError` (or, with
+    ``unseen_ok``, is left out and listed under ``unseen``); the other parts are parsed."""
+    env.reset(0)
+    obs = env.observe("corner")
+    ball_id = next(c.segment_id for c in obs.candidates if c.label == "basketball")
+    seg = np.where(obs.segmentation == ball_id, BACKGROUND, obs.segmentation)
+    hidden = dataclasses.replace(
+        obs, segmentation=seg, candidates=tuple(c for c in obs.candidates if c.segment_id != ball_id))
+    with pytest.raises(PartUnseenError, match="unseen"):
+        parser_for(env).parse([BALL, RIM], hidden)
+    clouds, report = parser_for(env).parse([BALL, RIM], hidden, unseen_ok=True)
+    assert BALL not in clouds and RIM in clouds
+    assert [u["part"] for u in report.to_json()["unseen"]] == [BALL.key]
+    assert report.fallback_parts == ()
 
 
 def test_door_hinge_cloud_lies_on_the_hinge() -> None:

@@ -56,7 +56,7 @@ def test_the_table_surface_cloud_lies_on_the_top_with_an_upward_normal(env: Meta
     plane normal within 3° of +z."""
     part = PartRef("surface", "table")
     sel = LabelSelector.for_metaworld("hammer", env.candidate_parts())
-    clouds, _ = GeometryParser(sel, fallback=env).parse([part], env.observe(camera))  # type: ignore[arg-type]
+    clouds, _ = GeometryParser(sel).parse([part], env.observe(camera))
     pts = clouds.current[part]
     assert abs(float(pts[:, 2].mean())) < 0.01
     n = np.asarray(compute_feature(pts, "normal").direction)

@@ -70,7 +70,12 @@ EMPTY_CLOSED_OPENING = 0.29
 
 GRASP_MARGIN = 0.05
 """A closed gripper whose opening exceeds the empty value by this much holds something
-(0.05 = 5 mm of extra pad distance)."""
+(0.05 = 5 mm of extra pad distance). Measured settled openings on the graspable objects of
+the 11 tasks: basketball 0.63, hammer handle 0.50, assembly ring handle 0.48; the shelf-place
+cube 0.297 (not felt: see :meth:`MetaWorldEnv.grasp`)."""
+
+GRASP_SETTLE_TOL = 0.01
+"""The opening has settled when it changes by less than this per step (0.01 = 1 mm)."""
 
 BIAS_LIMIT_M = 0.08
 """Largest integral correction of the mocap target per axis, metres (the hand lags the mocap
@@ -127,23 +132,6 @@ def _subtree(model: mujoco.MjModel, root: int) -> list[int]:
         if int(model.body_parentid[b]) in out:
             out.append(b)
     return out
-
-
-def _body_is_static(model: mujoco.MjModel, body: int) -> bool:
-    """True when ``body`` is welded to the world: no joint on it or on any ancestor, and no
-    mocap body among them (a model property: such a body cannot move)."""
-    b = body
-    while b > 0:
-        if int(model.body_jntnum[b]) > 0 or int(model.body_mocapid[b]) >= 0:
-            return False
-        b = int(model.body_parentid[b])
-    return True
-
-
-def _static_geoms(model: mujoco.MjModel) -> NDArray[np.bool_]:
-    """Per geom: whether its body is welded to the world (:func:`_body_is_static`)."""
-    static_body = np.array([_body_is_static(model, b) for b in range(model.nbody)], dtype=bool)
-    return static_body[np.asarray(model.geom_bodyid, dtype=np.int64)]
 
 
 def resolve_parts(model: mujoco.MjModel, spec: SceneSpec) -> tuple[_PartGeoms, ...]:
@@ -266,15 +254,6 @@ class MetaWorldEnv:
             if part.carve_from is None:
                 self._geom_to_segment[list(part.geom_ids)] = part.segment_id
         self._carved = tuple(p for p in self._parts if p.carve_from is not None)
-        robot_root = _body_id(model, "base")
-        self._robot_or_fixed_bodies = frozenset(
-            {0, _body_id(model, "tablelink"), *_subtree(model, robot_root)}
-        )
-        self._static_geom = _static_geoms(model)
-        self._static_cameras = frozenset(
-            c for c in self.cameras if _body_is_static(model, int(model.cam_bodyid[model.camera(c).id]))
-        )
-        self._isolated_cache: dict[tuple[str, tuple[int, ...]], tuple[NDArray[np.bool_], NDArray[np.float32]]] = {}
         self._record = record_video
         if record_video and video_camera not in camera_names(model):
             raise EnvError(f"unknown video camera {video_camera!r}; valid: {', '.join(camera_names(model))}")
@@ -301,7 +280,6 @@ class MetaWorldEnv:
         # next step. One forward pass makes it current: the first render shows this layout.
         # It recomputes positions only; the state (qpos, qvel, mocap) is untouched.
         mujoco.mj_forward(self._mw.model, self._mw.data)
-        self._isolated_cache.clear()
         self._last_obs = np.asarray(obs, dtype=np.float64)
         self._rest_offset = np.asarray(self._mw.data.mocap_pos[0], dtype=np.float64) - self._centre()
         self._seed = int(seed)
@@ -375,43 +353,6 @@ class MetaWorldEnv:
     def gripper_opening(self) -> float:
         assert self._last_obs is not None
         return float(self._last_obs[3])
-
-    def isolated_view(
-        self, camera: str, segment_ids: Sequence[int]
-    ) -> tuple[NDArray[np.bool_], NDArray[np.float32]]:
-        """Ground-truth mask and depth of the given candidates rendered alone (nothing occludes
-        them), from ``camera`` at the current state.
-
-        This reads the simulator: it exists for the paper's fallback for parts too small or too
-        hidden to select, and every use is recorded by the caller.
-
-        Caching: a part whose geoms all hang on bodies welded to the world (no joint between
-        them and the world body, no mocap — a property of the model, e.g. the door's hinge on
-        its fixed frame) cannot move within an episode, and the perception cameras are fixed,
-        so its isolated render is the same at every step; it is rendered once per episode and
-        reused (the cache is cleared by :meth:`reset`). Parts that can move are rendered anew.
-        Returned arrays are copies.
-        """
-        self._check_episode()
-        key = (camera, tuple(int(s) for s in segment_ids))
-        cached = self._isolated_cache.get(key)
-        if cached is not None:
-            return cached[0].copy(), cached[1].copy()
-        geoms: list[int] = []
-        for sid in segment_ids:
-            geoms += list(self._part_by_segment(int(sid)).geom_ids)
-        view = self._renderer.render(self._mw.data, camera, rgb=False, only_geoms=geoms)
-        seg = self._segments(view, camera)
-        mask = np.isin(seg, np.asarray(list(segment_ids))) & (view.depth_m > 0)
-        depth = np.where(mask, view.depth_m, 0.0).astype(np.float32)
-        if all(self._static_geom[g] for g in geoms) and camera in self._static_cameras:
-            self._isolated_cache[key] = (mask.copy(), depth.copy())
-        return mask, depth
-
-    def part_is_static(self, segment_id: int) -> bool:
-        """Whether candidate ``segment_id`` cannot move (all its geoms on world-welded bodies;
-        a property of the model, not of the state)."""
-        return all(self._static_geom[g] for g in self._part_by_segment(int(segment_id)).geom_ids)
 
     def part_lifts(self, label: str) -> bool:
         """Whether the part ``label`` can be lifted away: some body it is on, or an ancestor
@@ -546,27 +487,37 @@ class MetaWorldEnv:
                 break
         return done
 
-    def grasp(self, steps: int = 20, *, min_steps: int = 8, touch_steps: int = 3) -> bool:
+    def grasp(self, steps: int = 24, *, min_steps: int = 8, settle_steps: int = 2,
+              settle_tol: float = GRASP_SETTLE_TOL) -> bool:
         """Close the gripper holding position, for at most ``steps`` steps; True when the
-        fingers stopped on something: the opening stays above the empty-closed value by
-        :data:`GRASP_MARGIN`, or both finger pads touch the same object (touch is
-        proprioception; thin or small objects such as the 4 cm cube stop the fingers only
-        ~2 mm short of empty-closed).
+        fingers stopped on something, by proprioception only: the finger opening under the
+        close command stays above the empty-closed value by :data:`GRASP_MARGIN`.
 
-        Closing ends early, after at least ``min_steps`` steps, once both pads have touched
-        the same object for ``touch_steps`` consecutive steps (the fingers are stopped on it
-        and squeezing; the actuators keep squeezing while the gripper stays commanded closed).
-        False when the step budget ran out before the fingers had time to close."""
+        Closing ends early, after at least ``min_steps`` steps, once the opening is above that
+        value and has settled (changed by less than ``settle_tol`` per step for
+        ``settle_steps`` consecutive steps: the fingers are stopped on the object and
+        squeezing; the actuators keep squeezing while the gripper stays commanded closed).
+        An empty hand closes to :data:`EMPTY_CLOSED_OPENING` (after an undershoot to ~0.264)
+        within ~20 steps, so it uses all ``steps``.
+
+        Objects thinner than the fingers' closed gap (the 4 cm cube of shelf-place is held by
+        the fingertips below the pads, with both finger joints at their limits: its settled
+        opening, 0.297, is the empty one, 0.2966) cannot be felt: ``grasp`` returns False for
+        them and only vision (the object rising with the hand) can tell that they are held.
+        False also when the step budget ran out before the fingers had time to close."""
         self._check_episode()
-        touching = 0
         done = 0
+        settled = 0
+        last = self.gripper_opening()
         for _ in range(steps):
             if self.steps >= self._max_steps:
                 break
             done += 1
             success = self._step(np.array([0.0, 0.0, 0.0, 1.0]))
-            touching = touching + 1 if self._pads_touch_same_object() else 0
-            if success or (done >= min_steps and touching >= touch_steps):
+            now = self.gripper_opening()
+            settled = settled + 1 if abs(now - last) < settle_tol else 0
+            last = now
+            if success or (done >= min_steps and settled >= settle_steps and self.holding()):
                 return self.holding()
         if done < steps:
             logger.warning("grasp: only %d of %d closing steps fit in the budget", done, steps)
@@ -574,30 +525,14 @@ class MetaWorldEnv:
         return self.holding()
 
     def holding(self) -> bool:
-        """Whether the fingers hold something now: the last step commanded them closed, and the
-        opening is above the empty-closed value by :data:`GRASP_MARGIN` or both pads touch the
-        same object. Proprioception and touch only."""
+        """Whether the fingers feel something now, by proprioception only: the last step
+        commanded them closed and the opening is above the empty-closed value by
+        :data:`GRASP_MARGIN` (objects thinner than the closed gap are not felt, see
+        :meth:`grasp`)."""
         self._check_episode()
         if not self._gripper_closed:
             return False
-        if self.gripper_opening() > EMPTY_CLOSED_OPENING + GRASP_MARGIN:
-            return True
-        return self._pads_touch_same_object()
-
-    def _pads_touch_same_object(self) -> bool:
-        """Whether both finger pads are in contact with geoms of one non-robot, non-table body."""
-        model, data = self._mw.model, self._mw.data
-        touched: dict[str, set[int]] = {"leftpad_geom": set(), "rightpad_geom": set()}
-        pad_ids = {int(model.geom(name).id): name for name in touched}
-        for i in range(int(data.ncon)):
-            contact = data.contact[i]
-            g1, g2 = int(contact.geom1), int(contact.geom2)
-            for pad, other in ((g1, g2), (g2, g1)):
-                if pad in pad_ids and other not in pad_ids:
-                    body = int(model.geom_bodyid[other])
-                    if body not in self._robot_or_fixed_bodies:
-                        touched[pad_ids[pad]].add(int(model.body_rootid[body]))
-        return bool(touched["leftpad_geom"] & touched["rightpad_geom"])
+        return self.gripper_opening() > EMPTY_CLOSED_OPENING + GRASP_MARGIN
 
     def release(self, steps: int = 15) -> None:
         """Open the gripper for ``steps`` steps holding position."""

@@ -19,7 +19,6 @@ import ctypes.util
 import logging
 import os
 import sys
-from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -190,39 +189,21 @@ class SceneRenderer:
         camera: str,
         *,
         rgb: bool = True,
-        only_geoms: Iterable[int] | None = None,
     ) -> RenderedView:
-        """Render ``camera``; with ``only_geoms``, every other geom is hidden for this render.
+        """Render ``camera``: the whole scene, as the camera sees it (there is no way to render
+        a part alone: nothing is ever seen through what hides it).
 
         Depth and segmentation come from ONE render in segmentation mode (flat per-geom id
         colours, ``mjRND_SEGMENT | mjRND_IDCOLOR``): its colour buffer holds the ids and its
         depth buffer the depth — the same two buffers ``mujoco.Renderer`` reads in two separate
         passes, both of which draw in segmentation mode. The colour image is a second, normal
         render, made only when ``rgb`` is true (``RenderedView.rgb`` is ``None`` otherwise).
-
-        Hiding moves the other geoms to group 5 (not drawn) and restores their groups after.
         """
         camera_id(self.model, camera)
         r = self.renderer
-        saved_groups: NDArray[np.int32] | None = None
-        option = self._option
-        if only_geoms is not None:
-            keep = np.zeros(self.model.ngeom, dtype=bool)
-            keep[np.fromiter(only_geoms, dtype=np.int64)] = True
-            saved_groups = self.model.geom_group.copy()
-            self.model.geom_group[~keep] = 5
-            option = mujoco.MjvOption()
-            option.sitegroup[:] = 0
-            option.geomgroup[:] = 0
-            # Kept geoms may be collision geoms (group 3/4): draw every group but 5.
-            option.geomgroup[: 5] = 1
-        try:
-            r.update_scene(data, camera=camera, scene_option=option)
-            colour = np.asarray(r.render(), dtype=np.uint8).copy() if rgb else None
-            depth, geom_ids = self._depth_and_ids()
-        finally:
-            if saved_groups is not None:
-                self.model.geom_group[:] = saved_groups
+        r.update_scene(data, camera=camera, scene_option=self._option)
+        colour = np.asarray(r.render(), dtype=np.uint8).copy() if rgb else None
+        depth, geom_ids = self._depth_and_ids()
         depth[geom_ids < 0] = 0.0
         return RenderedView(rgb=colour, depth_m=depth, geom_ids=geom_ids)
 

@@ -11,9 +11,11 @@ episode starts, and any error during it ends it — either way the result record
 
 The program comes from the built-in library (``programs/metaworld/<task>.txt``) unless one is
 given. Perception is the offline select-process scheme: the label selector maps the program's
-part words to the scene's candidate masks, the masks are back-projected with the depth image;
-parts too small or too hidden to select fall back to the ground-truth mask (the paper's rule
-for tiny parts), and every such fallback is recorded in the result.
+part words to the scene's candidate masks, the masks are back-projected with the depth image.
+A part with fewer than 30 visible pixels keeps exactly those pixels (the ground-truth mask of
+what the camera sees of it, the paper's rule for tiny parts; recorded in the result); a part
+with none is unseen, and the executor uses its remembered cloud or looks again
+(:class:`~geomanip.execution.executor.StageExecutor`). Nothing is ever rendered alone.
 
 Timing: ``wall_s`` is the episode itself (reset to the end), excluding building the
 environment, which a benchmark worker does once per task and reuses (see :func:`cached_env`).
@@ -82,7 +84,8 @@ class EpisodeResult:
         program_text: the program as text.
         stages: one record per stage execution (solves, tracking).
         perception: one report per perception (selections, fallbacks, point counts).
-        gt_mask_parts: parts that used the ground-truth-mask fallback at least once.
+        gt_mask_parts: tiny parts (fewer than 30 visible pixels, kept as they are: the
+            ground-truth mask of their visible pixels) at least once.
         timings: seconds per phase (reset, perceive, compile, solve, path, track, total).
         wall_s: the episode's wall time (reset to end), seconds.
         trace_message: the stage machine's final message.
@@ -179,9 +182,11 @@ class LabelPerceiver:
 
     :class:`~geomanip.perception.parser.GeometryParser` with the offline
     :class:`~geomanip.perception.selection.LabelSelector` (program words → the scene's part
-    labels) and the default mask processor; parts whose selected mask is smaller than
-    ``min_pixels`` fall back to the ground-truth mask rendered alone (``env.isolated_view``),
-    the paper's rule for parts too small to select. Every fallback is in the report.
+    labels) and the default mask processor. A part whose selected mask is smaller than
+    ``min_pixels`` keeps its visible pixels (the paper's ground-truth mask for parts too small
+    to select: the segmentation of the episode's own image; recorded in the report). A part
+    with no visible pixel is listed under ``unseen`` (never rendered alone): the executor
+    decides what to do (memory, look again).
 
     It reads labels, depth and segmentation, never colour (:attr:`needs_rgb` is False), so
     episodes with it render no colour image for perception.
@@ -196,13 +201,13 @@ class LabelPerceiver:
 
         selector = LabelSelector.for_metaworld(task, env.candidate_parts())
         self.parser = GeometryParser(
-            selector, fallback=env,
+            selector,
             min_pixels=DEFAULT_MIN_PIXELS if min_pixels is None else min_pixels,
         )
 
     def __call__(self, obs: Observation, parts: Sequence[PartRef]) -> Perception:
         t0 = time.perf_counter()
-        clouds, report = self.parser.parse(list(parts), obs)
+        clouds, report = self.parser.parse(list(parts), obs, unseen_ok=True)
         rep = report.to_json()
         rep["perceive_s"] = round(time.perf_counter() - t0, 4)
         return Perception(clouds=clouds, report=rep)
@@ -544,6 +549,7 @@ class _FlowStages:
         robot = RobotState(
             ee_pose=pose, gripper_opening=opening, gripper_closed=ex.gripper_closed,
             holding=ex.holding, touch_holding=bool(touch()) if callable(touch) else None,
+            held_unfelt=ex.held_unfelt,
             empty_closed_opening=ex.config.empty_closed_opening,
         )
         clouds = outcome.state.get("clouds")

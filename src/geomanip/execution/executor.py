@@ -46,6 +46,28 @@ stage that reads it, as a stage failure with the perception error as its message
 perceives its target and, where it can, the target object's parts later stages name, and a
 flow stage's end perceives what it can.
 
+Parts the camera does not see now (no visible pixel: the nail under the hammer, the peg inside
+the ring) come from memory, as a robot would: every part's last seen cloud is remembered with
+the step it was seen at (the first observation perceives every program part, so each has a
+first view), and a remembered cloud is used while nothing can have moved it. The rule: a
+part's memory is forgotten as soon as the gripper's body (its centre down to the fingertips,
+fingers open or closed) passes within :attr:`ExecutorConfig.memory_clearance_m` of its
+object's remembered points, or the held object's carried points pass within
+:attr:`ExecutorConfig.memory_contact_m` of them, along any tracked motion (the polyline from
+the measured hand position through the waypoints to the measured end) or where the fingers
+close or open. Held objects are carried with the hand (above), and a released object is
+remembered where it was put (its carried clouds at the release). A part that is tiny now
+(fewer visible pixels than the parser's ``min_pixels``) uses a valid memory of a fuller view.
+Reports list remembered parts (``remembered``: part and the step it was last seen). A part
+that is unseen and not remembered is looked at again once after the arm moves out of the way
+(back to :attr:`home`, one replan); still unseen, the stage fails cleanly with the reason.
+
+Grasp verification is proprioception and vision only: the fingers stopped short of
+empty-closed under the close command (``env.grasp()``), and the part's re-perceived cloud rose
+with the hand. An object too thin for the fingers to feel (the shelf-place cube) is held when
+vision alone shows it rising with the hand; its drops are then detected by vision too (its
+re-perceived cloud is no longer where the hand carries it).
+
 Geometry comes only from observations; the environment's success flag is read only to stop
 the episode. The episode stops at the first success, when the step budget is spent, or when a
 stage fails with no replan left.
@@ -63,7 +85,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from geomanip.envs.base import EnvAdapter, ExecutionReport, Observation
-from geomanip.errors import GeomanipError, GeometryError, PerceptionError, RelationError
+from geomanip.errors import (
+    GeomanipError,
+    GeometryError,
+    PartUnseenError,
+    PerceptionError,
+    RelationError,
+)
 from geomanip.execution.replan import ReplanBudget, estimate_translation
 from geomanip.execution.stage_machine import StageContext, StageOutcome
 from geomanip.geometry.clouds import PartClouds
@@ -150,6 +178,12 @@ class ExecutorConfig:
             each ``contact_backoff_m`` further back along the push line.
         contact_backoff_stall_m: see ``contact_backoff_tries``.
         contact_backoff_m: see ``contact_backoff_tries``.
+        memory_clearance_m: a remembered part is forgotten when the gripper's body passes this
+            close to its object's remembered points (it may have been pushed).
+        memory_contact_m: ... or when the held object's carried points pass this close.
+        unfelt_drop_m: an object held but not felt by the fingers (vision-verified grasp) is
+            dropped when its re-perceived cloud's centre is farther than this from where the
+            hand carries it.
         observe_rgb: render the colour image at each perception. Geometry needs only depth
             and segmentation; colour is for perceivers, planners or flow conditions that look
             at the image (a VLM selector, an image question). With False the executor asks
@@ -185,6 +219,9 @@ class ExecutorConfig:
     contact_backoff_tries: int = 2
     contact_backoff_stall_m: float = 0.02
     contact_backoff_m: float = 0.015
+    memory_clearance_m: float = 0.05
+    memory_contact_m: float = 0.01
+    unfelt_drop_m: float = 0.04
     observe_rgb: bool = True
     solver: SolverConfig = field(default_factory=lambda: SolverConfig(translation_only=True))
 
@@ -238,12 +275,15 @@ class _Attachment:
         anchored: the object cannot be lifted (hinged, sliding, fixed): the hand turns or
             pushes it; its move stages compile it as pushed (a contact attachment, with the
             arc of a turn) rather than carried.
+        felt: the fingers felt the object (``env.grasp()``); False for an object too thin to
+            feel whose grasp vision verified (drops are then detected by vision).
     """
 
     target: PartRef
     clouds: dict[PartRef, NDArray[np.float64]]
     hand_m: NDArray[np.float64]
     anchored: bool = False
+    felt: bool = True
 
     def at(self, hand_now: NDArray[np.float64]) -> dict[PartRef, NDArray[np.float64]]:
         """The attached clouds moved with the hand to ``hand_now``."""
@@ -253,6 +293,44 @@ class _Attachment:
 
 class EpisodeOver(GeomanipError):
     """Internal: the episode ended (success or budget) in the middle of a stage."""
+
+
+@dataclass(frozen=True)
+class _Remembered:
+    """A part's last seen cloud (world points), the step it was seen at and the visible
+    pixels it came from (``tiny``: fewer than the parser's ``min_pixels``)."""
+
+    cloud: NDArray[np.float64]
+    step: int
+    pixels: int
+    tiny: bool = False
+
+
+def _near_path(points: NDArray[np.float64], path: NDArray[np.float64], radius_m: float,
+               offsets: NDArray[np.float64]) -> bool:
+    """Whether any of ``points`` (N, 3) lies within ``radius_m`` of the polyline ``path``
+    (M, 3) shifted by any of ``offsets`` (K, 3): ``p`` is within ``r`` of the path shifted by
+    ``o`` exactly when ``p − o`` is within ``r`` of the path (one point-to-segment pass)."""
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    off = np.asarray(offsets, dtype=np.float64).reshape(-1, 3)
+    path = np.asarray(path, dtype=np.float64).reshape(-1, 3)
+    if not len(P) or not len(off) or not len(path):
+        return False
+    lo = path.min(axis=0) + off.min(axis=0) - radius_m
+    hi = path.max(axis=0) + off.max(axis=0) + radius_m
+    P = P[np.all((lo <= P) & (hi >= P), axis=1)]  # only points in the swept box can be near
+    if not len(P):
+        return False
+    Q = (P[:, None, :] - off[None, :, :]).reshape(-1, 3)
+    if len(path) == 1:
+        return bool(float(np.min(np.linalg.norm(Q - path[0], axis=1))) <= radius_m)
+    a, ab = path[:-1], np.diff(path, axis=0)
+    L2 = np.maximum((ab**2).sum(axis=1), 1e-12)
+    for k in range(len(a)):
+        t = np.clip(((Q - a[k]) @ ab[k]) / L2[k], 0.0, 1.0)
+        if float(np.min(np.linalg.norm(Q - a[k] - t[:, None] * ab[k], axis=1))) <= radius_m:
+            return True
+    return False
 
 
 def _vec(a: Any) -> list[float]:
@@ -439,6 +517,8 @@ class StageExecutor:
         self._compile_takes_gap = False
         self._reverse_turns: set[int] = set()
         self._contact_ahead_m = 0.0
+        self._memory: dict[PartRef, _Remembered] = {}
+        self._looked_again: set[int] = set()
         self.home: Pose | None = None
 
     # ----------------------------------------------------------------- properties
@@ -446,6 +526,11 @@ class StageExecutor:
     def holding(self) -> PartRef | None:
         """The grasped part, if the hand holds one."""
         return self._attached.target if self._attached else None
+
+    @property
+    def held_unfelt(self) -> bool:
+        """Whether the hand holds an object its fingers cannot feel (grasp verified by vision)."""
+        return self._attached is not None and not self._attached.felt
 
     @property
     def done(self) -> bool:
@@ -502,17 +587,102 @@ class StageExecutor:
             if self._clouds is not None else {})
         wanted = [p for p in dict.fromkeys(parts)
                   if p not in attached_parts and p not in current and not p.is_robot]
+        missing: list[str] = []
         if wanted:
             perception = self.perceive_fn(obs, wanted)
-            current.update({p: np.asarray(perception.clouds.get(p)) for p in wanted
-                            if p in perception.clouds})
+            got = {p: np.asarray(perception.clouds.get(p)) for p in wanted
+                   if p in perception.clouds}
             report = dict(perception.report)
             report["step"] = obs.step
+            missing = self._recall(wanted, got, report)
+            current.update(got)
             self.perception_reports.append(report)
         if self._attached is not None:
             current.update(self._attached.at(hand))
         self._clouds = PartClouds(current=current, initial=self._stage_start_clouds)
         self.timings["perceive_s"] += time.perf_counter() - t0
+        if missing:
+            raise PartUnseenError(
+                f"{', '.join(missing)} not seen by camera {obs.camera!r} at step {obs.step} "
+                "(hidden) and not remembered: never seen, or something may have moved it since "
+                "it was last seen")
+
+    def _recall(self, wanted: Sequence[PartRef], got: dict[PartRef, NDArray[np.float64]],
+                report: dict[str, Any]) -> list[str]:
+        """Remember the parts seen now, and fill in from memory the unseen ones and the tiny
+        ones (fewer visible pixels than the parser's ``min_pixels``) that a fuller view is
+        remembered of, while nothing can have moved them (:meth:`_forget_near`). Updates
+        ``got`` and ``report`` (``remembered``: part, step last seen, pixels then;
+        ``gt_mask_parts`` loses the tiny parts replaced by memory). Returns the keys of the
+        unseen parts with no memory."""
+        entries = {str(e.get("part")): e for e in report.get("parts") or ()}
+        unseen = {str(u.get("part")) for u in report.get("unseen") or ()}
+        remembered: list[dict[str, Any]] = []
+        missing: list[str] = []
+        step = int(report.get("step", self.env.steps))
+        gt_parts = list(report.get("gt_mask_parts") or ())
+        for p in wanted:
+            mem = self._memory.get(p)
+            entry = entries.get(p.key, {})
+            if p in got:
+                pixels = int(entry.get("selected_pixels", len(got[p])))
+                tiny = bool(entry.get("gt_mask_fallback", False))
+                if tiny and mem is not None and mem.pixels > pixels:
+                    got[p] = mem.cloud.copy()
+                    remembered.append({"part": p.key, "last_seen_step": mem.step,
+                                       "pixels_then": mem.pixels, "pixels_now": pixels,
+                                       "why": "tiny now; a fuller view is remembered"})
+                    if not mem.tiny and p.key in gt_parts:
+                        gt_parts.remove(p.key)
+                    continue
+                self._memory[p] = _Remembered(np.asarray(got[p]).copy(), step, pixels, tiny)
+            elif p.key in unseen:
+                if mem is None:
+                    missing.append(p.key)
+                    continue
+                got[p] = mem.cloud.copy()
+                remembered.append({"part": p.key, "last_seen_step": mem.step,
+                                   "pixels_then": mem.pixels, "pixels_now": 0,
+                                   "why": "unseen now"})
+                if mem.tiny and p.key not in gt_parts:
+                    gt_parts.append(p.key)
+        report["gt_mask_parts"] = gt_parts
+        if remembered:
+            report["remembered"] = remembered
+        return missing
+
+    def _forget_near(self, path: Sequence[NDArray[np.float64]] | NDArray[np.float64]) -> None:
+        """Forget the remembered parts of every object that the hand's motion along ``path``
+        (hand positions, metres) may have moved: the gripper's body (centre to fingertips)
+        within :attr:`ExecutorConfig.memory_clearance_m` of the object's remembered points, or
+        the held object's carried points within :attr:`ExecutorConfig.memory_contact_m`.
+        The held object's own parts are carried, not remembered."""
+        if not self._memory:
+            return
+        cfg = self.config
+        H = np.asarray(path, dtype=np.float64).reshape(-1, 3)
+        body = np.linspace(0.0, cfg.fingertip_depth_m, 4)[:, None] * np.array([0.0, 0.0, -1.0])
+        held_obj = self._attached.target.obj if self._attached is not None else None
+        carried = None
+        if self._attached is not None:
+            pts = np.concatenate([np.asarray(v).reshape(-1, 3) for v in self._attached.clouds.values()])
+            # offsets of the carried points from the hand, thinned to at most 150
+            carried = (pts - self._attached.hand_m)[:: max(1, len(pts) // 150)]
+        by_obj: dict[str, list[PartRef]] = {}
+        for part in self._memory:
+            by_obj.setdefault(part.obj, []).append(part)
+        for obj, parts in by_obj.items():
+            if obj == held_obj:
+                continue
+            pts = np.concatenate([self._memory[p].cloud.reshape(-1, 3) for p in parts])
+            pts = pts[:: max(1, len(pts) // 300)]
+            near = _near_path(pts, H, cfg.memory_clearance_m, body)
+            if not near and carried is not None:
+                near = _near_path(pts, H, cfg.memory_contact_m, carried)
+            if near:
+                for p in parts:
+                    del self._memory[p]
+                log.debug("forgot %s: the hand passed near it", ", ".join(p.key for p in parts))
 
     def _observe(self) -> Observation:
         """The episode camera's observation, without colour when ``observe_rgb`` is off and the
@@ -599,8 +769,10 @@ class StageExecutor:
         t0 = time.perf_counter()
         if self.done:
             raise EpisodeOver("episode over")
+        before = self._hand()
         rep = self.env.execute(list(waypoints), gripper_closed=closed, **self._track_kwargs(
             self.config.final_tolerance_m if final is None else final))
+        self._forget_near([before, *(np.asarray(w.translation) for w in waypoints), self._hand()])
         self.timings["track_s"] += time.perf_counter() - t0
         entry = _tracking_json(rep, len(waypoints))
         entry["motion"] = label
@@ -612,6 +784,7 @@ class StageExecutor:
     def _open(self) -> None:
         self.env.release()
         self._closed = False
+        self._forget_near([self._hand()])
 
     def _goto(self, point: NDArray[np.float64], rot: NDArray[np.float64], record: StageRecord,
               *, closed: bool, label: str) -> ExecutionReport:
@@ -686,7 +859,13 @@ class StageExecutor:
             if attempt > 0 and not self.budget.take(f"stage {number}: grasp retry ({message})"):
                 return False, f"grasp failed and no replan is left: {message}"
             record.attempts += 1
-            ok, message = self._grasp_once(stage.grasp_target, record)
+            try:
+                ok, message = self._grasp_once(stage.grasp_target, record)
+            except PartUnseenError as exc:
+                if not self._look_again(number, record, str(exc)):
+                    raise
+                ok, message = False, str(exc)
+                continue
             if ok:
                 return True, message
         return False, f"grasp failed after {tries} attempts: {message}"
@@ -719,6 +898,7 @@ class StageExecutor:
         self._goto(g, rot, record, closed=False, label="descend")
         fingers = bool(self.env.grasp())
         self._closed = True
+        self._forget_near([self._hand()])
         if self.done:
             raise EpisodeOver("episode over")
         if self._part_lifts(target) is False:
@@ -726,7 +906,11 @@ class StageExecutor:
         h0 = self._hand()
         lift_goal = h0 + np.array([0.0, 0.0, self.config.verify_lift_m])
         self._track([Pose(rot, lift_goal)], record, closed=True, label="verify lift")
-        obs2 = self._perceive([target])
+        try:
+            obs2 = self._perceive([target])
+        except PartUnseenError:  # hidden by the hand now: the fingers alone decide
+            assert self._obs is not None
+            obs2 = self._obs
         h1 = np.asarray(obs2.ee_pose.translation, dtype=np.float64)
         assert self._clouds is not None
         lifted = float(h1[2] - h0[2])
@@ -739,18 +923,32 @@ class StageExecutor:
             d_icp, _rms = estimate_translation(pre, np.asarray(self._clouds.get(target)),
                                                initial=d)
             moved = float(d_icp[2])
-        check = {"fingers_closed_on_object": fingers, "hand_lift_m": round(lifted, 4),
-                 "part_lift_m": None if moved is None else round(moved, 4)}
+        check: dict[str, Any] = {"fingers_closed_on_object": fingers,
+                                 "hand_lift_m": round(lifted, 4),
+                                 "part_lift_m": None if moved is None else round(moved, 4)}
         record.solves[-1]["verify"] = check
-        follows = moved is None or moved >= self.config.verify_min_fraction * max(lifted, 1e-3)
-        if fingers and follows:
+        need = self.config.verify_min_fraction * max(lifted, 1e-3)
+        follows = moved is None or moved >= need
+        seen_rising = False
+        if not fingers and target in self._clouds and len(self._clouds.get(target)) >= 10:
+            # Too thin for the fingers to feel (the opening is the empty one): held when the
+            # part's visible points rose with the hand (median height, robust to the fingers
+            # hiding some of it), by at least the fraction of a real lift.
+            rise = float(np.median(np.asarray(self._clouds.get(target))[:, 2]) - np.median(pre[:, 2]))
+            check["part_rise_median_m"] = round(rise, 4)
+            seen_rising = (lifted >= 0.5 * self.config.verify_lift_m and rise >= need
+                           and (moved is None or moved >= need))
+            check["held_by_vision"] = seen_rising
+        if (fingers and follows) or seen_rising:
             # Attach every part of the grasped object at its pre-grasp cloud moved by d.
             attached = {p: np.asarray(pts) + d for p, pts in pre_all.items()
                         if p.obj == target.obj}
-            self._attached = _Attachment(target=target, clouds=attached, hand_m=h1)
+            self._attached = _Attachment(target=target, clouds=attached, hand_m=h1,
+                                         felt=fingers)
             self._stage_start_clouds = {k: v.copy() for k, v in attached.items()}
             self._perceive_refresh_attached()
-            return True, f"holding {target.key}"
+            return True, f"holding {target.key}" + (
+                "" if fingers else " (too thin for the fingers to feel: seen rising with the hand)")
         self._open()
         up = self._hand() + np.array([0.0, 0.0, self.config.release_lift_m])
         self._track([Pose(rot, up)], record, closed=False, label="back off")
@@ -778,8 +976,8 @@ class StageExecutor:
                         pre_all: Mapping[PartRef, NDArray[np.float64]],
                         record: StageRecord) -> tuple[bool, str]:
         """The grasp of a part that cannot be lifted (a door's handle, a faucet's lever): it
-        holds when the fingers closed on something (the environment's grasp check: opening
-        wider than empty-closed, or both pads touching one object) with the part within
+        holds when the fingers closed on something (the environment's grasp check: the opening
+        stopped wider than empty-closed) with the part within
         :attr:`ExecutorConfig.anchored_reach_m` of the gripper's body — no lift. The object's
         parts are attached to the hand (they move with it as it turns the part). When the
         fingers closed on nothing, the gripper stays closed where it is, to hook or push the
@@ -830,7 +1028,12 @@ class StageExecutor:
         message = ""
         while True:
             record.attempts += 1
-            ok, message = self._move_once(stage, record)
+            try:
+                ok, message = self._move_once(stage, record)
+            except PartUnseenError as exc:
+                if not self._look_again(number, record, str(exc)):
+                    raise
+                continue
             if ok:
                 return True, message
             if self._lost_object and self._last_grasp_stage is not None:
@@ -1228,15 +1431,83 @@ class StageExecutor:
             held = None  # an anchored part is pushed, turned about its axis, not carried
         return self.compile_fn(stage, clouds, start, held, **kwargs)
 
+    def _dropped_by_vision(self, att: _Attachment) -> bool:
+        """An object the fingers cannot feel is dropped when its re-perceived cloud's centre
+        is farther than :attr:`ExecutorConfig.unfelt_drop_m` from where the hand carries it;
+        not seen now (hidden by the hand), it is taken as still held."""
+        obs, _ = self._fresh(())
+        try:
+            now = self.perceive_fn(obs, [att.target]).clouds
+        except PerceptionError:
+            return False
+        if att.target not in now or len(now.get(att.target)) < 10:
+            return False
+        carried = att.at(np.asarray(obs.ee_pose.translation))[att.target]
+        off = float(np.linalg.norm(np.asarray(now.get(att.target)).mean(axis=0) - carried.mean(axis=0)))
+        log.debug("unfelt %s: %.3f m from where the hand carries it", att.target.key, off)
+        return off > self.config.unfelt_drop_m
+
     def _dropped(self) -> bool:
-        """The hand no longer holds its object, by proprioception: the environment's
-        ``holding()`` (opening / pad touch) when it has one, else a (nearly) fully closed
-        gripper (opening below :attr:`ExecutorConfig.empty_closed_opening`)."""
+        """The hand no longer holds its object: by proprioception, the environment's
+        ``holding()`` (the opening above empty-closed) when it has one, else a (nearly) fully
+        closed gripper (opening below :attr:`ExecutorConfig.empty_closed_opening`); for an
+        object too thin to feel, by vision (:meth:`_dropped_by_vision`)."""
+        att = self._attached
+        if att is not None and not att.felt:
+            return self._dropped_by_vision(att)
         from_env = getattr(self.env, "holding", None)
         if callable(from_env):
             return not bool(from_env())
         obs, _ = self._fresh(())
         return float(obs.gripper_opening) <= self.config.empty_closed_opening
+
+    def _look_again(self, number: int, record: StageRecord, why: str) -> bool:
+        """A part the stage reads is unseen and not remembered: move the arm out of the line
+        of sight — back to :attr:`home` (above the workspace, where the first view saw the
+        scene; a held object goes with the hand) — and let the stage look again, once per
+        stage, for one replan. False (the stage fails) when it looked again already, no replan
+        is left, or the hand holds a part that cannot be lifted (it would drag it)."""
+        if number in self._looked_again or self.home is None:
+            return False
+        if self._attached is not None and self._attached.anchored:
+            return False
+        if not self.budget.take(f"stage {number}: look again ({why})"):
+            return False
+        self._looked_again.add(number)
+        record.solves.append({"look_again": f"{why}; the arm moves back to its home pose to look again"})
+        self._track([Pose(np.asarray(self.home.rotation), np.asarray(self.home.translation))],
+                    record, closed=self._closed, label="out of the line of sight (look again)")
+        return True
+
+    def _first_look(self, obs: Observation) -> None:
+        """Perceive every program part in the first observation and remember it (for parts
+        hidden later: :meth:`_recall`); the clouds are not used until a stage reads a part
+        that is unseen or tiny then. Parts that cannot be perceived are skipped."""
+        if not self._parts:
+            return
+        try:
+            perception = self.perceive_fn(obs, list(self._parts))
+            found = [perception]
+        except PerceptionError:
+            found = []
+            for p in self._parts:
+                try:
+                    found.append(self.perceive_fn(obs, [p]))
+                except PerceptionError:
+                    continue
+        for perception in found:
+            entries = {str(e.get("part")): e for e in perception.report.get("parts") or ()}
+            for p, cloud in perception.clouds.current.items():
+                entry = entries.get(p.key, {})
+                self._memory[p] = _Remembered(
+                    np.asarray(cloud, dtype=np.float64).copy(), obs.step,
+                    int(entry.get("selected_pixels", len(cloud))),
+                    bool(entry.get("gt_mask_fallback", False)))
+            report = dict(perception.report)
+            report["step"] = obs.step
+            report["purpose"] = "first look: remembered, used only for parts hidden later"
+            report["gt_mask_parts"] = []  # counted where a remembered tiny view is used
+            self.perception_reports.append(report)
 
     # ----------------------------------------------------------------- bookkeeping
     def begin(self) -> None:
@@ -1246,3 +1517,4 @@ class StageExecutor:
         position" goes."""
         obs = self._perceive(())
         self.home = obs.ee_pose
+        self._first_look(obs)

@@ -23,7 +23,8 @@ condition                          holds when
 =================================  ===========================================================
 X is grasped / held / picked up /  the fingers are closed on something (commanded closed and
 in the gripper; the gripper is     the opening above the empty-closed width plus
-holding X; the grasp succeeded     :data:`GRASP_MARGIN`, or the pads touch one object) **and**
+holding X; the grasp succeeded     :data:`GRASP_MARGIN`, or the executor's grasp, verified by
+                                   vision, holds an object too thin to feel) **and**
                                    the executor's verified grasp holds X's object ("the grasp
                                    succeeded": any object)
 X is released / dropped; the       the hand does not hold X's object
@@ -168,7 +169,10 @@ class RobotState:
         gripper_opening: 0 (closed) … 1 (fully open).
         gripper_closed: the fingers were last commanded closed.
         holding: the part the executor's grasp verification says the hand holds.
-        touch_holding: the environment's touch report (both pads on one object), if it has one.
+        touch_holding: the environment's own ``holding()`` (proprioception: the finger opening
+            above empty-closed), if it has one; no contact sensor.
+        held_unfelt: the executor's grasp of ``holding`` was verified by vision alone (an
+            object too thin for the fingers to feel: the opening is the empty one).
         empty_closed_opening: the opening of a gripper closed on nothing.
     """
 
@@ -177,16 +181,19 @@ class RobotState:
     gripper_closed: bool
     holding: PartRef | None = None
     touch_holding: bool | None = None
+    held_unfelt: bool = False
     empty_closed_opening: float = 0.3
 
     @property
     def closed_on_something(self) -> bool:
-        """Commanded closed, and the fingers stopped short of closing on nothing (or touch)."""
+        """Commanded closed, and the fingers stopped short of closing on nothing (the opening,
+        or the environment's ``holding()``), or the executor holds a part whose grasp vision
+        verified (an object too thin for the fingers to feel)."""
         if not self.gripper_closed:
             return False
         if self.gripper_opening > self.empty_closed_opening + GRASP_MARGIN:
             return True
-        return bool(self.touch_holding)
+        return bool(self.touch_holding) or (self.held_unfelt and self.holding is not None)
 
 
 @dataclass(frozen=True)

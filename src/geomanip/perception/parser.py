@@ -7,12 +7,15 @@ For each part, on one camera's observation (one camera per episode, as the paper
 3. process: the processor turns it into the geometric component (:mod:`.mask_ops`);
 4. back-project the processed mask's depth to world points (:mod:`.backproject`).
 
-Fallback (as the paper: "we use the ground-truth mask for objects that are too small to be
-identified"): when the selected mask has fewer than ``min_pixels`` pixels and a
-:class:`GroundTruthMasks` source is given, the part is rendered alone from the same camera
-(nothing in front of it) and that mask and depth are used instead. The report records every
-part that used it. Robot parts (object ``"robot"``) get no cloud: their features come from the
-gripper pose.
+Tiny parts (the paper: "we use the ground-truth mask for objects that are too small to be
+identified"): when the selected mask has fewer than ``min_pixels`` pixels but some, the part
+keeps exactly those pixels — the segmentation render's mask of what this camera sees of it in
+the episode's own image, never a render of the part alone (nothing is seen through an
+occluder). The report records every such part (``gt_mask_fallback``, "tiny part, visible
+pixels"). A part with no visible pixel with valid depth is *unseen*: :class:`PartUnseenError`
+(a :class:`PerceptionError`), or, with ``unseen_ok``, left out of the clouds and listed under
+``unseen`` so that the caller may use what it remembers of it. Robot parts (object
+``"robot"``) get no cloud: their features come from the gripper pose.
 
 Every part's report says which mapping the selector made from the program's words to the
 scene (``mapping``: e.g. "'the round ring of the green object' → object 'round ring' (colour
@@ -24,17 +27,16 @@ whole parse.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from geomanip.envs.base import Observation
-from geomanip.errors import PerceptionError
+from geomanip.errors import PartUnseenError, PerceptionError
 from geomanip.geometry.clouds import PartClouds
 from geomanip.perception.backproject import backproject, voxel_downsample
 from geomanip.perception.candidates import CandidateSource, candidates
@@ -45,15 +47,11 @@ from geomanip.program.ir import PartRef
 logger = logging.getLogger(__name__)
 
 DEFAULT_MIN_PIXELS = 30
-"""A selected mask smaller than this falls back to the ground-truth mask (when available)."""
+"""A selected mask smaller than this (but not empty) is a tiny part: it keeps its visible
+pixels and is recorded as the ground-truth-mask case."""
 
-
-class GroundTruthMasks(Protocol):
-    """The simulator's per-part masks (for the small-part fallback only)."""
-
-    def isolated_view(
-        self, camera: str, segment_ids: Sequence[int]
-    ) -> tuple[NDArray[np.bool_], NDArray[np.float32]]: ...
+TINY_PART_NOTE = "tiny part, visible pixels"
+"""The note of a part parsed from fewer than ``min_pixels`` visible pixels."""
 
 
 @dataclass(frozen=True)
@@ -65,9 +63,10 @@ class PartParse:
         label: the selected candidate's label ("" for robot parts).
         geometry_hint: the mask operation applied, if any.
         selected_pixels: pixels of the selected mask in the observation.
-        processed_pixels: pixels after processing (of the fallback mask when it was used).
+        processed_pixels: pixels after processing.
         points: points in the cloud (after downsampling).
-        used_fallback: whether the ground-truth mask replaced the selected one.
+        used_fallback: a tiny part: fewer than ``min_pixels`` visible pixels, kept as they are
+            (the ground-truth mask of the visible pixels, :data:`TINY_PART_NOTE`).
         note: selection reason and remarks.
         mapping: the selector's account of how the program's words were mapped to the scene.
     """
@@ -91,15 +90,18 @@ class ParseReport:
         camera: the camera parsed.
         parts: one entry per part parsed.
         unresolved: optional parts left out, with the reason (part, error message).
+        unseen: parts not seen now (no visible pixel with valid depth), with the reason; only
+            with ``parse(..., unseen_ok=True)``.
     """
 
     camera: str
     parts: tuple[PartParse, ...] = field(default_factory=tuple)
     unresolved: tuple[tuple[PartRef, str], ...] = field(default_factory=tuple)
+    unseen: tuple[tuple[PartRef, str], ...] = field(default_factory=tuple)
 
     @property
     def fallback_parts(self) -> tuple[PartRef, ...]:
-        """Parts whose cloud came from the ground-truth mask."""
+        """Tiny parts: clouds from fewer than ``min_pixels`` visible pixels."""
         return tuple(p.part for p in self.parts if p.used_fallback)
 
     @property
@@ -108,8 +110,9 @@ class ParseReport:
 
     def to_json(self) -> dict[str, Any]:
         """Plain-data form for run records: per part its key, label, hint, pixel and point
-        counts, ``gt_mask_fallback`` and ``mapping``; ``gt_mask_parts`` lists the parts that
-        used the fallback, ``unresolved`` the optional parts left out and why."""
+        counts, ``gt_mask_fallback`` (a tiny part: its visible pixels only) and ``mapping``;
+        ``gt_mask_parts`` lists the tiny parts, ``unresolved`` the optional parts left out
+        and why, ``unseen`` the parts not seen now and why."""
         return {
             "camera": self.camera,
             "parts": [
@@ -128,6 +131,7 @@ class ParseReport:
             ],
             "gt_mask_parts": [p.key for p in self.fallback_parts],
             "unresolved": [{"part": part.key, "error": why} for part, why in self.unresolved],
+            "unseen": [{"part": part.key, "why": why} for part, why in self.unseen],
         }
 
 
@@ -138,8 +142,8 @@ class GeometryParser:
         selector: picks the mask of a part (offline: ``LabelSelector``; later a VLM).
         processor: turns the selected mask into the geometric component.
         candidate_source: proposes class-agnostic masks (default: the segmentation render).
-        fallback: ground-truth masks for parts smaller than ``min_pixels`` (None: no fallback).
-        min_pixels: the fallback threshold, pixels of the *selected* mask.
+        min_pixels: below this many pixels of the *selected* mask a part is tiny (kept, and
+            recorded as such).
         voxel_m: voxel edge for downsampling the clouds (0: keep every point).
     """
 
@@ -149,19 +153,18 @@ class GeometryParser:
         processor: MaskProcessor | None = None,
         *,
         candidate_source: CandidateSource = candidates,
-        fallback: GroundTruthMasks | None = None,
         min_pixels: int = DEFAULT_MIN_PIXELS,
         voxel_m: float = 0.0,
     ) -> None:
         self.selector = selector
         self.processor: MaskProcessor = processor if processor is not None else MaskOpProcessor()
         self.candidate_source = candidate_source
-        self.fallback = fallback
         self.min_pixels = int(min_pixels)
         self.voxel_m = float(voxel_m)
 
     def parse(
-        self, parts: Sequence[PartRef], obs: Observation, *, optional: Collection[PartRef] = ()
+        self, parts: Sequence[PartRef], obs: Observation, *, optional: Collection[PartRef] = (),
+        unseen_ok: bool = False,
     ) -> tuple[PartClouds, ParseReport]:
         """Clouds for every non-robot part of ``parts`` (duplicates parsed once).
 
@@ -170,15 +173,19 @@ class GeometryParser:
             obs: the observation.
             optional: parts that may fail: one that cannot be selected or has an empty cloud
                 is left out of the clouds and listed in the report's ``unresolved``.
+            unseen_ok: a part that is not seen now (:class:`PartUnseenError`) is left out of
+                the clouds and listed in the report's ``unseen`` instead of raising.
 
         Raises:
-            PerceptionError: a part not in ``optional`` cannot be selected, or its cloud is
-                empty even after the fallback.
+            PartUnseenError: a part not in ``optional`` is not seen (no visible pixel with
+                valid depth) and ``unseen_ok`` is False.
+            PerceptionError: a part not in ``optional`` cannot be selected.
         """
         cands = self.candidate_source(obs)
         clouds: dict[PartRef, NDArray[np.float64]] = {}
         report: list[PartParse] = []
         unresolved: list[tuple[PartRef, str]] = []
+        unseen: list[tuple[PartRef, str]] = []
         for part in dict.fromkeys(parts):
             if part.is_robot:
                 report.append(PartParse(part, "", None, 0, 0, 0, note="robot part: from the gripper pose"))
@@ -186,6 +193,15 @@ class GeometryParser:
             try:
                 selection = self.selector.select(part, obs, cands)
                 points, parsed = self._cloud(part, selection, obs)
+            except PartUnseenError as exc:
+                if unseen_ok:
+                    logger.info("%s is not seen now: %s", part.key, exc)
+                    unseen.append((part, str(exc)))
+                    continue
+                if part not in optional:
+                    raise
+                unresolved.append((part, str(exc)))
+                continue
             except PerceptionError as exc:
                 if part not in optional:
                     raise
@@ -196,39 +212,41 @@ class GeometryParser:
             report.append(parsed)
             logger.debug("parsed %s: %s", part.key, parsed)
         return PartClouds(current=clouds), ParseReport(
-            camera=obs.camera, parts=tuple(report), unresolved=tuple(unresolved)
+            camera=obs.camera, parts=tuple(report), unresolved=tuple(unresolved),
+            unseen=tuple(unseen),
         )
 
     def _cloud(self, part: PartRef, selection: Selection, obs: Observation) -> tuple[NDArray[np.float64], PartParse]:
-        selected = np.asarray(selection.candidate.mask, dtype=bool)
-        n_selected = int(selected.sum())
-        used_fallback = False
+        """The part's cloud from its selected mask in ``obs`` (its visible pixels only).
+
+        Raises:
+            PartUnseenError: the selected mask is empty, or none of its processed pixels has
+                valid depth.
+        """
+        mask = np.asarray(selection.candidate.mask, dtype=bool)
+        n_selected = int(mask.sum())
         note = selection.reason
-        mask, depth = selected, np.asarray(obs.depth_m)
-        seen = obs
-        if n_selected < self.min_pixels:
-            if self.fallback is not None and selection.members:
-                mask, gt_depth = self.fallback.isolated_view(obs.camera, selection.members)
-                depth = np.asarray(gt_depth)
-                # the processor's depth operations must read the depth the mask came with
-                seen = dataclasses.replace(obs, depth_m=depth)
-                used_fallback = True
-                note += f"; {n_selected} px < {self.min_pixels}: ground-truth mask ({int(mask.sum())} px)"
-            else:
-                note += f"; only {n_selected} px and no ground-truth fallback"
-        processed = np.asarray(self.processor.process(mask, selection, seen), dtype=bool)
+        if n_selected == 0:
+            raise PartUnseenError(
+                f"{part.key!r} (candidate {selection.candidate.label!r}) has no visible pixel on "
+                f"camera {obs.camera!r} (hidden behind something); it is unseen now: {note}"
+            )
+        tiny = n_selected < self.min_pixels
+        if tiny:
+            note += f"; {n_selected} px < {self.min_pixels}: {TINY_PART_NOTE}"
+        processed = np.asarray(self.processor.process(mask, selection, obs), dtype=bool)
         if processed.shape != mask.shape:
             raise PerceptionError(
                 f"the mask processor returned shape {processed.shape} for {part.key!r}; it must keep {mask.shape}"
             )
         processed &= mask
-        points = backproject(processed, depth, obs.intrinsics, obs.T_world_camera)
+        points = backproject(processed, np.asarray(obs.depth_m), obs.intrinsics, obs.T_world_camera)
         if self.voxel_m > 0:
             points = voxel_downsample(points, self.voxel_m)
         if len(points) == 0:
-            raise PerceptionError(
+            raise PartUnseenError(
                 f"{part.key!r} (candidate {selection.candidate.label!r}, hint {selection.geometry_hint!r}) "
-                f"has no valid depth pixels on camera {obs.camera!r}: {note}"
+                f"has no valid depth pixels on camera {obs.camera!r}; it is unseen now: {note}"
             )
         return points, PartParse(
             part=part,
@@ -237,7 +255,7 @@ class GeometryParser:
             selected_pixels=n_selected,
             processed_pixels=int(processed.sum()),
             points=len(points),
-            used_fallback=used_fallback,
+            used_fallback=tiny,
             note=note,
             mapping=selection.reason,
         )
