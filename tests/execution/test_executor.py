@@ -201,6 +201,7 @@ def test_a_part_hidden_under_the_held_hammer_is_remembered() -> None:
     assert any(r["part"] == "the head of the nail" and r["pixels_now"] == 0
                for _, r in recalled), recalled
     assert all(r["last_seen_step"] < step for step, r in recalled)
+    assert res.remembered_parts == ["the head of the nail"] == res.bench_row()["remembered_parts"]
 
 
 class _HidePart:

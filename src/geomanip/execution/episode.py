@@ -86,6 +86,8 @@ class EpisodeResult:
         perception: one report per perception (selections, fallbacks, point counts).
         gt_mask_parts: tiny parts (fewer than 30 visible pixels, kept as they are: the
             ground-truth mask of their visible pixels) at least once.
+        remembered_parts: parts whose cloud came from memory at least once (unseen, or tiny,
+            when they were perceived; ``perception.reports[*].remembered`` says when).
         timings: seconds per phase (reset, perceive, compile, solve, path, track, total).
         wall_s: the episode's wall time (reset to end), seconds.
         trace_message: the stage machine's final message.
@@ -112,6 +114,7 @@ class EpisodeResult:
     stages: list[dict[str, Any]]
     perception: list[dict[str, Any]]
     gt_mask_parts: list[str]
+    remembered_parts: list[str]
     timings: dict[str, float]
     wall_s: float
     perceptions: int
@@ -146,6 +149,7 @@ class EpisodeResult:
             "stages": self.stages,
             "perception": {
                 "gt_mask_parts": self.gt_mask_parts,
+                "remembered_parts": self.remembered_parts,
                 "perceptions": self.perceptions,
                 "reports": self.perception,
             },
@@ -168,6 +172,7 @@ class EpisodeResult:
             "perceive_s": round(self.timings.get("perceive_s", 0.0), 4),
             "perceptions": self.perceptions,
             "gt_mask_parts": self.gt_mask_parts,
+            "remembered_parts": self.remembered_parts,
             "failed_stage": failed[-1]["stage"] if failed else None,
             "message": (self.error or (failed[-1]["message"] if failed else self.trace_message))[:300],
             "error": self.error or None,
@@ -216,6 +221,11 @@ class LabelPerceiver:
 def _gt_parts(reports: Sequence[Mapping[str, Any]]) -> list[str]:
     """The parts any report lists under ``gt_mask_parts`` (:meth:`ParseReport.to_json`), sorted."""
     return sorted({str(name) for rep in reports for name in rep.get("gt_mask_parts") or ()})
+
+
+def _remembered_parts(reports: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The parts any report took from memory (``remembered``, :meth:`StageExecutor._recall`)."""
+    return sorted({str(r["part"]) for rep in reports for r in rep.get("remembered") or ()})
 
 
 # --------------------------------------------------------------------------- environments
@@ -453,6 +463,7 @@ def run_metaworld_episode(
         stages=[r.to_json() for r in executor.records],
         perception=list(executor.perception_reports),
         gt_mask_parts=_gt_parts(executor.perception_reports),
+        remembered_parts=_remembered_parts(executor.perception_reports),
         timings=timings,
         wall_s=wall,
         perceptions=executor.perceptions,

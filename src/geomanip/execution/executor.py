@@ -1042,8 +1042,13 @@ class StageExecutor:
                 while self._lost_object:
                     if not self.budget.take(f"stage {number}: re-grasp {target.key} ({message})"):
                         return False, f"{message}; no replan left"
-                    self._wait_until_still(target)
-                    held, why = self._grasp_once(target, record)
+                    try:
+                        self._wait_until_still(target)
+                        held, why = self._grasp_once(target, record)
+                    except PartUnseenError as exc:
+                        if not self._look_again(number, record, str(exc)):
+                            raise
+                        held, why = False, str(exc)
                     if held:
                         self._lost_object = False
                     else:
