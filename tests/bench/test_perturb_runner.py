@@ -136,3 +136,27 @@ def test_real_episodes_under_a_perturbation(tmp_path: Path) -> None:
     assert len(rows) == 2 and not any(r["error"] for r in rows)
     assert sorted(r.get("perturb") or "" for r in rows) == ["", "extrinsic-rot-deg=1"]
     assert res.summary["rows"][0]["overall"]["n"] == 1
+
+
+def test_cli_runs_a_tiny_grid_and_refuses_bad_specs(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """`geomanip bench perturb` writes JSON + Markdown for the rows asked; a bad spec is exit 2
+    with the valid keys; `bench metaworld --perturb` records its spec in the protocol."""
+    from geomanip.cli import main
+
+    out = tmp_path / "p.json"
+    assert main(["bench", "perturb", "--tasks", "button-press", "--seeds", "0", "--cameras",
+                 "corner", "--rows", "none", "depth-dropout=0.30", "--extra-cameras", "none",
+                 "--workers", "1", "--no-progress", "--out", str(out)]) == 0
+    summary = json.loads(out.read_text())["summary"]
+    assert [r["label"] for r in summary["rows"]] == ["none", "depth-dropout=0.3"]
+    assert out.with_suffix(".md").exists()
+    assert main(["bench", "perturb", "--rows", "depth-scale=9", "--out", str(out)]) == 2
+    assert "valid: depth-scale" in capsys.readouterr().err
+    mw = tmp_path / "m.json"
+    assert main(["bench", "metaworld", "--tasks", "button-press", "--cameras", "corner",
+                 "--seeds", "0", "--no-expert", "--workers", "1", "--no-progress",
+                 "--perturb", "extrinsic-trans-cm=1.0", "--out", str(mw)]) == 0
+    data = json.loads(mw.read_text())
+    assert data["summary"]["protocol"]["perturb"] == "extrinsic-trans-cm=1"
+    assert data["rows"][0]["perturb"] == "extrinsic-trans-cm=1"
