@@ -56,6 +56,8 @@ class EpisodeConfig:
         max_steps: environment steps allowed (MetaWorld's horizon is 500).
         image_size: (width, height) of the rendered images, pixels.
         video: record display frames (from the same camera, upright) for a video.
+        self_calibrate: correct the camera's extrinsics and depth scale online from the robot
+            in the images (:mod:`geomanip.perception.calibration`; on by default).
         perturb: camera errors as a canonical spec (``CameraPerturbation.spec``, e.g.
             ``"depth-scale=1.03,extrinsic-rot-deg=2"``; ``""``: none): the environment's
             observations are perturbed by :class:`~geomanip.envs.perturb.PerturbedEnv`.
@@ -68,6 +70,7 @@ class EpisodeConfig:
     max_steps: int = 500
     image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE
     video: bool = False
+    self_calibrate: bool = True
     perturb: str = ""
 
 
@@ -101,6 +104,9 @@ class EpisodeResult:
             (``{stage, kind, text, error}`` each; empty when nothing was).
         condition_parts: parts of scene objects that only flow conditions name, with the
             selector's mapping (part key → mapping), perceived for the conditions.
+        calibration: the camera's self-calibration: the final correction (rotation in
+            degrees, shift in cm, depth scale), fits made and accepted, seconds, and each fit
+            (:class:`~geomanip.perception.calibration.FitResult`); empty when it was off.
         frames: display frames when ``config.video`` (not serialised).
     """
 
@@ -125,6 +131,7 @@ class EpisodeResult:
     object_names: dict[str, str] = field(default_factory=dict)
     program_dropped: list[dict[str, Any]] = field(default_factory=list)
     condition_parts: dict[str, str] = field(default_factory=dict)
+    calibration: dict[str, Any] = field(default_factory=dict)
     frames: list[np.ndarray] = field(default_factory=list, repr=False)
 
     def to_json(self) -> dict[str, Any]:
@@ -142,7 +149,9 @@ class EpisodeResult:
                 "max_steps": self.config.max_steps,
                 "image_size": list(self.config.image_size),
                 "perturb": self.config.perturb,
+                "self_calibrate": self.config.self_calibrate,
             },
+            "calibration": self.calibration,
             "program": {"source": self.program_source, "text": self.program_text,
                         "object_names": self.object_names, "dropped": self.program_dropped,
                         "condition_parts": self.condition_parts},
@@ -171,6 +180,9 @@ class EpisodeResult:
             "wall_s": round(self.wall_s, 4),
             "perceive_s": round(self.timings.get("perceive_s", 0.0), 4),
             "perceptions": self.perceptions,
+            "calibrate_s": round(self.timings.get("calibrate_s", 0.0), 4),
+            "calibration": {k: self.calibration[k] for k in ("correction", "fits", "accepted")
+                            if k in self.calibration},
             "gt_mask_parts": self.gt_mask_parts,
             "remembered_parts": self.remembered_parts,
             "failed_stage": failed[-1]["stage"] if failed else None,
@@ -431,7 +443,8 @@ def run_metaworld_episode(
     executor = StageExecutor(
         env, program, perceiver,
         ExecutorConfig(camera=config.camera, max_replans=config.max_replans,
-                       observe_rgb=perceiver.needs_rgb or ask is not None),
+                       observe_rgb=perceiver.needs_rgb or ask is not None,
+                       self_calibrate=config.self_calibrate),
         parts=parts, compile_fn=compile_fn,
     )
     trace: MachineTrace | None = None
@@ -475,11 +488,23 @@ def run_metaworld_episode(
         object_names=unified.renames,
         program_dropped=[dict(d) for d in program_dropped],
         condition_parts=predicates.condition_mappings,
+        calibration=_calibration_summary(executor.calibrator),
         frames=list(env.frames) if config.video else [],
     )
     if config.video:
         env.close()
     return result
+
+
+def _calibration_summary(calibrator: Any) -> dict[str, Any]:
+    """The result's ``calibration`` entry (empty without a calibrator)."""
+    if calibrator is None:
+        return {}
+    fits = list(calibrator.fits)
+    return {"correction": calibrator.correction.to_json(), "fits": len(fits),
+            "accepted": sum(1 for f in fits if f.accepted),
+            "seconds": round(sum(f.seconds for f in fits), 4),
+            "each": [f.to_json() for f in fits]}
 
 
 def _condition_parts(program: TaskProgram, predicates: Any) -> tuple[PartRef, ...]:

@@ -189,6 +189,9 @@ class ExecutorConfig:
             at the image (a VLM selector, an image question). With False the executor asks
             the environment for no colour (``observe(camera, rgb=False)``, where it takes
             that argument) and ``Observation.rgb`` is ``None``.
+        self_calibrate: correct every observation's extrinsics and depth scale by the robot
+            seen in it (:class:`~geomanip.perception.calibration.SelfCalibrator`) before it is
+            parsed; observations without the robot's mask and model pass unchanged.
         solver: sub-goal / path solver settings (translation-only in MetaWorld).
     """
 
@@ -223,6 +226,7 @@ class ExecutorConfig:
     memory_contact_m: float = 0.01
     unfelt_drop_m: float = 0.04
     observe_rgb: bool = True
+    self_calibrate: bool = True
     solver: SolverConfig = field(default_factory=lambda: SolverConfig(translation_only=True))
 
 
@@ -520,6 +524,9 @@ class StageExecutor:
         self._memory: dict[PartRef, _Remembered] = {}
         self._looked_again: set[int] = set()
         self.home: Pose | None = None
+        self.calibrator: Any = None
+        """The camera's :class:`~geomanip.perception.calibration.SelfCalibrator` (made at the
+        first observation when ``config.self_calibrate``)."""
 
     # ----------------------------------------------------------------- properties
     @property
@@ -685,6 +692,21 @@ class StageExecutor:
                 log.debug("forgot %s: the hand passed near it", ", ".join(p.key for p in parts))
 
     def _observe(self) -> Observation:
+        """The episode camera's observation, corrected by the camera's self-calibration
+        (:attr:`ExecutorConfig.self_calibrate`; its fits are in :attr:`calibration`)."""
+        obs = self._observe_raw()
+        if not self.config.self_calibrate:
+            return obs
+        from geomanip.perception.calibration import SelfCalibrator
+
+        if self.calibrator is None:
+            self.calibrator = SelfCalibrator()
+        t0 = time.perf_counter()
+        corrected = self.calibrator.correct(obs)
+        self.timings["calibrate_s"] = self.timings.get("calibrate_s", 0.0) + time.perf_counter() - t0
+        return corrected
+
+    def _observe_raw(self) -> Observation:
         """The episode camera's observation, without colour when ``observe_rgb`` is off and the
         environment's ``observe`` takes ``rgb``."""
         if self.config.observe_rgb:
