@@ -25,7 +25,7 @@ from __future__ import annotations
 import contextlib
 import logging
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import MappingProxyType
 
 import numpy as np
@@ -48,7 +48,8 @@ from geomanip.envs.render import (
     mujoco,
     upright,
 )
-from geomanip.errors import EnvError
+from geomanip.envs.robot_model import RobotSurface
+from geomanip.errors import EnvError, PerceptionError
 from geomanip.geometry.pose import Pose
 
 logger = logging.getLogger(__name__)
@@ -93,6 +94,7 @@ class _PartGeoms:
     body: int = 0
     carve_from: int | None = None
     region: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    support: int | None = None
 
 
 def _visual_geoms(model: mujoco.MjModel, body_id: int) -> list[int]:
@@ -166,7 +168,53 @@ def resolve_parts(model: mujoco.MjModel, spec: SceneSpec) -> tuple[_PartGeoms, .
         if not geoms:
             raise EnvError(f"scene part {part.label!r} (body {part.body!r}) selects no visual geom")
         resolved.append(_PartGeoms(index, part.label, tuple(sorted(set(geoms))), bid))
-    return tuple(resolved)
+    return tuple(_with_support(resolved, spec))
+
+
+def _with_support(resolved: list[_PartGeoms], spec: SceneSpec) -> list[_PartGeoms]:
+    """Set each carved part's ``support`` to the segment id of its ScenePart's support label."""
+    by_label = {p.label: p.segment_id for p in resolved}
+    out = []
+    for geoms, part in zip(resolved, spec.parts, strict=True):
+        if part.support is not None:
+            if part.support not in by_label:
+                raise EnvError(
+                    f"part {part.label!r} stands on {part.support!r}, which is not a part; "
+                    f"valid parts: {', '.join(by_label)}"
+                )
+            geoms = replace(geoms, support=by_label[part.support])
+        out.append(geoms)
+    return out
+
+
+SUPPORT_RADIUS_M = 0.4
+"""Support points within this horizontal distance of a carved source's median give its
+bottom height, metres."""
+
+MIN_SUPPORT_POINTS = 50
+"""Fewest support points near the source for their median height to be used."""
+
+CARVE_MEDIAN_HALF = 2
+"""A noisy camera's source pixels are carved by their median depth over a 5 × 5 window of the
+source's pixels (:func:`~geomanip.perception.depth_filter.masked_median_depth`)."""
+
+CARVE_DENOISE_ABOVE_M = 0.002
+"""Depth noise (robust σ, :func:`~geomanip.perception.depth_filter.depth_noise_m`) above
+which the carve denoises first, metres (a rendered depth: ~0)."""
+
+
+def _support_height(support: NDArray[np.float64], source: NDArray[np.float64]) -> float | None:
+    """The median height of the ``support`` points (N, 3) within :data:`SUPPORT_RADIUS_M`
+    (horizontally) of the median of the ``source`` points, metres; ``None`` when fewer than
+    :data:`MIN_SUPPORT_POINTS` are there. The table is a plane, so depth noise does not bias
+    its median."""
+    if len(support) == 0 or len(source) == 0:
+        return None
+    centre = np.median(source[:, :2], axis=0)
+    near = np.linalg.norm(support[:, :2] - centre, axis=1) < SUPPORT_RADIUS_M
+    if int(near.sum()) < MIN_SUPPORT_POINTS:
+        return None
+    return float(np.median(support[near, 2]))
 
 
 class MetaWorldGroundTruth:
@@ -254,6 +302,10 @@ class MetaWorldEnv:
             if part.carve_from is None:
                 self._geom_to_segment[list(part.geom_ids)] = part.segment_id
         self._carved = tuple(p for p in self._parts if p.carve_from is not None)
+        robot_root = _body_id(model, "base")
+        self._robot_geoms = np.array(sorted(
+            g for b in _subtree(model, robot_root) for g in _visual_geoms(model, b)), dtype=np.int64)
+        self._robot_surface: RobotSurface | None = None  # sampled on first use
         self._record = record_video
         if record_video and video_camera not in camera_names(model):
             raise EnvError(f"unknown video camera {video_camera!r}; valid: {', '.join(camera_names(model))}")
@@ -326,6 +378,7 @@ class MetaWorldEnv:
         K = camera_intrinsics(model, camera, self._width, self._height)
         T = camera_pose_cv(model, data, camera)
         seg = self._segments(view, camera, K, T)
+        robot = self.robot_points()
         present = set(np.flatnonzero(np.bincount(seg.ravel() + 1)) - 1)
         candidates = tuple(
             CandidatePart(p.segment_id, p.label) for p in self._parts if p.segment_id in present
@@ -341,7 +394,22 @@ class MetaWorldEnv:
             ee_pose=self.ee_pose(),
             gripper_opening=self.gripper_opening(),
             step=self.steps,
+            robot_mask=np.isin(view.geom_ids, self._robot_geoms),
+            robot_points=robot[0],
+            robot_normals=robot[1],
         )
+
+    def robot_points(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Points on the robot's visible links at the current joint state and their unit
+        normals, world frame, (N, 3) each (points in metres): the robot's own description
+        placed by its forward kinematics (:class:`~geomanip.envs.robot_model.RobotSurface`;
+        proprioception, no object state)."""
+        self._check_episode()
+        if self._robot_surface is None:
+            self._robot_surface = RobotSurface.of(self._mw.model, self._robot_geoms.tolist())
+        data = self._mw.data
+        return self._robot_surface.world_with_normals(np.asarray(data.geom_xpos),
+                                                      np.asarray(data.geom_xmat))
 
     def ee_pose(self) -> Pose:
         """The gripper pose: the pads' centre (the hand body) and the fixed downward rotation."""
@@ -601,33 +669,48 @@ class MetaWorldEnv:
         T: NDArray[np.float64] | None = None,
     ) -> NDArray[np.int32]:
         """Give carved parts the pixels of their source part whose surface point lies in their
-        region (a box in the part body's frame).
+        region, a box in the source's frame *fitted from this image*.
 
-        This labels pixels only (as the segmentation render does, from the model): the body's
-        pose places the region box; the points themselves come from the depth image."""
+        Cameras only: the source's pixels (the segmentation render's whole-object mask) are
+        back-projected with this depth and the camera's ``K``, ``T``; the source's upright
+        frame is fitted to those points (:func:`~geomanip.perception.frame_fit.fit_upright_frame`),
+        its bottom at the median height of the support's points near it (the table); the
+        pixels whose point lies in ``region`` in that frame become the carved part. No body
+        pose is read. A source too small or too hidden to fit leaves the part unseen."""
         if not self._carved:
             return seg
         from geomanip.perception.backproject import DEFAULT_MAX_DEPTH_M, backproject
+        from geomanip.perception.depth_filter import depth_noise_m, masked_median_depth
+        from geomanip.perception.frame_fit import fit_upright_frame, points_in_region
 
-        model, data = self._mw.model, self._mw.data
         if K is None:
-            K = camera_intrinsics(model, camera, self._width, self._height)
+            K = camera_intrinsics(self._mw.model, camera, self._width, self._height)
         if T is None:
-            T = camera_pose_cv(model, data, camera)
+            T = camera_pose_cv(self._mw.model, self._mw.data, camera)
+        usable = np.isfinite(depth_m) & (depth_m > 0) & (depth_m < DEFAULT_MAX_DEPTH_M)
         out = seg.copy()
         for part in self._carved:
             assert part.region is not None and part.carve_from is not None
-            source = seg == part.carve_from
-            if not source.any():
-                continue
             # The pixels backproject keeps, so that points[i] is pixel (rows[i], cols[i]).
-            valid = source & np.isfinite(depth_m) & (depth_m > 0) & (depth_m < DEFAULT_MAX_DEPTH_M)
+            valid = (seg == part.carve_from) & usable
+            if not valid.any():
+                continue
             rows, cols = np.nonzero(valid)
-            points = backproject(valid, depth_m, K, T)
-            R = np.asarray(data.xmat[part.body], dtype=np.float64).reshape(3, 3)
-            local = (points - np.asarray(data.xpos[part.body])) @ R
-            centre, half = (np.asarray(v, dtype=np.float64) for v in part.region)
-            inside = np.all(np.abs(local - centre) <= half, axis=1)
+            # A noisy camera's depth is denoised first (the source's own pixels' median), so
+            # that its pixels near the region's faces do not flip in and out of it; a clean one
+            # is not (the median erodes the thin front edges the fit measures).
+            smooth = masked_median_depth(depth_m, valid, CARVE_MEDIAN_HALF)
+            noisy = depth_noise_m(depth_m, valid, CARVE_MEDIAN_HALF, smooth) > CARVE_DENOISE_ABOVE_M
+            points = backproject(valid, smooth if noisy else depth_m, K, T)
+            support_z = None
+            if part.support is not None:
+                support_z = _support_height(backproject((seg == part.support) & usable, depth_m, K, T), points)
+            try:
+                frame = fit_upright_frame(points, support_z_m=support_z)
+            except PerceptionError as exc:
+                logger.debug("%s: no %s from %s: %s", self.name, part.label, camera, exc)
+                continue
+            inside = points_in_region(frame, points, part.region)
             out[rows[inside], cols[inside]] = part.segment_id
         return out
 

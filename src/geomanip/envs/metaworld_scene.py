@@ -36,9 +36,18 @@ class ScenePart:
         subtree: take the visual geoms of the body and all its descendants (for objects
             whose geoms sit in unnamed child bodies); ``meshes`` and ``rest`` are then unused.
         carve_from: the label of an earlier part whose pixels this part takes over where their
-            surface point lies in ``region`` (a region of one mesh, e.g. one shelf level).
-        region: ``(centre, half_size)`` of a box in ``body``'s frame, metres (with
-            ``carve_from``).
+            surface point lies in ``region`` (a region of one mesh, e.g. one shelf level). The
+            region is placed from the cameras alone: the source part's own back-projected
+            points give its upright frame (:func:`geomanip.perception.frame_fit.fit_upright_frame`).
+        region: ``(centre, half_size)`` of a box in the source part's *fitted* frame, metres
+            (with ``carve_from``): origin at the bottom centre of the source's front face
+            (centred across its width, on its front face, at the height of ``support``),
+            ``x`` along the width (world ``+x`` for an unyawed object), ``y`` from the front
+            face toward the back, ``z`` up. A pixel of the source is the part's when
+            ``|q − centre| ≤ half_size`` per axis for its surface point ``q`` in that frame.
+        support: the label of the part the source stands on (the table): the median height of
+            its points near the source is the fitted frame's bottom (with ``carve_from``;
+            ``None`` takes the source's own lowest points).
     """
 
     label: str
@@ -48,6 +57,7 @@ class ScenePart:
     subtree: bool = False
     carve_from: str | None = None
     region: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    support: str | None = None
 
 
 @dataclass(frozen=True)
@@ -313,13 +323,19 @@ SCENES: Mapping[str, SceneSpec] = MappingProxyType(
             (
                 ScenePart("obj", "obj"),
                 ScenePart("shelf", "shelf", subtree=True),
-                # The middle level: its board (top at z = 0.25 m in the shelf frame, from the
-                # collision box) and the space above it, where the goal is (z = 0.30 m).
+                # The middle level: its board (top at 0.248 m above the table) and the space
+                # above it, where the goal is (0.30 m up, 0.11 m behind the front face), in the
+                # shelf's frame fitted from its own points (origin: bottom centre of the front
+                # face; the boards' front edges are the front, 0.11 m before the body origin).
+                # Across: ±0.11 m, half-way between the side walls' inner (±0.10) and outer
+                # (±0.12) faces; depth: the board's front edge (0) to the back wall's inner
+                # face (0.19); height 0.23–0.37 m.
                 ScenePart(
                     "shelf.middle",
                     "shelf",
                     carve_from="shelf",
-                    region=((0.0, -0.015, 0.30), (0.11, 0.10, 0.07)),
+                    region=((0.0, 0.095, 0.30), (0.11, 0.10, 0.07)),
+                    support="tablelink",
                 ),
             ),
             (
