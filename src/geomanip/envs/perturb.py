@@ -34,7 +34,7 @@ import dataclasses
 import inspect
 import math
 import zlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from decimal import Decimal, InvalidOperation
 from types import MappingProxyType
@@ -270,9 +270,7 @@ def _rng(seed: int, camera: str, stream: int) -> np.random.Generator:
 class PerturbedEnv:
     """An environment whose cameras report ``perturbation``'s errors (module docstring).
 
-    Everything but :meth:`observe` (and, while the wrapped environment has it, the depth of
-    ``isolated_view``, which is a render of the same camera) is the wrapped environment's own:
-    attributes and methods not defined here are forwarded unchanged — the wrapped object's own
+    Everything but :meth:`observe` is the wrapped environment's own: attributes and methods not defined here are forwarded unchanged — the wrapped object's own
     bound methods, with their own signatures.
     """
 
@@ -327,10 +325,7 @@ class PerturbedEnv:
         # Only reached for names not found on the wrapper itself.
         if name in ("env", "perturbation", "_seed", "_drawn", "_frame_rngs", "_observe_takes_rgb"):
             raise AttributeError(name)
-        attr = getattr(self.env, name)
-        if name == "isolated_view" and self.perturbation.touches_depth:
-            return self._perturbed_isolated_view(attr)
-        return attr
+        return getattr(self.env, name)
 
     def __repr__(self) -> str:
         return f"PerturbedEnv({self.env!r}, {self.perturbation.label!r})"
@@ -393,10 +388,3 @@ class PerturbedEnv:
             if k:
                 out.flat[rng.choice(index, size=k, replace=False)] = 0.0
         return out.astype(np.float32)
-
-    def _perturbed_isolated_view(self, inner: Any) -> Any:
-        def isolated_view(camera: str, segment_ids: Sequence[int]) -> tuple[Any, Any]:
-            mask, depth = inner(camera, segment_ids)
-            return mask, self.perturb_depth(camera, depth)
-
-        return isolated_view

@@ -80,11 +80,11 @@ class CalibrationConfig:
 
     max_points: int = 1500
     min_points: int = 150
-    iterations: int = 15
+    iterations: int = 25
     gate_m: float = 0.12
     final_gate_m: float = 0.01
     accept_median_m: float = 0.008
-    min_inlier_fraction: float = 0.5
+    min_inlier_fraction: float = 0.8
     crop_margin_m: float = 0.15
     max_rotation_deg: float = 8.0
     max_translation_m: float = 0.08
