@@ -116,7 +116,8 @@ STATE_READERS = frozenset({
 def _state_reads(path: str) -> set[str]:
     import ast
 
-    tree = ast.parse(open(path, encoding="utf-8").read())
+    with open(path, encoding="utf-8") as fh:
+        tree = ast.parse(fh.read())
     found: set[str] = set()
 
     def visit(node: ast.AST, where: str) -> None:

@@ -16,8 +16,8 @@ from scipy.spatial import cKDTree
 
 from geomanip.envs.metaworld import MetaWorldEnv
 from geomanip.envs.perturb import CameraPerturbation, PerturbedEnv
-from geomanip.envs.robot_model import RobotSurface, geom_surface_samples
 from geomanip.envs.render import mujoco
+from geomanip.envs.robot_model import RobotSurface, geom_surface_samples
 from geomanip.geometry.pose import so3_exp
 from geomanip.perception.backproject import backproject
 from geomanip.perception.calibration import CameraCorrection, SelfCalibrator, fit_correction
