@@ -7,7 +7,7 @@ import pytest
 from numpy.typing import NDArray
 
 from geomanip.errors import PerceptionError
-from geomanip.perception.depth_filter import masked_median_depth
+from geomanip.perception.depth_filter import depth_noise_m, masked_median_depth
 from geomanip.perception.frame_fit import (
     MIN_POINTS,
     UprightFrame,
@@ -147,3 +147,18 @@ def test_masked_median_reduces_noise_and_keeps_edges() -> None:
     assert np.all(out[::3, ::3] == 0.0)
     with pytest.raises(PerceptionError, match="same"):
         masked_median_depth(depth, near[:, :10])
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.001, 0.005, 0.01])
+def test_depth_noise_estimate_sees_noise_not_slant(sigma: float) -> None:
+    """On a steeply slanted plane (depth 1.0–2.5 m across the image) the estimate is the
+    added noise's σ within 20 % (under 0.1 mm with none): a plane's slant is not noise."""
+    rng = np.random.default_rng(9)
+    h, w, f = 120, 160, 150.0
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    # The plane n·p = 1 with n = (0.4, 0.2, 0.7): d = 1 / (n · ((u − cx)/f, (v − cy)/f, 1)).
+    depth = 1.0 / (0.4 * (u - w / 2) / f + 0.2 * (v - h / 2) / f + 0.7)
+    assert depth.min() > 1.0 and depth.max() < 2.5
+    mask = np.ones((h, w), dtype=bool)
+    got = depth_noise_m(depth + rng.normal(0.0, sigma, depth.shape), mask)
+    assert got == pytest.approx(sigma, rel=0.2, abs=1e-4)

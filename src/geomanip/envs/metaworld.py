@@ -699,9 +699,10 @@ class MetaWorldEnv:
             # A noisy camera's depth is denoised first (the source's own pixels' median), so
             # that its pixels near the region's faces do not flip in and out of it; a clean one
             # is not (the median erodes the thin front edges the fit measures).
-            smooth = masked_median_depth(depth_m, valid, CARVE_MEDIAN_HALF)
-            noisy = depth_noise_m(depth_m, valid, CARVE_MEDIAN_HALF, smooth) > CARVE_DENOISE_ABOVE_M
-            points = backproject(valid, smooth if noisy else depth_m, K, T)
+            depth: NDArray[np.floating] = depth_m
+            if depth_noise_m(depth_m, valid) > CARVE_DENOISE_ABOVE_M:
+                depth = masked_median_depth(depth_m, valid, CARVE_MEDIAN_HALF)
+            points = backproject(valid, depth, K, T)
             support_z = None
             if part.support is not None:
                 support_z = _support_height(backproject((seg == part.support) & usable, depth_m, K, T), points)

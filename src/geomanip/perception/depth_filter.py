@@ -48,21 +48,18 @@ def masked_median_depth(
     return out
 
 
-def depth_noise_m(
-    depth_m: NDArray[np.floating],
-    mask: NDArray[np.bool_],
-    half: int = 2,
-    smooth: NDArray[np.float64] | None = None,
-) -> float:
-    """A robust estimate of the depth noise σ inside ``mask``, metres:
-    ``1.4826 · median |d − m|`` over the valid mask pixels, ``m`` their
-    :func:`masked_median_depth` (the residual of a pixel from its neighbourhood's median is
-    mostly its own noise; edges and creases are too few to move the median). ``smooth``: that
-    filtered depth when the caller has it. 0 with no valid pixel."""
+def depth_noise_m(depth_m: NDArray[np.floating], mask: NDArray[np.bool_]) -> float:
+    """A robust estimate of the depth noise σ inside ``mask``, metres, from the second
+    differences of inverse depth along rows: a plane's ``1/d`` is affine in the pixel
+    coordinates, so ``r = (1/d₋ − 2/d₀ + 1/d₊) · d₀²`` vanishes on it and, for independent
+    noise of σ on each depth, has standard deviation ``≈ √6 σ``; ``σ̂ = 1.4826 · median|r| / √6``
+    over the row triples of valid mask pixels (creases and edges are too few to move the
+    median). 0 with fewer than 10 triples."""
     depth = np.asarray(depth_m, dtype=np.float64)
     valid = np.asarray(mask, dtype=bool) & np.isfinite(depth) & (depth > 0.0)
-    if not valid.any():
+    triple = valid[:, :-2] & valid[:, 1:-1] & valid[:, 2:]
+    if int(triple.sum()) < 10:
         return 0.0
-    if smooth is None:
-        smooth = masked_median_depth(depth, valid, half)
-    return float(1.4826 * np.median(np.abs(depth[valid] - smooth[valid])))
+    inv = np.where(valid, 1.0 / np.where(valid, depth, 1.0), 0.0)
+    r = (inv[:, :-2] - 2.0 * inv[:, 1:-1] + inv[:, 2:])[triple] * depth[:, 1:-1][triple] ** 2
+    return float(1.4826 * np.median(np.abs(r)) / np.sqrt(6.0))

@@ -24,7 +24,7 @@ A world point ``p`` (metres) has local coordinates ``q = Rᵀ (p − o)`` with `
    histograms (bins of ``yaw_bin_m``; soft: each point split between its two nearest bin
    centres, so that ``S`` is smooth in ``ψ`` and does not depend on where bin edges fall) of ``x cos ψ + y sin ψ`` and
    ``−x sin ψ + y cos ψ``, over
-   ``|ψ| ≤ max_yaw_rad`` (searched on a grid of ``yaw_step_rad``, then a fifth of it; < 45°, so ``x̂`` is the box axis nearest world ``x`` and the front is
+   ``|ψ| ≤ max_yaw_rad`` (searched on a grid of ``yaw_step_rad``, then a tenth of it; < 45°, so ``x̂`` is the box axis nearest world ``x`` and the front is
    the ``−ŷ`` side, the side facing the robot and the cameras).
 3. *Front.* The ``edge_quantile`` quantile of the depth coordinate (robust to stray points,
    unlike the minimum).
@@ -68,7 +68,8 @@ class FitOptions:
     bin_m: float = 0.01
     yaw_bin_m: float = 0.002
     max_yaw_rad: float = float(np.radians(30.0))
-    yaw_step_rad: float = float(np.radians(0.5))
+    yaw_step_rad: float = float(np.radians(1.0))
+    coarse_points: int = 3000
     edge_quantile: float = 0.01
     top_quantile: float = 0.995
     front_band_m: float = 0.02
@@ -132,11 +133,13 @@ def _best(xy: NDArray[np.float64], yaws: NDArray[np.float64], bin_m: float) -> f
 
 def _yaw(xy: NDArray[np.float64], options: FitOptions) -> float:
     """``argmax_ψ S(ψ)`` (module docstring, step 2): a grid of ``yaw_step_rad`` over
-    ``±max_yaw_rad``, then a grid a fifth as fine over one coarse step either side."""
+    ``±max_yaw_rad`` on every k-th point (at most ``coarse_points`` of them), then a grid a
+    tenth as fine over one coarse step either side on all points."""
     step = options.yaw_step_rad
     coarse = np.arange(-options.max_yaw_rad, options.max_yaw_rad + 0.5 * step, step)
-    best = _best(xy, coarse, options.yaw_bin_m)
-    fine = best + np.linspace(-step, step, 11)
+    sample = xy[:: max(1, len(xy) // options.coarse_points)]
+    best = _best(sample, coarse, options.yaw_bin_m)
+    fine = best + np.linspace(-step, step, 21)
     return _best(xy, fine[np.abs(fine) <= options.max_yaw_rad + 1e-12], options.yaw_bin_m)
 
 
