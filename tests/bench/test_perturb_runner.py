@@ -37,22 +37,29 @@ def fake_episode(spec: EpisodeSpec) -> dict[str, Any]:
 
 def small(**kw: Any) -> PerturbProtocol:
     base: dict[str, Any] = {"tasks": ("basketball", "hammer"), "seeds": (0, 1, 2, 3),
-                            "perturbations": ("none", "depth-scale=1.03", "extrinsic-rot-deg=3")}
+                            "perturbations": ("none", "depth-scale=1.03", "extrinsic-rot-deg=3"),
+                            "uncalibrated": False}
     base.update(kw)
     return PerturbProtocol(**base)
 
 
 def test_default_grid_has_the_issues_rows() -> None:
-    """Baseline first, the nine perturbation rows, then corner4 and topview unperturbed, over
-    the development seeds 0-9; every episode key is distinct."""
+    """Baseline first, the perturbation rows, then corner4 and topview unperturbed, over
+    the development seeds 0-9, and each of those again without self-calibration (a reference
+    with no target); every episode key is distinct."""
     proto = PerturbProtocol()
     rows = proto.rows()
-    assert [r.label for r in rows][:1] == ["none"] and len(rows) == len(DEFAULT_PERTURBATIONS) + 2
-    assert [r.label for r in rows][-2:] == ["camera corner4", "camera topview"]
+    n = len(DEFAULT_PERTURBATIONS) + 2
+    assert [r.label for r in rows][:1] == ["none"] and len(rows) == 2 * n
+    assert [r.label for r in rows][n - 2:n] == ["camera corner4", "camera topview"]
+    assert all(r.self_calibrate for r in rows[:n])
+    assert all(not r.self_calibrate and r.target is None and r.label.endswith(", uncalibrated")
+               for r in rows[n:])
     assert proto.seeds == tuple(range(10)) and proto.seed_split == "development"
     specs = proto.specs()
-    assert len(specs) == 11 * 10 * (3 * len(DEFAULT_PERTURBATIONS) + len(DEFAULT_EXTRA_CAMERAS))
+    assert len(specs) == 2 * 11 * 10 * (3 * len(DEFAULT_PERTURBATIONS) + len(DEFAULT_EXTRA_CAMERAS))
     assert len({s.key for s in specs}) == len(specs)
+    assert len(PerturbProtocol(uncalibrated=False).specs()) == len(specs) // 2
     for spec in DEFAULT_PERTURBATIONS:  # the defaults are canonical and parse
         assert CameraPerturbation.parse(spec).spec == spec
 
@@ -110,6 +117,26 @@ def test_markdown_has_a_row_per_perturbation_and_a_column_per_task(tmp_path: Pat
     assert "benchmarks/results/perturb.json" in section and "# " not in section.split("\n")[0]
 
 
+def test_uncalibrated_reference_rows_are_their_own(tmp_path: Path) -> None:
+    """With the reference rows, each perturbation runs twice (keys differ by
+    ``|uncalibrated``), each summary row reads only its own episodes, and the table shows the
+    reference's overall in its column."""
+
+    def episode(spec: EpisodeSpec) -> dict[str, Any]:
+        return {"success": spec.self_calibrate or spec.seed == 0, "steps": 1, "wall_s": 0.1}
+
+    res = run_grid(small(uncalibrated=True, extra_cameras=()), tmp_path / "p.json", workers=1,
+                   episode_fn=episode, progress=False)
+    by = {r["label"]: r for r in res.summary["rows"]}
+    assert by["extrinsic-rot-deg=3"]["overall"]["rate"] == 1.0
+    assert by["extrinsic-rot-deg=3, uncalibrated"]["overall"]["rate"] == 0.25
+    assert by["extrinsic-rot-deg=3, uncalibrated"]["target"] is None
+    assert len({row_key(r) for r in res.rows}) == len(res.rows) == 2 * 3 * 3 * 2 * 4
+    line = next(x for x in markdown_table(res.summary).splitlines()
+                if x.startswith("| extrinsic-rot-deg=3 |"))
+    assert "| 25.0 |" in line
+
+
 def test_perturbed_and_plain_runs_share_a_file_without_mixing(tmp_path: Path) -> None:
     """bench metaworld --perturb rows are keyed by their spec; each summary reads its own."""
     out = tmp_path / "m.json"
@@ -133,9 +160,17 @@ def test_real_episodes_under_a_perturbation(tmp_path: Path) -> None:
                             perturbations=("none", "extrinsic-rot-deg=1"), extra_cameras=())
     res = run_grid(proto, tmp_path / "p.json", workers=1, progress=False)
     rows = res.rows
-    assert len(rows) == 2 and not any(r["error"] for r in rows)
-    assert sorted(r.get("perturb") or "" for r in rows) == ["", "extrinsic-rot-deg=1"]
-    assert res.summary["rows"][0]["overall"]["n"] == 1
+    assert len(rows) == 4 and not any(r["error"] for r in rows)
+    assert sorted(r.get("perturb") or "" for r in rows) == ["", "", "extrinsic-rot-deg=1",
+                                                            "extrinsic-rot-deg=1"]
+    assert sorted(r.get("self_calibrate", True) for r in rows) == [False, False, True, True]
+    assert all(r["overall"]["n"] == 1 for r in res.summary["rows"])
+    calibrated = [r for r in rows if r.get("self_calibrate", True)]
+    assert all(r["calibrate_s"] > 0 for r in calibrated)
+    assert all(r["calibrate_s"] == 0 for r in rows if r.get("self_calibrate") is False)
+    md = markdown_table(res.summary)
+    assert ", uncalibrated" not in md  # the reference is a column, not a line
+    assert "| uncalibrated |" in md
 
 
 def test_cli_runs_a_tiny_grid_and_refuses_bad_specs(tmp_path: Path,
@@ -147,7 +182,7 @@ def test_cli_runs_a_tiny_grid_and_refuses_bad_specs(tmp_path: Path,
     out = tmp_path / "p.json"
     assert main(["bench", "perturb", "--tasks", "button-press", "--seeds", "0", "--cameras",
                  "corner", "--rows", "none", "depth-dropout=0.30", "--extra-cameras", "none",
-                 "--workers", "1", "--no-progress", "--out", str(out)]) == 0
+                 "--no-uncalibrated", "--workers", "1", "--no-progress", "--out", str(out)]) == 0
     summary = json.loads(out.read_text())["summary"]
     assert [r["label"] for r in summary["rows"]] == ["none", "depth-dropout=0.3"]
     assert out.with_suffix(".md").exists()

@@ -150,6 +150,8 @@ class EpisodeSpec:
         image_size: (width, height) in pixels.
         planner: where the episode's program comes from (the built-in library by default).
         perturb: the camera perturbation's canonical spec (``""``: none).
+        self_calibrate: the episode corrects its camera from the robot in the images (the
+            default; False only for a comparison row).
     """
 
     kind: str
@@ -161,13 +163,15 @@ class EpisodeSpec:
     image_size: tuple[int, int] = (320, 240)
     planner: PlannerSpec = field(default_factory=PlannerSpec)
     perturb: str = ""
+    self_calibrate: bool = True
 
     @property
     def key(self) -> str:
-        """Identity of the episode in the journal: ``kind|task|camera|seed[|planner][|perturb=…]``."""
+        """Identity of the episode in the journal:
+        ``kind|task|camera|seed[|planner][|perturb=…][|uncalibrated]``."""
         return row_key({"kind": self.kind, "task": self.task, "camera": self.camera,
                         "seed": self.seed, "planner": self.planner.name,
-                        "perturb": self.perturb})
+                        "perturb": self.perturb, "self_calibrate": self.self_calibrate})
 
 
 EpisodeFn = Callable[[EpisodeSpec], dict[str, Any]]
@@ -179,13 +183,18 @@ def row_key(row: dict[str, Any]) -> str:
     """The identity of a row: ``kind|task|camera|seed``, plus ``|<planner>`` for a GeoManip
     episode whose program did not come from the built-in library (so a resumed run never
     mixes an LLM-planned episode with a library one), plus ``|perturb=<spec>`` for one run
-    under a camera perturbation."""
+    under a camera perturbation, plus ``|uncalibrated`` for one run without the camera's
+    self-calibration."""
     key = f"{row['kind']}|{row['task']}|{row.get('camera') or '-'}|{int(row['seed'])}"
     planner = row.get("planner") or "library"
     if row["kind"] != "expert" and planner != "library":
         key = f"{key}|{planner}"
     perturb = row.get("perturb") or ""
-    return f"{key}|perturb={perturb}" if perturb and row["kind"] != "expert" else key
+    if perturb and row["kind"] != "expert":
+        key = f"{key}|perturb={perturb}"
+    if row.get("self_calibrate", True) is False and row["kind"] != "expert":
+        key = f"{key}|uncalibrated"
+    return key
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -250,6 +259,7 @@ def default_episode(spec: EpisodeSpec) -> dict[str, Any]:
         max_steps=spec.max_steps,
         image_size=spec.image_size,
         perturb=spec.perturb,
+        self_calibrate=spec.self_calibrate,
     )
     if spec.planner.name == "library":
         return run_metaworld_episode(config).bench_row()
@@ -272,6 +282,8 @@ def _run_guarded(fn: EpisodeFn, spec: EpisodeSpec) -> dict[str, Any]:
                            "seed": spec.seed}
     if spec.perturb:
         row["perturb"] = spec.perturb
+    if not spec.self_calibrate:
+        row["self_calibrate"] = False
     try:
         fields = fn(spec)
         row.update(fields)
@@ -406,7 +418,8 @@ def summarize(
     tasks, cameras, seeds = protocol.tasks, protocol.cameras, set(protocol.seeds)
     mine = [r for r in rows if r["kind"] == "geomanip" and r["task"] in tasks
             and r.get("camera") in cameras and int(r["seed"]) in seeds
-            and (r.get("perturb") or "") == protocol.perturb]
+            and (r.get("perturb") or "") == protocol.perturb
+            and r.get("self_calibrate", True) is not False]
     experts = [r for r in rows if r["kind"] == "expert" and r["task"] in tasks
                and int(r["seed"]) in seeds]
     per_cell: dict[str, dict[str, float]] = {}
@@ -742,6 +755,8 @@ def _error_row(spec: EpisodeSpec, error: str) -> dict[str, Any]:
            "success": False, "steps": None, "wall_s": None, "error": error}
     if spec.perturb:
         row["perturb"] = spec.perturb
+    if not spec.self_calibrate:
+        row["self_calibrate"] = False
     return row
 
 

@@ -19,6 +19,7 @@ tasks; another camera that sees the workspace ≥ 90 %; the unperturbed baseline
 
 from __future__ import annotations
 
+import dataclasses
 import statistics
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -51,6 +52,7 @@ DEFAULT_PERTURBATIONS: tuple[str, ...] = (
     "extrinsic-rot-deg=3",
     "extrinsic-trans-cm=2",
     "depth-noise=0.005,depth-dropout=0.1,depth-scale=1.02,extrinsic-rot-deg=2,extrinsic-trans-cm=1",
+    "depth-noise=0.01,depth-dropout=0.3,depth-scale=1.03,extrinsic-rot-deg=3,extrinsic-trans-cm=2",
 )
 """The default perturbation rows (canonical specs; ``""`` is the unperturbed baseline)."""
 
@@ -88,22 +90,28 @@ class PerturbRow:
         perturb: canonical perturbation spec (``""``: none).
         cameras: the cameras its episodes use (one per episode).
         kind: ``"baseline"``, ``"perturbation"`` or ``"camera"`` (an unperturbed other camera).
+        self_calibrate: the episodes correct the camera from the robot in the images; a row
+            without it is the same perturbation's reference (no target).
     """
 
     perturb: str
     cameras: tuple[str, ...]
     kind: str
+    self_calibrate: bool = True
 
     @property
     def label(self) -> str:
-        """The row's name: the spec, ``none`` for the baseline, ``camera <name>``."""
-        if self.kind == "camera":
-            return f"camera {', '.join(self.cameras)}"
-        return self.perturb or "none"
+        """The row's name: the spec, ``none`` for the baseline, ``camera <name>``; a reference
+        row without self-calibration ends in ``, uncalibrated``."""
+        name = f"camera {', '.join(self.cameras)}" if self.kind == "camera" else self.perturb or "none"
+        return name if self.self_calibrate else f"{name}, uncalibrated"
 
     @property
     def target(self) -> float | None:
-        """The success-rate target of issue 9 (None: outside the envelope, no target)."""
+        """The success-rate target of issue 9 (None: outside the envelope or a reference row
+        without self-calibration, no target)."""
+        if not self.self_calibrate:
+            return None
         if self.kind == "baseline":
             return TARGET_BASELINE
         if self.kind == "camera":
@@ -122,6 +130,8 @@ class PerturbProtocol:
         perturbations: canonical specs, one row each (``""``: the baseline).
         extra_cameras: other cameras, one unperturbed row each.
         max_replans, max_steps, image_size: the episode limits (the AVDC protocol's).
+        uncalibrated: also run every row without the camera's self-calibration, in the same
+            run, as its reference.
     """
 
     tasks: tuple[str, ...] = ALL_TASKS
@@ -132,6 +142,7 @@ class PerturbProtocol:
     max_replans: int = 5
     max_steps: int = 500
     image_size: tuple[int, int] = (320, 240)
+    uncalibrated: bool = True
 
     def __post_init__(self) -> None:
         specs = tuple(canonical_spec(s) for s in self.perturbations)
@@ -148,6 +159,8 @@ class PerturbProtocol:
         out = [PerturbRow(s, self.cameras, "perturbation" if s else "baseline")
                for s in self.perturbations]
         out += [PerturbRow("", (c,), "camera") for c in self.extra_cameras]
+        if self.uncalibrated:
+            out += [dataclasses.replace(r, self_calibrate=False) for r in list(out)]
         return tuple(out)
 
     def specs(self) -> list[EpisodeSpec]:
@@ -156,7 +169,8 @@ class PerturbProtocol:
         environment (one per task, shared by every perturbation and camera) for long runs."""
         common: dict[str, Any] = {"max_replans": self.max_replans, "max_steps": self.max_steps,
                                   "image_size": self.image_size}
-        return [EpisodeSpec("geomanip", t, c, s, perturb=row.perturb, **common)
+        return [EpisodeSpec("geomanip", t, c, s, perturb=row.perturb,
+                            self_calibrate=row.self_calibrate, **common)
                 for t in self.tasks for row in self.rows() for c in row.cameras
                 for s in self.seeds]
 
@@ -178,6 +192,7 @@ class PerturbProtocol:
             "max_replans": self.max_replans,
             "max_steps": self.max_steps,
             "image_size": list(self.image_size),
+            "uncalibrated": self.uncalibrated,
         }
 
 
@@ -201,7 +216,8 @@ def summarize_grid(rows: Sequence[dict[str, Any]], protocol: PerturbProtocol,
     for row in protocol.rows():
         mine = [r for r in rows if r["kind"] == "geomanip" and r["task"] in tasks
                 and r.get("camera") in row.cameras and int(r["seed"]) in seeds
-                and (r.get("perturb") or "") == row.perturb]
+                and (r.get("perturb") or "") == row.perturb
+                and (r.get("self_calibrate", True) is not False) == row.self_calibrate]
         target = row.target
         overall = _rate(mine)
         expected = len(protocol.tasks) * len(row.cameras) * len(protocol.seeds)
@@ -209,6 +225,7 @@ def summarize_grid(rows: Sequence[dict[str, Any]], protocol: PerturbProtocol,
             "label": row.label,
             "kind": row.kind,
             "perturb": row.perturb,
+            "self_calibrate": row.self_calibrate,
             "cameras": list(row.cameras),
             "target": target,
             "met": (overall["rate"] >= target - 1e-12
@@ -221,6 +238,7 @@ def summarize_grid(rows: Sequence[dict[str, Any]], protocol: PerturbProtocol,
             "per_task": {t: _rate([r for r in mine if r["task"] == t]) for t in protocol.tasks},
             "per_camera": {c: _rate([r for r in mine if r["camera"] == c]) for c in row.cameras},
             "median_episode_wall_s": _median([r.get("wall_s") for r in mine]),
+            "median_calibrate_s": _median([r.get("calibrate_s") for r in mine]),
         })
     return {
         "protocol": protocol.to_json(),
@@ -250,6 +268,8 @@ def command_line(summary: dict[str, Any]) -> str:
         parts.append("--rows " + " ".join(f"'{s or 'none'}'" for s in proto["perturbations"]))
     if proto["extra_cameras"] != list(DEFAULT_EXTRA_CAMERAS):
         parts.append("--extra-cameras " + (" ".join(proto["extra_cameras"]) or "none"))
+    if not proto.get("uncalibrated", False):
+        parts.append("--no-uncalibrated")
     parts.append(f"--workers {summary['machine'].get('workers')}")
     return " ".join(parts)
 
@@ -275,22 +295,32 @@ def markdown_table(summary: dict[str, Any]) -> str:
         "per episode and camera, drawn from the seed. Success %; target: issue 9's (≥ 98 % "
         "baseline, ≥ 95 % inside the envelope, ≥ 90 % another camera).",
         "",
-        "| perturbation | " + " | ".join(tasks) + " | overall | target | errors | wall (s) |",
-        "|---|" + "---|" * (len(tasks) + 4),
+        "| perturbation | " + " | ".join(tasks) + " | overall | target | uncalibrated | errors "
+        "| wall (s) | calibration (s) |",
+        "|---|" + "---|" * (len(tasks) + 6),
     ]
+    reference = {(r["kind"], r["perturb"], tuple(r["cameras"])): r for r in summary["rows"]
+                 if r.get("self_calibrate", True) is False}
 
     def pct(cell: dict[str, Any]) -> str:
         return "–" if cell["rate"] is None else f"{100 * cell['rate']:.0f}"
 
     for row in summary["rows"]:
+        if row.get("self_calibrate", True) is False:
+            continue
         o = row["overall"]
         overall = "–" if o["rate"] is None else f"**{100 * o['rate']:.1f}** ({o['successes']}/{o['n']})"
         target = "–" if row["target"] is None else f"{100 * row['target']:.0f}"
         if row["met"] is not None:
             target += " ✓" if row["met"] else " ✗"
         wall = "–" if row["median_episode_wall_s"] is None else f"{row['median_episode_wall_s']:.2f}"
+        cal = row.get("median_calibrate_s")
+        cal_s = "–" if cal is None else f"{cal:.3f}"
+        ref = reference.get((row["kind"], row["perturb"], tuple(row["cameras"])))
+        ref_s = ("–" if ref is None or ref["overall"]["rate"] is None
+                 else f"{100 * ref['overall']['rate']:.1f}")
         lines.append(f"| {row['label']} | " + " | ".join(pct(row["per_task"][t]) for t in tasks)
-                     + f" | {overall} | {target} | {row['errors']} | {wall} |")
+                     + f" | {overall} | {target} | {ref_s} | {row['errors']} | {wall} | {cal_s} |")
     incomplete = [r["label"] for r in summary["rows"] if r["episodes"] < r["episodes_expected"]]
     m = summary["machine"]
     lines += [
@@ -298,7 +328,9 @@ def markdown_table(summary: dict[str, Any]) -> str:
         ("Incomplete rows (episodes missing): " + ", ".join(incomplete) + "." if incomplete
          else "Every row is complete."),
         f"Machine: {m.get('platform')}, {m.get('cpu_count')} CPUs, {m.get('workers')} workers; "
-        "wall: median episode wall time.",
+        "wall: median episode wall time; calibration: median time per episode in the camera's "
+        "self-calibration; uncalibrated: overall success % of the same row and seeds without "
+        "it, run in the same grid (–: not run).",
         "",
     ]
     return "\n".join(lines)

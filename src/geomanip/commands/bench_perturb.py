@@ -58,6 +58,9 @@ def register(subparsers: Any, bench_subparsers: Any) -> None:
     p.add_argument("--max-replans", type=int, default=5, help="replans per episode (default 5)")
     p.add_argument("--max-steps", type=int, default=500, help="steps per episode (default 500)")
     p.add_argument("--image-size", default="320x240", help="WIDTHxHEIGHT (default 320x240)")
+    p.add_argument("--no-uncalibrated", action="store_true",
+                   help="skip the reference rows without the camera's self-calibration (by "
+                   "default every row is also run without it, in the same run)")
     p.add_argument("--retry-errors", action="store_true",
                    help="re-run episodes recorded as errors")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -84,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         tasks=tasks, seeds=parse_seeds(args.seeds), cameras=tuple(args.cameras),
         perturbations=tuple(args.rows), extra_cameras=extra,
         max_replans=args.max_replans, max_steps=args.max_steps,
+        uncalibrated=not args.no_uncalibrated,
         image_size=parse_image_size(args.image_size),
     )
     out = Path(args.out)
