@@ -28,7 +28,9 @@ def test_run_writes_result_json(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert doc["success"] is True and doc["task"] == "button-press-topdown"
     assert doc["program"]["source"] == "library"
     assert '<"grasp", "">' in doc["program"]["text"]
-    assert doc["protocol"] == {"max_replans": 5, "max_steps": 500, "image_size": [240, 180]}
+    assert doc["protocol"] == {"max_replans": 5, "max_steps": 500, "image_size": [240, 180],
+                               "perturb": "", "self_calibrate": True}
+    assert doc["calibration"]["fits"] >= 1 and doc["calibration"]["accepted"] >= 1
     moves = [s for s in doc["stages"] if s["kind"] == "move"]
     assert moves and all("costs" in so and "satisfied" in so for s in moves for so in s["solves"])
     assert isinstance(doc["perception"]["gt_mask_parts"], list)
