@@ -458,17 +458,21 @@ def summarize(
             t: _median(r.get("wall_s") for r in experts if r["task"] == t) for t in per_cell
         },
         "gt_mask_fallback_episodes": _fallback_counts(mine),
+        "remembered_episodes": _fallback_counts(mine, "remembered_parts"),
+        "median_calibrate_s": _median(r.get("calibrate_s") for r in mine),
         "expert_success": (sum(bool(r["success"]) for r in experts) / len(experts))
         if experts else None,
         "machine": machine,
     }
 
 
-def _fallback_counts(rows: Sequence[dict[str, Any]]) -> dict[str, int]:
-    """Part → number of episodes in which it used the ground-truth-mask fallback."""
+def _fallback_counts(rows: Sequence[dict[str, Any]], field_name: str = "gt_mask_parts") -> dict[str, int]:
+    """Part → number of episodes that list it under ``field_name``: ``gt_mask_parts`` (a
+    tiny part: fewer than 30 visible pixels, kept as those pixels) or ``remembered_parts``
+    (unseen at some perception: its last seen cloud was used)."""
     counts: dict[str, int] = {}
     for r in rows:
-        for part in r.get("gt_mask_parts") or []:
+        for part in r.get(field_name) or []:
             counts[part] = counts.get(part, 0) + 1
     return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
@@ -549,13 +553,19 @@ def markdown_table(summary: dict[str, Any]) -> str:
         f"including building its seeded environment: "
         f"{sec('expert_median_episode_wall_with_construction_s')} s. "
         f"Median time in perception (rendering depth + segmentation in one pass, parsing) per episode: "
-        f"{sec('median_perceive_s')} s.",
+        f"{sec('median_perceive_s')} s, of which the camera's self-calibration "
+        f"{sec('median_calibrate_s')} s.",
         "The experts read the simulator state (they are the wall-time yardstick, not a method): "
         "they run on MetaWorld's goal-observable layouts of the same seed numbers.",
         "",
-        "Parts that used the ground-truth-mask fallback (too few pixels to select; the paper's "
-        "rule for tiny parts), episodes: "
+        "Tiny parts (1–29 visible pixels: the segmentation of the episode's own image is kept as "
+        "it is, the paper's ground-truth mask for parts too small to select; nothing is ever "
+        "rendered alone), episodes: "
         + (", ".join(f"{k} {v}" for k, v in (summary.get("gt_mask_fallback_episodes") or {}).items())
+           or "none") + ". "
+        "Parts unseen at some perception and taken from memory (their last seen cloud, valid "
+        "while nothing could have moved them), episodes: "
+        + (", ".join(f"{k} {v}" for k, v in (summary.get("remembered_episodes") or {}).items())
            or "none") + ".",
         "",
         f"Machine: {summary['machine'].get('platform')}, {summary['machine'].get('cpu_count')} "
