@@ -39,6 +39,29 @@ def test_run_writes_result_json(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert "success" in capsys.readouterr().out
 
 
+def test_run_with_a_miscalibrated_camera_corrects_it(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    """``--perturb`` perturbs what the camera reports and the episode still succeeds, the
+    recorded correction undoing about the drawn 3°; ``--no-self-calibration`` records none; a
+    bad spec is exit 2 naming the valid keys."""
+    out = tmp_path / "run"
+    rc = main(["run", "metaworld:basketball", "--seed", "2", "--camera", "corner",
+               "--out", str(out), "--perturb", "extrinsic-rot-deg=3.0"])
+    assert rc == 0
+    doc = json.loads((out / "result.json").read_text())
+    assert doc["protocol"]["perturb"] == "extrinsic-rot-deg=3"
+    assert doc["success"] is True
+    assert abs(doc["calibration"]["correction"]["rotation_deg"] - 3.0) < 0.3
+    rc = main(["run", "metaworld:basketball", "--seed", "2", "--camera", "corner",
+               "--out", str(tmp_path / "raw"), "--no-self-calibration"])
+    assert rc == 0
+    raw = json.loads((tmp_path / "raw" / "result.json").read_text())
+    assert raw["protocol"]["self_calibrate"] is False and raw["calibration"] == {}
+    assert main(["run", "metaworld:basketball", "--out", str(tmp_path / "bad"),
+                 "--perturb", "extrinsic-rot=3"]) == 2
+    assert "extrinsic-rot-deg" in capsys.readouterr().err
+
+
 def test_run_video_is_written(tmp_path: Path) -> None:
     """--video writes an MP4 of upright frames beside result.json."""
     out = tmp_path / "vid"

@@ -104,6 +104,14 @@ def register(subparsers: Any, bench_subparsers: Any) -> None:
     p.add_argument("--max-replans", type=int, default=5, help="replans allowed (default 5)")
     p.add_argument("--max-steps", type=int, default=500, help="steps allowed (default 500)")
     p.add_argument("--image-size", default="320x240", help="WIDTHxHEIGHT (default 320x240)")
+    from geomanip.envs.perturb import valid_keys
+
+    p.add_argument("--perturb", default="", metavar="SPEC",
+                   help="perturb what the camera reports, e.g. 'extrinsic-rot-deg=3,"
+                   f"depth-scale=1.03'; keys: {valid_keys()}")
+    p.add_argument("--no-self-calibration", action="store_true",
+                   help="use the camera's reported extrinsics and depth as they are (by "
+                   "default they are corrected online from the robot seen in the images)")
     from geomanip.commands.planner_args import add_planner_arguments
 
     add_planner_arguments(p)
@@ -124,9 +132,13 @@ def run(args: argparse.Namespace) -> int:
     size = parse_image_size(args.image_size)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    from geomanip.envs.perturb import canonical_spec
+
     config = EpisodeConfig(task=task, seed=args.seed, camera=args.camera,
                            max_replans=args.max_replans, max_steps=args.max_steps,
-                           image_size=size, video=bool(args.video))
+                           image_size=size, video=bool(args.video),
+                           perturb=canonical_spec(args.perturb),
+                           self_calibrate=not args.no_self_calibration)
     from geomanip.bench.metaworld_runner import write_json_atomic
     from geomanip.commands.planner_args import planner_from_args
     from geomanip.errors import GeomanipError
