@@ -20,8 +20,8 @@ ALLOWED = frozenset({
     "close", "steps", "max_steps",
     # scoring only: read by the episode to stop at success and to record it
     "success",
-    # proprioception and acting
-    "ee_pose", "gripper_opening", "hold", "holding",
+    # proprioception and acting; the robot's own reachable box (its kinematic limits)
+    "ee_pose", "gripper_opening", "hold", "holding", "reach_box",
     # scene knowledge that is no state: the segmenter's label set, and whether an object
     # category can be lifted at all (hinged and fixed objects cannot)
     "candidate_parts", "part_lifts",

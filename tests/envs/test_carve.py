@@ -1,4 +1,5 @@
-"""The shelf's middle stack is carved from the cameras alone (real MuJoCo).
+"""The shelf's middle stack is carved from the cameras alone (real MuJoCo), by perception
+(:mod:`geomanip.perception.carve`) from the observation the adapter gives.
 
 The simulator's shelf pose is read here, in the tests only, to check what the cameras gave.
 """
@@ -6,8 +7,8 @@ The simulator's shelf pose is read here, in the tests only, to check what the ca
 from __future__ import annotations
 
 import ast
+import dataclasses
 import inspect
-import textwrap
 from collections.abc import Iterator
 
 import numpy as np
@@ -19,11 +20,11 @@ from geomanip.envs.metaworld import (
     GRIPPER_ROTATION,
     PERCEPTION_CAMERAS,
     MetaWorldEnv,
-    _support_height,
 )
 from geomanip.geometry.pose import Pose
-from geomanip.perception import frame_fit
+from geomanip.perception import carve, frame_fit
 from geomanip.perception.backproject import backproject, backproject_observation
+from geomanip.perception.carve import carved_segmentation, support_height
 from geomanip.perception.frame_fit import UprightFrame, fit_upright_frame
 
 SEEDS = tuple(range(6))
@@ -80,11 +81,11 @@ def _shelf_mask(env: MetaWorldEnv, obs: Observation) -> NDArray[np.bool_]:
 
 
 def _fit(env: MetaWorldEnv, obs: Observation, depth: NDArray[np.floating] | None = None) -> UprightFrame:
-    """The frame ``_carve`` fits: the whole shelf's points, the table's median height near it."""
+    """The frame the carve fits: the whole shelf's points, the table's median height near it."""
     depth_m = obs.depth_m if depth is None else depth
     points = _points(obs, _shelf_mask(env, obs), depth_m)
     table = _points(obs, obs.segmentation == _ids(env)[2], depth_m)
-    return fit_upright_frame(points, support_z_m=_support_height(table, points))
+    return fit_upright_frame(points, support_z_m=support_height(table, points))
 
 
 def _arm_in_front(env: MetaWorldEnv) -> None:
@@ -113,7 +114,7 @@ def test_fitted_frame_matches_the_simulators_shelf_pose(shelf: MetaWorldEnv, cam
 
 def _carved_points(env: MetaWorldEnv, obs: Observation) -> NDArray[np.float64]:
     _, middle_id, _ = _ids(env)
-    return backproject_observation(obs, obs.segmentation == middle_id)
+    return backproject_observation(obs, carved_segmentation(obs) == middle_id)
 
 
 @pytest.mark.parametrize("camera", PERCEPTION_CAMERAS)
@@ -137,7 +138,7 @@ def test_carved_middle_stack_lies_in_the_true_region(shelf: MetaWorldEnv, camera
             assert near.mean() >= 0.97, (seed, occlude, near.mean())
             whole_mask = _shelf_mask(shelf, obs) & (obs.depth_m > 0)
             whole = _points(obs, whole_mask, obs.depth_m)
-            carved_flags = obs.segmentation[whole_mask] == middle_id
+            carved_flags = carved_segmentation(obs)[whole_mask] == middle_id
             truly = np.all(np.abs(_true_region_local(shelf, whole) - REGION_CENTRE) <= REGION_HALF, axis=1)
             assert carved_flags[truly].mean() >= 0.90, (seed, occlude, carved_flags[truly].mean())
             centre = np.mean(np.quantile(points, [0.02, 0.98], axis=0), axis=0)
@@ -162,10 +163,20 @@ def _perturbed(depth: NDArray[np.float32], rng: np.random.Generator, kind: str) 
     return np.where(rng.random(d.shape) < 0.3, 0.0, d)
 
 
-def _uncarved(env: MetaWorldEnv, obs: Observation) -> NDArray[np.int32]:
-    """The segmentation before the carve: the middle stack's pixels given back to the shelf."""
-    shelf_id, middle_id, _ = _ids(env)
-    return np.where(obs.segmentation == middle_id, shelf_id, obs.segmentation).astype(np.int32)
+def test_the_adapter_leaves_the_carve_to_perception(shelf: MetaWorldEnv) -> None:
+    """The adapter's segmentation has the whole shelf (no middle-stack pixel) and lists the
+    part to carve; perception's candidates have the middle stack, taken from the shelf."""
+    from geomanip.perception.candidates import candidates
+
+    shelf.reset(0)
+    obs = shelf.observe("corner", rgb=False)
+    shelf_id, middle_id, _ = _ids(shelf)
+    assert not (obs.segmentation == middle_id).any()
+    assert [c.label for c in obs.carves] == ["shelf.middle"]
+    by = {c.label: c for c in candidates(obs)}
+    assert by["shelf.middle"].pixel_count > 100
+    assert not (by["shelf.middle"].mask & by["shelf"].mask).any()
+    assert (by["shelf.middle"].mask | by["shelf"].mask).sum() == (obs.segmentation == shelf_id).sum()
 
 
 @pytest.mark.parametrize("kind", ["noise", "dropout", "scale+", "scale-", "combined"])
@@ -184,7 +195,7 @@ def test_carve_holds_up_under_depth_error(shelf: MetaWorldEnv, kind: str) -> Non
         for camera in PERCEPTION_CAMERAS:
             obs = shelf.observe(camera, rgb=False)
             depth = _perturbed(obs.depth_m, rng, kind).astype(np.float32)
-            carved = shelf._carve(_uncarved(shelf, obs), depth, camera, obs.intrinsics, obs.T_world_camera)
+            carved = carved_segmentation(dataclasses.replace(obs, depth_m=depth))
             mask = _shelf_mask(shelf, obs) & (depth > 0)
             clean_local = _true_region_local(shelf, _points(obs, mask, obs.depth_m))
             truth = np.all(np.abs(clean_local - REGION_CENTRE) <= REGION_HALF, axis=1)
@@ -202,14 +213,15 @@ class _Poisoned:
 
 
 def test_the_carve_reads_no_simulator_state(shelf: MetaWorldEnv, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Given the camera's K and T, the carve reads nothing of the simulator (no body pose,
-    no model) and labels the same pixels as from the live environment."""
+    """The carve reads only the observation: with the simulator poisoned (any attribute read
+    fails) it labels the same pixels as before."""
     shelf.reset(3)
     obs = shelf.observe("corner", rgb=False)
-    seg = _uncarved(shelf, obs)
+    before = np.array(carved_segmentation(obs))
+    carve._cache.clear()
     monkeypatch.setattr(shelf, "_mw", _Poisoned())
-    got = shelf._carve(seg, obs.depth_m, "corner", obs.intrinsics, obs.T_world_camera)
-    np.testing.assert_array_equal(got, obs.segmentation)
+    got = carved_segmentation(obs)
+    np.testing.assert_array_equal(got, before)
     _, middle_id, _ = _ids(shelf)
     assert (got == middle_id).sum() > 100
 
@@ -218,12 +230,8 @@ FORBIDDEN = {"xpos", "xmat", "xquat", "qpos", "body_pos", "body_quat", "geom_xpo
 
 
 def test_no_pose_is_named_in_the_carve_or_the_fit() -> None:
-    """Neither ``_carve`` nor the frame-fit module names a simulator pose attribute."""
-    sources = {
-        "_carve": textwrap.dedent(inspect.getsource(MetaWorldEnv._carve)),
-        "_support_height": inspect.getsource(_support_height),
-        "frame_fit": inspect.getsource(frame_fit),
-    }
+    """Neither the carve nor the frame-fit module names a simulator pose attribute."""
+    sources = {"carve": inspect.getsource(carve), "frame_fit": inspect.getsource(frame_fit)}
     for name, source in sources.items():
         names = {n.attr for n in ast.walk(ast.parse(source)) if isinstance(n, ast.Attribute)}
         names |= {n.id for n in ast.walk(ast.parse(source)) if isinstance(n, ast.Name)}

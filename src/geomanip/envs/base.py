@@ -58,6 +58,30 @@ class CandidatePart:
 
 
 @dataclass(frozen=True)
+class CarveSpec:
+    """A part the segmentation does not give (a shelf's middle level), to be carved from a
+    candidate's own mask and cloud by perception (:mod:`geomanip.perception.carve`) — after
+    the camera's self-calibration, like every other geometry.
+
+    Attributes:
+        segment_id: the carved part's candidate id.
+        label: its label.
+        source_id: the candidate whose pixels it takes over (the whole shelf).
+        region: ``(centre, half_size)`` of a box in the source's upright frame fitted from
+            its points (origin: the bottom centre of its front face; x across, y from the
+            front to the back, z up), metres.
+        support_id: the candidate the source stands on (the table), whose median height near
+            the source is the frame's bottom; ``None``: the source's lowest points.
+    """
+
+    segment_id: int
+    label: str
+    source_id: int
+    region: tuple[tuple[float, float, float], tuple[float, float, float]]
+    support_id: int | None = None
+
+
+@dataclass(frozen=True)
 class Observation:
     """One camera's view plus proprioception, at one instant.
 
@@ -82,6 +106,8 @@ class Observation:
             or ``None``. With ``robot_mask`` it lets the camera be checked against the robot
             (:mod:`geomanip.perception.calibration`).
         robot_normals: (N, 3) unit surface normals at ``robot_points``, or ``None``.
+        carves: parts to carve from candidates' clouds (:class:`CarveSpec`); their pixels are
+            the source's in ``segmentation`` until perception carves them.
     """
 
     camera: str
@@ -97,6 +123,7 @@ class Observation:
     robot_mask: NDArray[np.bool_] | None = None
     robot_points: NDArray[np.float64] | None = None
     robot_normals: NDArray[np.float64] | None = None
+    carves: tuple[CarveSpec, ...] = ()
 
     def require_rgb(self, who: str) -> NDArray[np.uint8]:
         """The colour image, for a consumer that cannot work without it.

@@ -33,8 +33,8 @@ from numpy.typing import NDArray
 
 from geomanip.envs.base import (
     BACKGROUND,
-    CameraIntrinsics,
     CandidatePart,
+    CarveSpec,
     ExecutionReport,
     Observation,
 )
@@ -49,7 +49,7 @@ from geomanip.envs.render import (
     upright,
 )
 from geomanip.envs.robot_model import RobotSurface
-from geomanip.errors import EnvError, PerceptionError
+from geomanip.errors import EnvError
 from geomanip.geometry.pose import Pose
 
 logger = logging.getLogger(__name__)
@@ -187,36 +187,6 @@ def _with_support(resolved: list[_PartGeoms], spec: SceneSpec) -> list[_PartGeom
     return out
 
 
-SUPPORT_RADIUS_M = 0.4
-"""Support points within this horizontal distance of a carved source's median give its
-bottom height, metres."""
-
-MIN_SUPPORT_POINTS = 50
-"""Fewest support points near the source for their median height to be used."""
-
-CARVE_MEDIAN_HALF = 2
-"""A noisy camera's source pixels are carved by their median depth over a 5 × 5 window of the
-source's pixels (:func:`~geomanip.perception.depth_filter.masked_median_depth`)."""
-
-CARVE_DENOISE_ABOVE_M = 0.002
-"""Depth noise (robust σ, :func:`~geomanip.perception.depth_filter.depth_noise_m`) above
-which the carve denoises first, metres (a rendered depth: ~0)."""
-
-
-def _support_height(support: NDArray[np.float64], source: NDArray[np.float64]) -> float | None:
-    """The median height of the ``support`` points (N, 3) within :data:`SUPPORT_RADIUS_M`
-    (horizontally) of the median of the ``source`` points, metres; ``None`` when fewer than
-    :data:`MIN_SUPPORT_POINTS` are there. The table is a plane, so depth noise does not bias
-    its median."""
-    if len(support) == 0 or len(source) == 0:
-        return None
-    centre = np.median(source[:, :2], axis=0)
-    near = np.linalg.norm(support[:, :2] - centre, axis=1) < SUPPORT_RADIUS_M
-    if int(near.sum()) < MIN_SUPPORT_POINTS:
-        return None
-    return float(np.median(support[near, 2]))
-
-
 class MetaWorldGroundTruth:
     """Simulator state, for TESTS AND SCORING ONLY — never for the planner or perception.
 
@@ -301,7 +271,9 @@ class MetaWorldEnv:
         for part in self._parts:
             if part.carve_from is None:
                 self._geom_to_segment[list(part.geom_ids)] = part.segment_id
-        self._carved = tuple(p for p in self._parts if p.carve_from is not None)
+        self._carves = tuple(
+            CarveSpec(p.segment_id, p.label, p.carve_from, p.region, p.support)
+            for p in self._parts if p.carve_from is not None and p.region is not None)
         robot_root = _body_id(model, "base")
         self._robot_geoms = np.array(sorted(
             g for b in _subtree(model, robot_root) for g in _visual_geoms(model, b)), dtype=np.int64)
@@ -377,7 +349,7 @@ class MetaWorldEnv:
         view = self._renderer.render(data, camera, rgb=rgb)
         K = camera_intrinsics(model, camera, self._width, self._height)
         T = camera_pose_cv(model, data, camera)
-        seg = self._segments(view, camera, K, T)
+        seg = self._segments(view)
         robot = self.robot_points()
         present = set(np.flatnonzero(np.bincount(seg.ravel() + 1)) - 1)
         candidates = tuple(
@@ -397,6 +369,7 @@ class MetaWorldEnv:
             robot_mask=np.isin(view.geom_ids, self._robot_geoms),
             robot_points=robot[0],
             robot_normals=robot[1],
+            carves=self._carves,
         )
 
     def robot_points(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -648,72 +621,13 @@ class MetaWorldEnv:
         frame = upright(view.rgb, camera_pose_cv(model, data, self._video_camera))
         self._frames.append(np.asarray(frame, dtype=np.uint8))
 
-    def _segments(
-        self,
-        view: RenderedView,
-        camera: str,
-        K: CameraIntrinsics | None = None,
-        T: NDArray[np.float64] | None = None,
-    ) -> NDArray[np.int32]:
-        """Candidate id per pixel of ``view`` (``BACKGROUND`` where no part's geom was hit),
-        the carved parts included (``K``, ``T``: the camera's, when the caller has them)."""
-        seg = self._geom_to_segment[np.where(view.geom_ids >= 0, view.geom_ids, self._mw.model.ngeom)]
-        return self._carve(seg, view.depth_m, camera, K, T)
-
-    def _carve(
-        self,
-        seg: NDArray[np.int32],
-        depth_m: NDArray[np.float32],
-        camera: str,
-        K: CameraIntrinsics | None = None,
-        T: NDArray[np.float64] | None = None,
-    ) -> NDArray[np.int32]:
-        """Give carved parts the pixels of their source part whose surface point lies in their
-        region, a box in the source's frame *fitted from this image*.
-
-        Cameras only: the source's pixels (the segmentation render's whole-object mask) are
-        back-projected with this depth and the camera's ``K``, ``T``; the source's upright
-        frame is fitted to those points (:func:`~geomanip.perception.frame_fit.fit_upright_frame`),
-        its bottom at the median height of the support's points near it (the table); the
-        pixels whose point lies in ``region`` in that frame become the carved part. No body
-        pose is read. A source too small or too hidden to fit leaves the part unseen."""
-        if not self._carved:
-            return seg
-        from geomanip.perception.backproject import DEFAULT_MAX_DEPTH_M, backproject
-        from geomanip.perception.depth_filter import depth_noise_m, masked_median_depth
-        from geomanip.perception.frame_fit import fit_upright_frame, points_in_region
-
-        if K is None:
-            K = camera_intrinsics(self._mw.model, camera, self._width, self._height)
-        if T is None:
-            T = camera_pose_cv(self._mw.model, self._mw.data, camera)
-        usable = np.isfinite(depth_m) & (depth_m > 0) & (depth_m < DEFAULT_MAX_DEPTH_M)
-        out = seg.copy()
-        for part in self._carved:
-            assert part.region is not None and part.carve_from is not None
-            # The pixels backproject keeps, so that points[i] is pixel (rows[i], cols[i]).
-            valid = (seg == part.carve_from) & usable
-            if not valid.any():
-                continue
-            rows, cols = np.nonzero(valid)
-            # A noisy camera's depth is denoised first (the source's own pixels' median), so
-            # that its pixels near the region's faces do not flip in and out of it; a clean one
-            # is not (the median erodes the thin front edges the fit measures).
-            depth: NDArray[np.floating] = depth_m
-            if depth_noise_m(depth_m, valid) > CARVE_DENOISE_ABOVE_M:
-                depth = masked_median_depth(depth_m, valid, CARVE_MEDIAN_HALF)
-            points = backproject(valid, depth, K, T)
-            support_z = None
-            if part.support is not None:
-                support_z = _support_height(backproject((seg == part.support) & usable, depth_m, K, T), points)
-            try:
-                frame = fit_upright_frame(points, support_z_m=support_z)
-            except PerceptionError as exc:
-                logger.debug("%s: no %s from %s: %s", self.name, part.label, camera, exc)
-                continue
-            inside = points_in_region(frame, points, part.region)
-            out[rows[inside], cols[inside]] = part.segment_id
-        return out
+    def _segments(self, view: RenderedView) -> NDArray[np.int32]:
+        """Candidate id per pixel of ``view`` (``BACKGROUND`` where no part's geom was hit).
+        Carved parts (:attr:`Observation.carves`) are not labelled here: perception carves
+        them from their source's pixels, on the calibrated observation."""
+        return np.asarray(
+            self._geom_to_segment[np.where(view.geom_ids >= 0, view.geom_ids, self._mw.model.ngeom)],
+            dtype=np.int32)
 
     def _part_by_segment(self, segment_id: int) -> _PartGeoms:
         if not 0 <= segment_id < len(self._parts):

@@ -54,9 +54,22 @@ class CandidateSource(Protocol):
 
 
 def candidates(obs: Observation) -> list[CandidateMask]:
-    """The observation's per-part segmentation masks, one per listed candidate, in order."""
-    seg = np.asarray(obs.segmentation)
-    return [CandidateMask(c.segment_id, c.label, seg == c.segment_id) for c in obs.candidates]
+    """The observation's per-part segmentation masks, one per listed candidate, in order, then
+    the parts carved from them (:mod:`geomanip.perception.carve`; their pixels leave their
+    source's mask), each where it has pixels."""
+    if not obs.carves:
+        seg = np.asarray(obs.segmentation)
+        return [CandidateMask(c.segment_id, c.label, seg == c.segment_id) for c in obs.candidates]
+    from geomanip.perception.carve import carved_segmentation
+
+    seg = carved_segmentation(obs)
+    out = [CandidateMask(c.segment_id, c.label, seg == c.segment_id) for c in obs.candidates]
+    listed = {c.segment_id for c in obs.candidates}
+    for spec in obs.carves:
+        mask = seg == spec.segment_id
+        if spec.segment_id not in listed and mask.any():
+            out.append(CandidateMask(spec.segment_id, spec.label, mask))
+    return out
 
 
 def union(members: Sequence[CandidateMask]) -> CandidateMask:
