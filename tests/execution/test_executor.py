@@ -191,10 +191,12 @@ def test_geometry_comes_only_from_the_adapter_interface() -> None:
 def test_a_part_hidden_under_the_held_hammer_is_remembered() -> None:
     """The nail's head is hidden under the hammer from ``corner`` (no visible pixel at the
     strike): through the sensors-only proxy the episode succeeds with the nail's cloud from
-    memory (its last view, before the hand came near), recorded as remembered."""
+    memory (its last view, before the hand came near), recorded as remembered. (Seed 8: since
+    the first look moves the arm out of the way when it hides a part, seed 7's strike sees a
+    few pixels of the nail.)"""
     from geomanip.execution.episode import cached_env
 
-    config = EpisodeConfig(task="hammer", seed=7, camera="corner")
+    config = EpisodeConfig(task="hammer", seed=8, camera="corner")
     res = run_metaworld_episode(config, env=_SensorsOnly(cached_env(config)))
     assert res.success and not res.error
     recalled = [(rep["step"], r) for rep in res.perception for r in rep.get("remembered", ())]
@@ -274,12 +276,16 @@ def test_offline_episode_renders_no_colour_and_closes_on_nothing_without_waiting
 def test_each_stage_is_solved_from_an_observation_of_its_own_start() -> None:
     """Perception is lazy but never stale: every stage that reads object parts parses them
     from a render made at the step the stage started (the previous stage's end); stages that
-    read only the robot (door-open's relative moves) need no render of their own."""
+    read only the robot (door-open's relative moves) need no render of their own. (The first
+    stage starts where the first look ended: after moving the arm out of the way, if it hid a
+    part, and rendering again.)"""
     res = run_metaworld_episode(EpisodeConfig(task="door-open", seed=2, camera="corner"))
     assert res.success
     lib = load_program("metaworld", "door-open").program
     parsed_at = {rep["step"] for rep in res.perception}
-    step = 0
+    looks = [rep for rep in res.perception if "look_away" in rep]
+    step = res.steps - sum(record["steps"] for record in res.stages)
+    assert step == sum(rep["look_away_steps"] for rep in looks)
     needs_parts = 0
     for record in res.stages:
         stage = lib.stage(record["stage"])
@@ -289,7 +295,7 @@ def test_each_stage_is_solved_from_an_observation_of_its_own_start() -> None:
             assert step in parsed_at, (record["stage"], step, sorted(parsed_at))
         step += record["steps"]
     assert needs_parts == 2
-    assert res.perceptions == 2 < len(res.stages)
+    assert res.perceptions == 2 + len(looks) < len(res.stages)
 
 
 def test_the_result_lists_every_part_that_used_the_ground_truth_mask() -> None:

@@ -92,6 +92,13 @@ from geomanip.errors import (
     PerceptionError,
     RelationError,
 )
+from geomanip.execution.occlusion import (
+    Occlusion,
+    hidden_region,
+    look_away_pose,
+    robot_occlusion,
+    scene_points,
+)
 from geomanip.execution.replan import ReplanBudget, estimate_translation
 from geomanip.execution.stage_machine import StageContext, StageOutcome
 from geomanip.geometry.clouds import PartClouds
@@ -192,6 +199,17 @@ class ExecutorConfig:
         self_calibrate: correct every observation's extrinsics and depth scale by the robot
             seen in it (:class:`~geomanip.perception.calibration.SelfCalibrator`) before it is
             parsed; observations without the robot's mask and model pass unchanged.
+        look_away: when a part the robot must rely on is partly hidden by the robot (robot
+            pixels in front of it border its mask, :func:`~geomanip.execution.occlusion.
+            robot_occlusion`) at the episode's first look, or unseen when a stage needs it, the
+            arm moves to a look-away pose (:func:`~geomanip.execution.occlusion.
+            look_away_pose`) and the camera looks again; a part partly hidden later is taken
+            from memory when a fuller, unhidden view of it is remembered.
+        reach_low_m, reach_high_m: the box the hand can be sent to (MetaWorld's mocap box),
+            where look-away poses are chosen.
+        robot_shoulder_m: the robot's fixed shoulder (world), one end of the arm's capsule.
+        arm_radius_m: the radius of the arm's capsule (shoulder to fingertips).
+        look_away_heights_m: the hand heights look-away poses are chosen among.
         solver: sub-goal / path solver settings (translation-only in MetaWorld).
     """
 
@@ -227,6 +245,12 @@ class ExecutorConfig:
     unfelt_drop_m: float = 0.04
     observe_rgb: bool = True
     self_calibrate: bool = True
+    look_away: bool = True
+    reach_low_m: tuple[float, float, float] = (-0.5, 0.4, 0.05)
+    reach_high_m: tuple[float, float, float] = (0.5, 1.0, 0.5)
+    robot_shoulder_m: tuple[float, float, float] = (0.0, 0.0, 0.3)
+    arm_radius_m: float = 0.06
+    look_away_heights_m: tuple[float, ...] = (0.25, 0.35)
     solver: SolverConfig = field(default_factory=lambda: SolverConfig(translation_only=True))
 
 
@@ -302,12 +326,14 @@ class EpisodeOver(GeomanipError):
 @dataclass(frozen=True)
 class _Remembered:
     """A part's last seen cloud (world points), the step it was seen at and the visible
-    pixels it came from (``tiny``: fewer than the parser's ``min_pixels``)."""
+    pixels it came from (``tiny``: fewer than the parser's ``min_pixels``; ``occluded``: partly
+    hidden by the robot then)."""
 
     cloud: NDArray[np.float64]
     step: int
     pixels: int
     tiny: bool = False
+    occluded: bool = False
 
 
 def _near_path(points: NDArray[np.float64], path: NDArray[np.float64], radius_m: float,
@@ -335,6 +361,27 @@ def _near_path(points: NDArray[np.float64], path: NDArray[np.float64], radius_m:
         if float(np.min(np.linalg.norm(Q - a[k] - t[:, None] * ab[k], axis=1))) <= radius_m:
             return True
     return False
+
+
+CONFIRM_MEDIAN_M = 0.005
+"""A partial view confirms a remembered cloud when its points' median distance to it is at
+most this ..."""
+CONFIRM_MAX_M = 0.015
+"""... and their 90th percentile at most this (metres)."""
+
+
+def _confirms(visible: NDArray[np.float64], remembered: NDArray[np.float64]) -> bool:
+    """Whether the ``visible`` points (N, 3) of a partly hidden part lie on its ``remembered``
+    cloud (M, 3): nearest-neighbour distances with median ≤ :data:`CONFIRM_MEDIAN_M` and 90th
+    percentile ≤ :data:`CONFIRM_MAX_M` — the part has not moved since it was seen whole."""
+    from scipy.spatial import cKDTree
+
+    V = np.asarray(visible, dtype=np.float64).reshape(-1, 3)
+    R = np.asarray(remembered, dtype=np.float64).reshape(-1, 3)
+    if len(V) < 3 or not len(R):
+        return False
+    d, _ = cKDTree(R).query(V)
+    return bool(np.median(d) <= CONFIRM_MEDIAN_M and np.percentile(d, 90) <= CONFIRM_MAX_M)
 
 
 def _vec(a: Any) -> list[float]:
@@ -522,6 +569,8 @@ class StageExecutor:
         self._reverse_turns: set[int] = set()
         self._contact_ahead_m = 0.0
         self._memory: dict[PartRef, _Remembered] = {}
+        self._stale: dict[PartRef, _Remembered] = {}  # forgotten: restored only if confirmed
+        self._stale_ok: set[PartRef] = set()  # stale views usable (unseen after a look again)
         self._looked_again: set[int] = set()
         self.home: Pose | None = None
         self.calibrator: Any = None
@@ -625,6 +674,7 @@ class StageExecutor:
         entries = {str(e.get("part")): e for e in report.get("parts") or ()}
         unseen = {str(u.get("part")) for u in report.get("unseen") or ()}
         remembered: list[dict[str, Any]] = []
+        occluded: list[dict[str, Any]] = []
         missing: list[str] = []
         step = int(report.get("step", self.env.steps))
         gt_parts = list(report.get("gt_mask_parts") or ())
@@ -642,21 +692,60 @@ class StageExecutor:
                     if not mem.tiny and p.key in gt_parts:
                         gt_parts.remove(p.key)
                     continue
-                self._memory[p] = _Remembered(np.asarray(got[p]).copy(), step, pixels, tiny)
+                occ = self._occlusion(got[p])
+                if occ is not None and occ.occluded:
+                    occluded.append({"part": p.key, "pixels": occ.pixels,
+                                     "robot_front_px": occ.robot_front})
+                    why = "partly hidden by the robot now; a fuller unhidden view is remembered"
+                    stale = self._stale.get(p)
+                    if (mem is None and stale is not None
+                            and _confirms(np.asarray(got[p]), stale.cloud)):
+                        # forgotten because the hand passed near, but what is visible now
+                        # lies where it was: it did not move
+                        mem = self._memory[p] = self._stale.pop(p)
+                        why += " (forgotten when the hand passed near; the visible points confirm it)"
+                    if (mem is not None and not mem.occluded and not mem.tiny
+                            and mem.pixels > pixels):
+                        got[p] = mem.cloud.copy()
+                        remembered.append({"part": p.key, "last_seen_step": mem.step,
+                                           "pixels_then": mem.pixels, "pixels_now": pixels,
+                                           "why": why})
+                        continue
+                self._memory[p] = _Remembered(np.asarray(got[p]).copy(), step, pixels, tiny,
+                                              occ is not None and occ.occluded)
+                self._stale.pop(p, None)
             elif p.key in unseen:
+                why = "unseen now"
+                if mem is None and p in self._stale_ok and p in self._stale:
+                    # still unseen after the arm moved out of the way: its last view, taken
+                    # before the hand passed near it, is the best estimate there is
+                    mem = self._stale[p]
+                    why = ("unseen after looking again; its last view (before the hand passed "
+                           "near it) is used")
                 if mem is None:
                     missing.append(p.key)
                     continue
                 got[p] = mem.cloud.copy()
                 remembered.append({"part": p.key, "last_seen_step": mem.step,
                                    "pixels_then": mem.pixels, "pixels_now": 0,
-                                   "why": "unseen now"})
+                                   "why": why})
                 if mem.tiny and p.key not in gt_parts:
                     gt_parts.append(p.key)
         report["gt_mask_parts"] = gt_parts
         if remembered:
             report["remembered"] = remembered
+        if occluded:
+            report["occluded_by_robot"] = occluded
         return missing
+
+    def _occlusion(self, cloud: NDArray[np.float64]) -> Occlusion | None:
+        """How the robot hides the part seen as ``cloud`` in the current observation
+        (:func:`~geomanip.execution.occlusion.robot_occlusion`); ``None`` when
+        :attr:`ExecutorConfig.look_away` is off or the observation has no robot mask."""
+        obs = self._obs
+        if not self.config.look_away or obs is None or obs.robot_mask is None:
+            return None
+        return robot_occlusion(obs, np.asarray(cloud, dtype=np.float64))
 
     def _forget_near(self, path: Sequence[NDArray[np.float64]] | NDArray[np.float64]) -> None:
         """Forget the remembered parts of every object that the hand's motion along ``path``
@@ -688,7 +777,7 @@ class StageExecutor:
                 near = _near_path(pts, H, cfg.memory_contact_m, carried)
             if near:
                 for p in parts:
-                    del self._memory[p]
+                    self._stale[p] = self._memory.pop(p)
                 log.debug("forgot %s: the hand passed near it", ", ".join(p.key for p in parts))
 
     def _observe(self) -> Observation:
@@ -1490,10 +1579,11 @@ class StageExecutor:
 
     def _look_again(self, number: int, record: StageRecord, why: str) -> bool:
         """A part the stage reads is unseen and not remembered: move the arm out of the line
-        of sight — back to :attr:`home` (above the workspace, where the first view saw the
-        scene; a held object goes with the hand) — and let the stage look again, once per
-        stage, for one replan. False (the stage fails) when it looked again already, no replan
-        is left, or the hand holds a part that cannot be lifted (it would drag it)."""
+        of sight — to the look-away pose that covers least of where the part may be hidden
+        (:meth:`_look_away`; back to :attr:`home` when ``look_away`` is off; a held object goes
+        with the hand) — and let the stage look again, once per stage, for one replan. False
+        (the stage fails) when it looked again already, no replan is left, or the hand holds a
+        part that cannot be lifted (it would drag it)."""
         if number in self._looked_again or self.home is None:
             return False
         if self._attached is not None and self._attached.anchored:
@@ -1501,17 +1591,67 @@ class StageExecutor:
         if not self.budget.take(f"stage {number}: look again ({why})"):
             return False
         self._looked_again.add(number)
+        if self.config.look_away:
+            obs, _ = self._fresh(())
+            region = hidden_region(obs, None)
+            for part, mem in [*self._memory.items(), *self._stale.items()]:
+                # remembered parts (forgotten ones too): keep them in view
+                if self._attached is None or part.obj != self._attached.target.obj:
+                    region |= hidden_region(obs, mem.cloud)
+            self._stale_ok = set(self._stale)
+            entry = self._look_away(region, record, why)
+            record.solves.append({"look_again": f"{why}; the arm moves out of the line of sight",
+                                  **entry})
+            return True
         record.solves.append({"look_again": f"{why}; the arm moves back to its home pose to look again"})
         self._track([Pose(np.asarray(self.home.rotation), np.asarray(self.home.translation))],
                     record, closed=self._closed, label="out of the line of sight (look again)")
         return True
 
-    def _first_look(self, obs: Observation) -> None:
+    def _reach_box(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The box the hand can be sent to (:attr:`ExecutorConfig.reach_low_m` /
+        ``reach_high_m``: robot knowledge, not a sensor)."""
+        return (np.asarray(self.config.reach_low_m, dtype=np.float64),
+                np.asarray(self.config.reach_high_m, dtype=np.float64))
+
+    def _look_away(self, region: NDArray[np.bool_], record: StageRecord, why: str
+                   ) -> dict[str, Any]:
+        """Move the hand to the look-away pose for ``region`` (the pixels to be seen) in the
+        current observation (:func:`~geomanip.execution.occlusion.look_away_pose`): rise
+        first to the pose's height when it is higher (never sweep low), then across. Returns
+        a plain account (pose, covered pixels before and after, steps)."""
+        obs, _ = self._fresh(())
+        low, high = self._reach_box()
+        hand = np.asarray(obs.ee_pose.translation, dtype=np.float64)
+        target, cover, now = look_away_pose(
+            obs, region, np.asarray(self.config.robot_shoulder_m, dtype=np.float64), low, high,
+            hand, radius_m=self.config.arm_radius_m, heights=self.config.look_away_heights_m,
+            obstacles=scene_points(obs), fingertip_m=self.config.fingertip_depth_m)
+        steps0 = self.env.steps
+        rot = np.asarray(obs.ee_pose.rotation)
+        waypoints = []
+        if target[2] > hand[2] + 1e-3:
+            waypoints.append(Pose(rot, np.array([hand[0], hand[1], target[2]])))
+        waypoints.append(Pose(rot, target))
+        if float(np.linalg.norm(target - hand)) > 1e-3:
+            self._track(waypoints, record, closed=self._closed,
+                        label="look away (out of the line of sight)", final=self.config.via_tolerance_m)
+        log.debug("look away (%s): hand to %s, arm over %d px of the region (was %d)", why,
+                  np.round(target, 3), cover, now)
+        return {"look_away_pose_m": _vec(target), "region_px": int(region.sum()),
+                "arm_cover_px_before": now, "arm_cover_px_predicted": cover,
+                "look_away_steps": self.env.steps - steps0}
+
+    def _first_look(self, obs: Observation) -> list[PartRef | None]:
         """Perceive every program part in the first observation and remember it (for parts
         hidden later: :meth:`_recall`); the clouds are not used until a stage reads a part
-        that is unseen or tiny then. Parts that cannot be perceived are skipped."""
+        that is unseen or tiny then. Parts that cannot be perceived are skipped. A view
+        replaces a remembered one unless that was unhidden and this one is partly hidden by
+        the robot, or it has fewer pixels at the same hiddenness. Returns the parts partly
+        hidden by the robot (occluded), plus ``None`` when some part is unseen."""
         if not self._parts:
-            return
+            return []
+        hidden: list[PartRef | None] = []
         try:
             perception = self.perceive_fn(obs, list(self._parts))
             found = [perception]
@@ -1520,21 +1660,38 @@ class StageExecutor:
             for p in self._parts:
                 try:
                     found.append(self.perceive_fn(obs, [p]))
+                except PartUnseenError:
+                    hidden.append(None)
                 except PerceptionError:
                     continue
+        occluded: list[dict[str, Any]] = []
         for perception in found:
             entries = {str(e.get("part")): e for e in perception.report.get("parts") or ()}
+            if perception.report.get("unseen"):
+                hidden.append(None)
             for p, cloud in perception.clouds.current.items():
                 entry = entries.get(p.key, {})
-                self._memory[p] = _Remembered(
+                occ = self._occlusion(cloud)
+                new = _Remembered(
                     np.asarray(cloud, dtype=np.float64).copy(), obs.step,
                     int(entry.get("selected_pixels", len(cloud))),
-                    bool(entry.get("gt_mask_fallback", False)))
+                    bool(entry.get("gt_mask_fallback", False)),
+                    occ is not None and occ.occluded)
+                if new.occluded:
+                    hidden.append(p)
+                    occluded.append({"part": p.key, "pixels": new.pixels,
+                                     "robot_front_px": occ.robot_front if occ else 0})
+                old = self._memory.get(p)
+                if old is None or (old.occluded, -old.pixels) >= (new.occluded, -new.pixels):
+                    self._memory[p] = new
             report = dict(perception.report)
             report["step"] = obs.step
             report["purpose"] = "first look: remembered, used only for parts hidden later"
             report["gt_mask_parts"] = []  # counted where a remembered tiny view is used
+            if occluded:
+                report["occluded_by_robot"] = occluded
             self.perception_reports.append(report)
+        return hidden
 
     # ----------------------------------------------------------------- bookkeeping
     def begin(self) -> None:
@@ -1544,4 +1701,22 @@ class StageExecutor:
         position" goes."""
         obs = self._perceive(())
         self.home = obs.ee_pose
-        self._first_look(obs)
+        hidden = self._first_look(obs)
+        if not hidden or not self.config.look_away or obs.robot_mask is None:
+            return
+        # Some part is partly hidden by the robot (or unseen): move the arm out of the way and
+        # look again before any stage relies on the clouds.
+        region = np.zeros(obs.robot_mask.shape, dtype=bool)
+        for part in hidden:
+            mem = self._memory.get(part) if part is not None else None
+            region |= hidden_region(obs, None if mem is None else mem.cloud)
+        scratch = StageRecord(stage=0, kind="look", name="look away at the first look")
+        why = ", ".join(sorted({"unseen part" if p is None else p.key for p in hidden}))
+        entry = self._look_away(region, scratch, f"first look: {why} hidden by the robot")
+        after = self._perceive(())
+        still = self._first_look(after)
+        self.perception_reports.append({
+            "step": after.step, "look_away": f"first look: {why} hidden by the robot",
+            **entry, "still_hidden": sorted({"unseen part" if p is None else p.key
+                                             for p in still}),
+            "tracking": scratch.tracking})
