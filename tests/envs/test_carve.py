@@ -236,3 +236,29 @@ def test_no_pose_is_named_in_the_carve_or_the_fit() -> None:
         names = {n.attr for n in ast.walk(ast.parse(source)) if isinstance(n, ast.Attribute)}
         names |= {n.id for n in ast.walk(ast.parse(source)) if isinstance(n, ast.Name)}
         assert not names & FORBIDDEN, (name, names & FORBIDDEN)
+
+
+@pytest.mark.parametrize("sigma", [0.005, 0.01])
+def test_noisy_depth_keeps_the_parts_extremes(shelf: MetaWorldEnv, sigma: float) -> None:
+    """Under depth noise the carved part's bottom, left and back (the extreme-point features
+    a program reads), measured along their own direction (the bottom's height, the left
+    edge's x, the back's y), stay within 15 mm of the clean carve's: a pixel whose denoising
+    window straddles a depth step (the middle board's edge over the lower level) is not
+    carved, so no point of another surface gets in."""
+    from geomanip.geometry.features import Side, extreme_point
+
+    rng = np.random.default_rng(11)
+    _, middle_id, _ = _ids(shelf)
+    for seed in SEEDS[:3]:
+        shelf.reset(seed)
+        for camera in ("corner", "corner2", "corner3"):
+            obs = shelf.observe(camera, rgb=False)
+            clean = backproject_observation(obs, carved_segmentation(obs) == middle_id)
+            noisy_depth = np.where(obs.depth_m > 0, obs.depth_m + rng.normal(0.0, sigma, obs.depth_m.shape),
+                                   0.0).astype(np.float32)
+            noisy_obs = dataclasses.replace(obs, depth_m=noisy_depth)
+            noisy = backproject_observation(noisy_obs, carved_segmentation(noisy_obs) == middle_id)
+            for side in (Side.BOTTOM, Side.LEFT, Side.BACK):
+                gap = abs(float((extreme_point(noisy, side) - extreme_point(clean, side))
+                                @ np.asarray(side.vector)))
+                assert gap < 0.015, (seed, camera, side, gap)

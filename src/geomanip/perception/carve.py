@@ -7,7 +7,9 @@ region in that candidate's upright frame, and what it stands on. Carving, per pa
 1. back-project the source's pixels with the observation's depth and camera (a noisy depth —
    robust σ above :data:`CARVE_DENOISE_ABOVE_M` — is median-filtered inside the source's mask
    first, so pixels near the region's faces do not flip in and out; a clean one is not: the
-   median erodes the thin front edges the fit measures);
+   median erodes the thin front edges the fit measures). A pixel whose own depth is far from
+   its median (its window straddles a depth step) is not carved: its point would land on the
+   other surface;
 2. fit the source's upright frame to those points
    (:func:`~geomanip.perception.frame_fit.fit_upright_frame`), its bottom at the median height
    of the support's points near it (:func:`support_height`);
@@ -51,6 +53,11 @@ CARVE_DENOISE_ABOVE_M = 0.002
 """Depth noise (robust σ, :func:`~geomanip.perception.depth_filter.depth_noise_m`) above
 which the carve denoises first, metres (a rendered depth: ~0)."""
 
+CARVE_STEP_SIGMAS = 3.0
+CARVE_STEP_MARGIN_M = 0.002
+"""A denoised pixel whose own depth differs from its median by more than
+``CARVE_STEP_SIGMAS · σ̂ + CARVE_STEP_MARGIN_M`` sits on a depth step and is not carved."""
+
 _CACHE_SIZE = 8
 _cache: OrderedDict[tuple[object, ...], NDArray[np.int32]] = OrderedDict()
 
@@ -80,8 +87,17 @@ def carve_one(seg: NDArray[np.int32], depth_m: NDArray[np.floating], obs: Observ
         return out
     rows, cols = np.nonzero(valid)  # backproject keeps these pixels, in this order
     depth: NDArray[np.floating] = depth_m
-    if depth_noise_m(depth_m, valid) > CARVE_DENOISE_ABOVE_M:
+    consistent = np.ones(len(rows), dtype=bool)
+    sigma = depth_noise_m(depth_m, valid)
+    if sigma > CARVE_DENOISE_ABOVE_M:
         depth = masked_median_depth(depth_m, valid, CARVE_MEDIAN_HALF)
+        # A window across a depth step (the middle board's edge over the lower one) gives a
+        # median from the other side: such a pixel's own depth disagrees with it by more than
+        # the noise, and its point (which the parser back-projects from its own depth) would
+        # land on the other surface. Leave it out.
+        gap = np.abs(np.asarray(depth_m, dtype=np.float64)[rows, cols]
+                     - np.asarray(depth, dtype=np.float64)[rows, cols])
+        consistent = gap <= CARVE_STEP_SIGMAS * sigma + CARVE_STEP_MARGIN_M
     K, T = obs.intrinsics, obs.T_world_camera
     points = backproject(valid, depth, K, T)
     support_z = None
@@ -93,7 +109,7 @@ def carve_one(seg: NDArray[np.int32], depth_m: NDArray[np.floating], obs: Observ
     except PerceptionError as exc:
         log.debug("no %s on camera %s: %s", spec.label, obs.camera, exc)
         return out
-    inside = points_in_region(frame, points, spec.region)
+    inside = points_in_region(frame, points, spec.region) & consistent
     out[rows[inside], cols[inside]] = True
     return out
 
