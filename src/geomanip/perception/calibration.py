@@ -158,14 +158,6 @@ class FitResult:
                 "reason": self.reason, "seconds": round(self.seconds, 4)}
 
 
-def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Per row, the (3, 3) matrix ``[v]×``; (N, 3) → (N, 3, 3)."""
-    z = np.zeros(len(v))
-    return np.stack([np.stack([z, -v[:, 2], v[:, 1]], 1),
-                     np.stack([v[:, 2], z, -v[:, 0]], 1),
-                     np.stack([-v[:, 1], v[:, 0], z], 1)], 1)
-
-
 def fit_correction(
     x_b: NDArray[np.float64],
     centre: NDArray[np.float64],
