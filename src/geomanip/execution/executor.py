@@ -96,6 +96,7 @@ from geomanip.execution.occlusion import (
     Occlusion,
     hidden_region,
     look_away_pose,
+    project,
     robot_occlusion,
     scene_points,
 )
@@ -1050,6 +1051,15 @@ class StageExecutor:
             seen_rising = (lifted >= 0.5 * self.config.verify_lift_m and rise >= need
                            and (moved is None or moved >= need))
             check["held_by_vision"] = seen_rising
+        elif (not fingers and self.config.look_away and obs2.robot_mask is not None
+              and lifted >= 0.5 * self.config.verify_lift_m):
+            # Too thin to feel and hidden by the hand: look from out of the way (carrying it,
+            # if held) whether it went with the hand or stayed where it was.
+            held, h_now, seen = self._held_hidden(target, pre, h0, record)
+            check["hidden_check"] = seen
+            if held:
+                seen_rising, h1, d = True, h_now, h_now - h0
+            check["held_by_vision"] = seen_rising
         if (fingers and follows) or seen_rising:
             # Attach every part of the grasped object at its pre-grasp cloud moved by d.
             attached = {p: np.asarray(pts) + d for p, pts in pre_all.items()
@@ -1066,6 +1076,52 @@ class StageExecutor:
         why = "the fingers closed on nothing" if not fingers else (
             f"{target.key} did not rise with the hand ({moved:.3f} m of {lifted:.3f} m)")
         return False, why
+
+    def _held_hidden(self, target: PartRef, pre: NDArray[np.float64], h0: NDArray[np.float64],
+                     record: StageRecord) -> tuple[bool, NDArray[np.float64], dict[str, Any]]:
+        """Whether a part the fingers cannot feel, hidden by the hand after the verify lift,
+        is held: the arm moves to the look-away pose for the part's pre-grasp spot
+        (:meth:`_look_away`, gripper closed) and looks again. Seen now, it is held when its
+        centre is nearer where the hand would carry it (``pre`` moved by the hand's
+        displacement since the close, ``h0``) than where it was, within
+        :attr:`ExecutorConfig.unfelt_drop_m`. Still unseen, it is held when its pre-grasp
+        spot is in view (at least half its pixels not the robot's) and shows, in at least
+        80 % of them, something farther than the part was: it left its spot, and only the
+        hand moved. Returns (held, the hand's position now, a plain account)."""
+        obs = self._obs
+        assert obs is not None
+        entry = self._look_away(hidden_region(obs, pre), record,
+                                f"is the hidden {target.key} in the hand?")
+        self._stale_ok.discard(target)
+        try:
+            obs3 = self._perceive([target])
+        except PartUnseenError:
+            assert self._obs is not None
+            obs3 = self._obs
+        h_now = np.asarray(obs3.ee_pose.translation, dtype=np.float64)
+        d = h_now - h0
+        assert self._clouds is not None
+        out: dict[str, Any] = {"look_away_pose_m": entry["look_away_pose_m"],
+                               "look_away_steps": entry["look_away_steps"]}
+        if target in self._clouds and len(self._clouds.get(target)) >= 10:
+            c = np.asarray(self._clouds.get(target)).mean(axis=0)
+            to_hand = float(np.linalg.norm(c - (pre.mean(axis=0) + d)))
+            to_spot = float(np.linalg.norm(c - pre.mean(axis=0)))
+            out.update({"seen": True, "to_carried_m": round(to_hand, 4),
+                        "to_spot_m": round(to_spot, 4)})
+            return to_hand < to_spot and to_hand <= self.config.unfelt_drop_m, h_now, out
+        rows, cols, z = project(obs3, pre)
+        if not len(rows) or obs3.robot_mask is None:
+            out["seen"] = False
+            return False, h_now, out
+        free = ~np.asarray(obs3.robot_mask, dtype=bool)[rows, cols]
+        depth = np.asarray(obs3.depth_m, dtype=np.float64)[rows, cols]
+        beyond = ~np.isfinite(depth) | (depth <= 0) | (depth > z + 0.01)
+        in_view = float(free.mean())
+        gone = float(beyond[free].mean()) if free.any() else 0.0
+        out.update({"seen": False, "spot_in_view": round(in_view, 3),
+                    "spot_empty": round(gone, 3)})
+        return in_view >= 0.5 and gone >= 0.8, h_now, out
 
     def _part_lifts(self, part: PartRef) -> bool | None:
         """Whether ``part`` can be lifted (the environment's ``part_lifts`` of the label its
