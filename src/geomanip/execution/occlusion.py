@@ -209,17 +209,10 @@ def scene_points(obs: Observation, *, max_points: int = 4000) -> NDArray[np.floa
     """World points of everything the camera sees except the robot (at most
     ``max_points``, evenly thinned), from the depth image: the obstacles a look-away motion
     must keep clear of."""
-    depth = np.asarray(obs.depth_m, dtype=np.float64)
-    ok = np.isfinite(depth) & (depth > 0)
+    from geomanip.perception.backproject import backproject_observation
+
+    ok = np.ones(np.asarray(obs.depth_m).shape, dtype=bool)
     if obs.robot_mask is not None:
         ok &= ~np.asarray(obs.robot_mask, dtype=bool)
-    v, u = np.nonzero(ok)
-    if not len(v):
-        return np.zeros((0, 3))
-    keep = slice(None, None, max(1, len(v) // max_points))
-    v, u = v[keep], u[keep]
-    z = depth[v, u]
-    K = obs.intrinsics
-    C = np.stack([(u - K.cx) * z / K.fx, (v - K.cy) * z / K.fy, z], axis=1)
-    T = np.asarray(obs.T_world_camera, dtype=np.float64)
-    return np.asarray(C @ T[:3, :3].T + T[:3, 3])
+    P = backproject_observation(obs, ok)
+    return P[:: max(1, len(P) // max_points)]
