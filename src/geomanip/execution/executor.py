@@ -368,21 +368,40 @@ CONFIRM_MEDIAN_M = 0.005
 """A partial view confirms a remembered cloud when its points' median distance to it is at
 most this ..."""
 CONFIRM_MAX_M = 0.015
-"""... and their 90th percentile at most this (metres)."""
+"""... and their 90th percentile at most this (metres) ..."""
+CONFIRM_SEE_PAST_M = 0.02
+"""... and at most :data:`CONFIRM_SEE_PAST_FRACTION` of the remembered cloud's pixels that
+the robot does not cover show the scene farther than the cloud by more than this (metres):
+the camera would see past where the part was (it moved)."""
+CONFIRM_SEE_PAST_FRACTION = 0.1
 
 
-def _confirms(visible: NDArray[np.float64], remembered: NDArray[np.float64]) -> bool:
-    """Whether the ``visible`` points (N, 3) of a partly hidden part lie on its ``remembered``
-    cloud (M, 3): nearest-neighbour distances with median ≤ :data:`CONFIRM_MEDIAN_M` and 90th
-    percentile ≤ :data:`CONFIRM_MAX_M` — the part has not moved since it was seen whole."""
+def _confirms(obs: Observation, visible: NDArray[np.float64],
+              remembered: NDArray[np.float64]) -> bool:
+    """Whether what ``obs`` shows of a partly hidden part agrees with its ``remembered``
+    cloud (M, 3), i.e. it has not moved since it was seen whole: its ``visible`` points
+    (N ≥ 1, world) lie on the remembered cloud (nearest-neighbour distances with median ≤
+    :data:`CONFIRM_MEDIAN_M` and 90th percentile ≤ :data:`CONFIRM_MAX_M`), and the camera
+    does not see past the remembered cloud where the robot does not hide it (at most
+    :data:`CONFIRM_SEE_PAST_FRACTION` of those pixels deeper by :data:`CONFIRM_SEE_PAST_M`)."""
     from scipy.spatial import cKDTree
 
     V = np.asarray(visible, dtype=np.float64).reshape(-1, 3)
     R = np.asarray(remembered, dtype=np.float64).reshape(-1, 3)
-    if len(V) < 3 or not len(R):
+    if not len(V) or not len(R):
         return False
     d, _ = cKDTree(R).query(V)
-    return bool(np.median(d) <= CONFIRM_MEDIAN_M and np.percentile(d, 90) <= CONFIRM_MAX_M)
+    if not (np.median(d) <= CONFIRM_MEDIAN_M and np.percentile(d, 90) <= CONFIRM_MAX_M):
+        return False
+    rows, cols, z = project(obs, R)
+    if obs.robot_mask is not None:
+        free = ~np.asarray(obs.robot_mask, dtype=bool)[rows, cols]
+        rows, cols, z = rows[free], cols[free], z[free]
+    if not len(rows):
+        return True
+    depth = np.asarray(obs.depth_m, dtype=np.float64)[rows, cols]
+    past = ~np.isfinite(depth) | (depth <= 0) | (depth > z + CONFIRM_SEE_PAST_M)
+    return bool(past.mean() <= CONFIRM_SEE_PAST_FRACTION)
 
 
 def _vec(a: Any) -> list[float]:
@@ -700,7 +719,8 @@ class StageExecutor:
                     why = "partly hidden by the robot now; a fuller unhidden view is remembered"
                     stale = self._stale.get(p)
                     if (mem is None and stale is not None
-                            and _confirms(np.asarray(got[p]), stale.cloud)):
+                            and self._obs is not None
+                            and _confirms(self._obs, np.asarray(got[p]), stale.cloud)):
                         # forgotten because the hand passed near, but what is visible now
                         # lies where it was: it did not move
                         mem = self._memory[p] = self._stale.pop(p)
@@ -711,6 +731,8 @@ class StageExecutor:
                         remembered.append({"part": p.key, "last_seen_step": mem.step,
                                            "pixels_then": mem.pixels, "pixels_now": pixels,
                                            "why": why})
+                        if p.key in gt_parts:
+                            gt_parts.remove(p.key)
                         continue
                 self._memory[p] = _Remembered(np.asarray(got[p]).copy(), step, pixels, tiny,
                                               occ is not None and occ.occluded)
