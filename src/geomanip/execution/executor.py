@@ -60,7 +60,21 @@ remembered where it was put (its carried clouds at the release). A part that is 
 (fewer visible pixels than the parser's ``min_pixels``) uses a valid memory of a fuller view.
 Reports list remembered parts (``remembered``: part and the step it was last seen). A part
 that is unseen and not remembered is looked at again once after the arm moves out of the way
-(back to :attr:`home`, one replan); still unseen, the stage fails cleanly with the reason.
+(one replan); still unseen, its forgotten last view is used if it has one, else the stage fails
+cleanly with the reason.
+
+**Occlusion by the robot** is read from the image alone (:mod:`geomanip.execution.occlusion`):
+a part's mask bordered by robot pixels nearer than the part (≥ 4 within 2 px) is partly hidden,
+its cloud incomplete. At the first look, when a part is partly hidden or unseen, the arm moves
+to a look-away pose before any stage reads the clouds: the hand position in the reachable box
+(a 5 × 5 grid at 0.25 and 0.35 m) whose arm capsule (shoulder → wrist column 0.3 m above the
+hand → fingertips, radius 6 cm) projected into the camera covers fewest pixels of the parts'
+region, 0.5 px per cm of travel breaking ties, on a path kept 5 cm clear of the seen scene; the
+view with more pixels and no occlusion is kept. Later, a partly hidden part uses a fuller
+unhidden remembered view — also a forgotten one (the hand passed near) when the image confirms
+it (its visible points lie on it and the camera sees nowhere past it). A grasp the fingers
+cannot feel whose part the hand hides after the lift is checked from a look-away pose (the
+part seen near where the hand carries it, or its spot in view and empty).
 
 Grasp verification is proprioception and vision only: the fingers stopped short of
 empty-closed under the close command (``env.grasp()``), and the part's re-perceived cloud rose
