@@ -124,9 +124,17 @@ def test_the_whole_jail_dies_with_the_worker() -> None:
         inner.append(int(kids[0]))
     assert len(inner) >= 3  # bwrap, its namespace init, the worker
     m.close()
+
+    def alive(pid: int) -> bool:
+        return Path(f"/proc/{pid}").exists() and "Z" not in _state(pid)
+
+    # The kernel tears a PID namespace down after its init dies; on a loaded machine that
+    # takes a moment, so poll (a process still there after 5 s has outlived the jail).
+    deadline = time.monotonic() + 5.0
+    while any(alive(pid) for pid in inner) and time.monotonic() < deadline:
+        time.sleep(0.02)
     for pid in inner:
-        alive = Path(f"/proc/{pid}").exists() and "Z" not in _state(pid)
-        assert not alive, f"process {pid} of the jail outlived it"
+        assert not alive(pid), f"process {pid} of the jail outlived it"
 
 
 def _state(pid: int) -> str:
