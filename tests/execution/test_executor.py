@@ -338,3 +338,14 @@ def test_the_gripper_returns_to_the_episodes_start_pose(mode: str) -> None:
     end = np.asarray(env.ee_pose().translation)
     assert np.linalg.norm(stage_start - home) > 0.1, "the stage must start away from home"
     assert np.linalg.norm(end - home) < 0.01, (end, home)
+
+
+def test_a_held_cube_the_fingers_stop_feeling_is_kept_while_the_camera_sees_it_in_the_hand() -> None:
+    """Shelf-place from corner under 5 mm depth noise: the fingers feel the 4 cm cube at the
+    close, then settle at the empty opening during the lift; the camera still sees it where
+    the hand carries it, so it is not taken for a slip (no re-grasp in the air) and the
+    episode succeeds."""
+    res = run_metaworld_episode(EpisodeConfig(task="shelf-place", seed=2, camera="corner",
+                                              perturb="depth-noise=0.005"))
+    assert res.success, [(s["stage"], s["message"]) for s in res.stages]
+    assert not [r for r in res.replan_reasons if "slipped" in r], res.replan_reasons

@@ -730,17 +730,19 @@ class StageExecutor:
                 if occ is not None and occ.occluded:
                     occluded.append({"part": p.key, "pixels": occ.pixels,
                                      "robot_front_px": occ.robot_front})
-                    why = "partly hidden by the robot now; a fuller unhidden view is remembered"
+                    why = ("partly hidden by the robot now; a fuller unhidden view is "
+                           "remembered and what is visible confirms it")
                     stale = self._stale.get(p)
-                    if (mem is None and stale is not None
-                            and self._obs is not None
-                            and _confirms(self._obs, np.asarray(got[p]), stale.cloud)):
-                        # forgotten because the hand passed near, but what is visible now
-                        # lies where it was: it did not move
-                        mem = self._memory[p] = self._stale.pop(p)
-                        why += " (forgotten when the hand passed near; the visible points confirm it)"
+                    if mem is None and stale is not None:
+                        # forgotten because the hand passed near: used only if confirmed too
+                        mem = stale
+                        why += " (forgotten when the hand passed near)"
                     if (mem is not None and not mem.occluded and not mem.tiny
-                            and mem.pixels > pixels):
+                            and mem.pixels > pixels and self._obs is not None
+                            and _confirms(self._obs, np.asarray(got[p]), mem.cloud)):
+                        # what is visible now lies where it was: it did not move
+                        if self._stale.get(p) is mem:
+                            self._memory[p] = self._stale.pop(p)
                         got[p] = mem.cloud.copy()
                         remembered.append({"part": p.key, "last_seen_step": mem.step,
                                            "pixels_then": mem.pixels, "pixels_now": pixels,
@@ -1655,17 +1657,43 @@ class StageExecutor:
         log.debug("unfelt %s: %.3f m from where the hand carries it", att.target.key, off)
         return off > self.config.unfelt_drop_m
 
+    def _seen_in_hand(self, att: _Attachment) -> bool:
+        """Whether the held object's re-perceived cloud (at least 10 points) lies where the
+        hand carries it: centre within :attr:`ExecutorConfig.unfelt_drop_m`; not seen now,
+        False."""
+        obs, _ = self._fresh(())
+        try:
+            now = self.perceive_fn(obs, [att.target]).clouds
+        except PerceptionError:
+            return False
+        if att.target not in now or len(now.get(att.target)) < 10:
+            return False
+        carried = att.at(np.asarray(obs.ee_pose.translation))[att.target]
+        off = float(np.linalg.norm(np.asarray(now.get(att.target)).mean(axis=0) - carried.mean(axis=0)))
+        return off <= self.config.unfelt_drop_m
+
     def _dropped(self) -> bool:
         """The hand no longer holds its object: by proprioception, the environment's
-        ``holding()`` (the opening above empty-closed) when it has one, else a (nearly) fully
-        closed gripper (opening below :attr:`ExecutorConfig.empty_closed_opening`); for an
-        object too thin to feel, by vision (:meth:`_dropped_by_vision`)."""
+        ``holding()`` (the opening above empty-closed) when it has one — unless the camera
+        sees the object where the hand carries it (:meth:`_seen_in_hand`; it is then tracked
+        by vision, as one too thin to feel) — else a (nearly) fully closed gripper (opening
+        below :attr:`ExecutorConfig.empty_closed_opening`); for an object too thin to feel,
+        by vision (:meth:`_dropped_by_vision`)."""
         att = self._attached
         if att is not None and not att.felt:
             return self._dropped_by_vision(att)
         from_env = getattr(self.env, "holding", None)
         if callable(from_env):
-            return not bool(from_env())
+            if bool(from_env()):
+                return False
+            if att is not None and not att.anchored and self._seen_in_hand(att):
+                # the fingers settled at the empty opening but the camera sees the object
+                # where the hand carries it: it is held, too thin to feel; track it by vision
+                att.felt = False
+                log.debug("%s: not felt, but seen with the hand; tracked by vision",
+                          att.target.key)
+                return False
+            return True
         obs, _ = self._fresh(())
         return float(obs.gripper_opening) <= self.config.empty_closed_opening
 
