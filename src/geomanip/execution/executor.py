@@ -1641,36 +1641,35 @@ class StageExecutor:
             held = None  # an anchored part is pushed, turned about its axis, not carried
         return self.compile_fn(stage, clouds, start, held, **kwargs)
 
-    def _dropped_by_vision(self, att: _Attachment) -> bool:
-        """An object the fingers cannot feel is dropped when its re-perceived cloud's centre
-        is farther than :attr:`ExecutorConfig.unfelt_drop_m` from where the hand carries it;
-        not seen now (hidden by the hand), it is taken as still held."""
+    def _held_offset(self, att: _Attachment) -> float | None:
+        """How far the held object's re-perceived cloud's centre lies from where the hand
+        carries it, metres; ``None`` when it is not seen now (fewer than 10 points, or hidden
+        by the hand)."""
         obs, _ = self._fresh(())
         try:
             now = self.perceive_fn(obs, [att.target]).clouds
         except PerceptionError:
-            return False
+            return None
         if att.target not in now or len(now.get(att.target)) < 10:
-            return False
+            return None
         carried = att.at(np.asarray(obs.ee_pose.translation))[att.target]
         off = float(np.linalg.norm(np.asarray(now.get(att.target)).mean(axis=0) - carried.mean(axis=0)))
-        log.debug("unfelt %s: %.3f m from where the hand carries it", att.target.key, off)
-        return off > self.config.unfelt_drop_m
+        log.debug("held %s: %.3f m from where the hand carries it", att.target.key, off)
+        return off
+
+    def _dropped_by_vision(self, att: _Attachment) -> bool:
+        """An object the fingers cannot feel is dropped when its re-perceived cloud's centre
+        is farther than :attr:`ExecutorConfig.unfelt_drop_m` from where the hand carries it;
+        not seen now (hidden by the hand), it is taken as still held."""
+        off = self._held_offset(att)
+        return off is not None and off > self.config.unfelt_drop_m
 
     def _seen_in_hand(self, att: _Attachment) -> bool:
         """Whether the held object's re-perceived cloud (at least 10 points) lies where the
         hand carries it: centre within :attr:`ExecutorConfig.unfelt_drop_m`; not seen now,
         False."""
-        obs, _ = self._fresh(())
-        try:
-            now = self.perceive_fn(obs, [att.target]).clouds
-        except PerceptionError:
-            return False
-        if att.target not in now or len(now.get(att.target)) < 10:
-            return False
-        carried = att.at(np.asarray(obs.ee_pose.translation))[att.target]
-        off = float(np.linalg.norm(np.asarray(now.get(att.target)).mean(axis=0) - carried.mean(axis=0)))
-        return off <= self.config.unfelt_drop_m
+        off = self._held_offset(att)
+        return off is not None and off <= self.config.unfelt_drop_m
 
     def _dropped(self) -> bool:
         """The hand no longer holds its object: by proprioception, the environment's
