@@ -23,3 +23,13 @@ def test_demo_program_is_the_benchmark_knife_stage() -> None:
     from geomanip.program.text import parse_program
 
     assert parse_program(KNIFE_PROGRAM).stages == (knife_above_carrot_stage(),)
+
+
+def test_demo_episode_runs_with_the_run_commands_defaults(tmp_path) -> None:
+    """`geomanip demo` (what `make demo` runs) records the MetaWorld episode with a video: its
+    episode arguments come from the run command's own parser, so no run flag is missing."""
+    assert main(["demo", "--out", str(tmp_path)]) == 0
+    episode = tmp_path / "metaworld-basketball-seed0"
+    doc = json.loads((episode / "result.json").read_text())
+    assert doc["success"] is True and doc["protocol"]["self_calibrate"] is True
+    assert (episode / "video.mp4").stat().st_size > 10_000

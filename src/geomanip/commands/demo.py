@@ -168,10 +168,14 @@ def run(args: argparse.Namespace) -> int:
     from geomanip.commands import run as run_command
 
     episode_dir = out / f"metaworld-{args.task}-seed{args.seed}"
-    episode_args = argparse.Namespace(
-        target=f"metaworld:{args.task}", seed=args.seed, camera=args.camera,
-        out=str(episode_dir), video=True, max_replans=5, max_steps=500, image_size="320x240",
-    )  # fmt: skip
+    # The run command's own parser gives every flag it has its default (a flag added to
+    # `run` later cannot be missing here).
+    parser = argparse.ArgumentParser(prog="geomanip")
+    run_command.register(parser.add_subparsers(), None)
+    episode_args = parser.parse_args([
+        "run", f"metaworld:{args.task}", "--seed", str(args.seed), "--camera", args.camera,
+        "--out", str(episode_dir), "--video",
+    ])
     for name, value in vars(args).items():  # planner flags etc., when the parser has them
         if not hasattr(episode_args, name):
             setattr(episode_args, name, value)
