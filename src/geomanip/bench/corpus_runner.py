@@ -251,10 +251,11 @@ def resolve_part(task: str, part: Any) -> None:
     part word it does not know, which the selector maps to the whole object
     (:attr:`~geomanip.perception.selection.Resolution.fallback`, listed by
     :func:`~geomanip.perception.selection.fallback_parts`), is unknown here too."""
+    from geomanip.envs.metaworld_scene import metaworld_vocabulary
     from geomanip.errors import PerceptionError
     from geomanip.perception.selection import LabelSelector
 
-    resolution = LabelSelector.for_metaworld(task).resolve_part(part)
+    resolution = LabelSelector.from_vocabulary(metaworld_vocabulary(task)).resolve_part(part)
     if resolution.fallback:
         raise PerceptionError(f"{part.key!r} is not a known part: the selector falls back to "
                               f"the whole object ({resolution.text})")
@@ -268,6 +269,7 @@ def _first_line(exc: BaseException) -> str:
 def check_entry(entry: CorpusEntry) -> EntryCheck:
     """Run the static checks of one entry (see :class:`EntryCheck`)."""
     from geomanip.constraints.relations import parse_relation
+    from geomanip.envs.metaworld_scene import metaworld_vocabulary
     from geomanip.execution.flow import program_flows
     from geomanip.perception.selection import LabelSelector
     from geomanip.planning.llm_planner import check_flows, parse_text_answer
@@ -300,7 +302,7 @@ def check_entry(entry: CorpusEntry) -> EntryCheck:
     flows_ok = True
     try:
         program_flows(expected)
-        check_flows(expected, scene=LabelSelector.for_metaworld(entry.task))
+        check_flows(expected, scene=LabelSelector.from_vocabulary(metaworld_vocabulary(entry.task)))
     except GeomanipError as exc:
         flows_ok = False
         if cause is None:

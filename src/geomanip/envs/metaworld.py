@@ -49,6 +49,7 @@ from geomanip.envs.render import (
     upright,
 )
 from geomanip.envs.robot_model import RobotSurface
+from geomanip.envs.vocabulary import SceneVocabulary
 from geomanip.errors import EnvError
 from geomanip.geometry.pose import Pose
 
@@ -336,6 +337,11 @@ class MetaWorldEnv:
     def candidate_parts(self) -> tuple[CandidatePart, ...]:
         """Every candidate this scene can show (segment id, label), seen or not."""
         return tuple(CandidatePart(p.segment_id, p.label) for p in self._parts)
+
+    def scene_vocabulary(self) -> SceneVocabulary:
+        """The words for this scene's objects and parts, with its candidate list (what
+        :meth:`geomanip.perception.selection.LabelSelector.from_vocabulary` reads)."""
+        return SceneVocabulary(self.spec.objects, self.candidate_parts())
 
     # ------------------------------------------------------------------ sensing
     def observe(self, camera: str, *, rgb: bool = True) -> Observation:

@@ -11,16 +11,24 @@ The robot (every body under ``base``, plus the mocap), the floor and the retaini
 not candidates: their pixels are background. The table (``tablelink``) is a candidate.
 
 The vocabulary is offline knowledge for :class:`geomanip.perception.selection.LabelSelector`:
-object words, part words and each object's default part (what "the body of the hoop" means).
+object words, part words and each object's default part (what "the body of the hoop" means),
+served as a :class:`~geomanip.envs.vocabulary.SceneVocabulary` by
+:func:`metaworld_vocabulary` (and ``MetaWorldEnv.scene_vocabulary()``). :class:`SceneObject`
+lives in :mod:`geomanip.envs.vocabulary` and is re-exported here.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
+from geomanip.envs.base import CandidatePart
+from geomanip.envs.vocabulary import SceneObject, SceneVocabulary
 from geomanip.errors import EnvError
+
+__all__ = ["SCENES", "TABLE_OBJECT", "TABLE_PART", "SceneObject", "ScenePart", "SceneSpec",
+           "metaworld_vocabulary"]
 
 
 @dataclass(frozen=True)
@@ -58,44 +66,6 @@ class ScenePart:
     carve_from: str | None = None
     region: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     support: str | None = None
-
-
-@dataclass(frozen=True)
-class SceneObject:
-    """An object of a scene and the words that name it and its parts.
-
-    Attributes:
-        names: words for the object (normalised: lower case, no article), most specific first:
-            nouns and colour + noun phrases a person would use looking at the picture.
-        parts: part word → labels of the parts it means.
-        default: labels meant by a generic part word ("body", "surface", the object's name).
-        colours: colour and material words that describe the object as rendered ("green"
-            for the ring's handle): they pick the object out of a vague "green object".
-        part_names: names that mean one part of the object when used as an object name
-            ("the backboard" = the backboard of the hoop): name → a key of ``parts``.
-        movable: the object is meant to be moved (grasped, pressed, turned); a vague name
-            with no colour ("the object") means the scene's one movable object.
-        support_op: for a support (the table), the mask operation a reference to the object
-            as a whole means — ``"top surface"``: "the surface of the table", "the tabletop",
-            "the plane of the table", "the table" are its top layer, whose centre is on the
-            top and whose plane normal is +z (the whole table's centre lies below its top).
-    """
-
-    names: tuple[str, ...]
-    parts: Mapping[str, tuple[str, ...]]
-    default: tuple[str, ...]
-    colours: tuple[str, ...] = ()
-    part_names: Mapping[str, str] = field(default_factory=dict)
-    movable: bool = False
-    support_op: str | None = None
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "parts", MappingProxyType(dict(self.parts)))
-        object.__setattr__(self, "part_names", MappingProxyType(dict(self.part_names)))
-        unknown = sorted(set(self.part_names.values()) - set(self.parts))
-        if unknown:
-            raise EnvError(f"part_names of {self.names[0]!r} name unknown part words {unknown}; "
-                             f"part words: {sorted(self.parts)}")
 
 
 @dataclass(frozen=True)
@@ -534,3 +504,21 @@ SCENES: Mapping[str, SceneSpec] = MappingProxyType(
     }
 )
 """Task name (without ``-v3``) → its scene's parts and vocabulary."""
+
+
+def metaworld_vocabulary(task: str, all_parts: Sequence[CandidatePart] = ()) -> SceneVocabulary:
+    """The scene vocabulary of a MetaWorld task, for callers with no environment yet (an
+    environment gives the same objects, with its candidate list, through
+    ``MetaWorldEnv.scene_vocabulary()``).
+
+    Args:
+        task: the task name, with or without ``-v3`` ("basketball", "door-open-v3").
+        all_parts: every candidate the scene can show, when known.
+
+    Raises:
+        EnvError: an unknown task; lists the valid ones.
+    """
+    short = task.removesuffix("-v3")
+    if short not in SCENES:
+        raise EnvError(f"no vocabulary for MetaWorld task {task!r}; valid tasks: {', '.join(SCENES)}")
+    return SceneVocabulary(SCENES[short].objects, tuple(all_parts))

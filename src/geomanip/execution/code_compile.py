@@ -410,10 +410,11 @@ def run_code_mode_episode(
         ConfigError: a bad mode.
         Whatever :func:`~geomanip.execution.episode.run_metaworld_episode` raises.
     """
+    from geomanip.envs.metaworld_scene import metaworld_vocabulary
     from geomanip.execution.episode import run_metaworld_episode
     from geomanip.perception.selection import LabelSelector
 
-    selector = LabelSelector.for_metaworld(config.task)
+    selector = LabelSelector.from_vocabulary(metaworld_vocabulary(config.task))
     compiler = code_fallback_compiler(program, code_source, mode, selector=selector)
     try:
         result = run_metaworld_episode(

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from geomanip.envs.base import Observation
+from geomanip.envs.vocabulary import SceneVocabulary
 from geomanip.errors import ConfigError, GeomanipError
 from geomanip.execution.executor import ExecutorConfig, Perception, StageExecutor
 from geomanip.program.ir import PartRef, StageKind, TaskProgram
@@ -212,11 +213,16 @@ class LabelPerceiver:
     needs_rgb = False
     """Whether this perceiver looks at ``Observation.rgb``."""
 
-    def __init__(self, env: Any, task: str, *, min_pixels: int | None = None) -> None:
+    def __init__(self, env: Any, task: str, *, min_pixels: int | None = None,
+                 vocabulary: SceneVocabulary | None = None) -> None:
+        from geomanip.envs.metaworld_scene import metaworld_vocabulary
         from geomanip.perception.parser import DEFAULT_MIN_PIXELS, GeometryParser
         from geomanip.perception.selection import LabelSelector
 
-        selector = LabelSelector.for_metaworld(task, env.candidate_parts())
+        # the scene's vocabulary: the one given (an adapter's ``scene_vocabulary()``), else the
+        # MetaWorld task's with the environment's candidate list
+        vocab = vocabulary if vocabulary is not None else metaworld_vocabulary(task, env.candidate_parts())
+        selector = LabelSelector.from_vocabulary(vocab)
         self.parser = GeometryParser(
             selector,
             min_pixels=DEFAULT_MIN_PIXELS if min_pixels is None else min_pixels,
@@ -397,6 +403,7 @@ def run_metaworld_episode(
     Raises:
         ConfigError: unknown task or camera, or no library program for the task.
     """
+    from geomanip.envs.metaworld_scene import metaworld_vocabulary
     from geomanip.execution.conditions import (
         AskWhenUndecided,
         PredicateRegistry,
@@ -420,7 +427,8 @@ def run_metaworld_episode(
     if config.camera not in env.cameras:
         raise ConfigError(f"unknown camera {config.camera!r}; valid cameras: "
                           + ", ".join(env.cameras))
-    selector = scene if scene is not None else LabelSelector.for_metaworld(config.task)
+    selector = (scene if scene is not None
+                else LabelSelector.from_vocabulary(metaworld_vocabulary(config.task)))
     unified = unify_object_names(program, selector)
     program = unified.program
     predicates = DefaultPredicates.for_program(program, selector)
@@ -439,12 +447,17 @@ def run_metaworld_episode(
     t0 = time.perf_counter()
     env.reset(config.seed)  # the adapter's reset makes the first render show this layout
     t_reset = time.perf_counter() - t0
-    perceiver = LabelPerceiver(env, config.task)
+    vocab_fn = getattr(env, "scene_vocabulary", None)
+    perceiver = LabelPerceiver(env, config.task,
+                               vocabulary=vocab_fn() if callable(vocab_fn) else None)
+    # the adapter declares its robot: action space (6-DoF or position only), reach, shoulder
+    settings_fn = getattr(env, "executor_settings", None)
+    settings = dict(settings_fn()) if callable(settings_fn) else {}
     executor = StageExecutor(
         env, program, perceiver,
         ExecutorConfig(camera=config.camera, max_replans=config.max_replans,
                        observe_rgb=perceiver.needs_rgb or ask is not None,
-                       self_calibrate=config.self_calibrate),
+                       self_calibrate=config.self_calibrate, **settings),
         parts=parts, compile_fn=compile_fn,
     )
     trace: MachineTrace | None = None

@@ -7,7 +7,8 @@ that turns the mask into the geometric component ("left edge").
 
 :class:`LabelSelector` is the offline selector: it maps the program's free-text object and
 part words onto a vocabulary of the scene's part labels
-(:mod:`geomanip.envs.metaworld_scene`), and says which mapping it made
+(a :class:`~geomanip.envs.vocabulary.SceneVocabulary` the environment adapter gives:
+:meth:`LabelSelector.from_vocabulary`), and says which mapping it made
 (:class:`Resolution`, recorded as the selection's ``reason``). Names are compared in normal
 form (:mod:`geomanip.perception.names`: lower case, no articles, singular words, hyphens as
 spaces).
@@ -15,7 +16,9 @@ spaces).
 **The object** (:meth:`LabelSelector.match_object`), first rule that applies:
 
 1. an exact name of an object ("orange ball"), or a *part name* ("the backboard" = the
-   backboard of the hoop);
+   backboard of the hoop); a name several objects share (LIBERO's two black bowls, instances
+   of one category) chooses by rule 4 and records the choice — a referring expression
+   (:mod:`geomanip.perception.referring`) decides between instances from geometry;
 2. the noun without colour and size words: the objects whose name has that noun ("the small
    orange ball" → "ball"), else whose name occurs in the text as whole words, longest first
    ("the red button box" → "button box");
@@ -88,7 +91,7 @@ from typing import Protocol
 import numpy as np
 
 from geomanip.envs.base import CandidatePart, Observation
-from geomanip.envs.metaworld_scene import SCENES, SceneObject
+from geomanip.envs.vocabulary import SceneObject, SceneVocabulary
 from geomanip.errors import PerceptionError
 from geomanip.perception.candidates import CandidateMask, union
 from geomanip.perception.names import (
@@ -269,12 +272,29 @@ class LabelSelector:
         self._cache: dict[PartRef, Resolution] = {}
 
     @classmethod
+    def from_vocabulary(cls, vocab: SceneVocabulary) -> LabelSelector:
+        """The selector of a scene vocabulary the environment adapter gives
+        (``env.scene_vocabulary()``, or :func:`geomanip.envs.metaworld_scene.metaworld_vocabulary`
+        / :func:`geomanip.envs.libero_scene.libero_vocabulary` before an environment exists)."""
+        return cls(vocab.objects, vocab.all_parts)
+
+    @classmethod
     def for_metaworld(cls, task: str, all_parts: Sequence[CandidatePart] = ()) -> LabelSelector:
-        """The vocabulary of a MetaWorld task (see :mod:`geomanip.envs.metaworld_scene`)."""
-        short = task.removesuffix("-v3")
-        if short not in SCENES:
-            raise PerceptionError(f"no vocabulary for task {task!r}; valid tasks: {', '.join(SCENES)}")
-        return cls(SCENES[short].objects, all_parts)
+        """Deprecated shorthand kept for existing callers (tests):
+        ``from_vocabulary(metaworld_vocabulary(task, all_parts))``. Perception itself holds no
+        environment's vocabulary; new code asks the adapter or the environment's module.
+
+        Raises:
+            PerceptionError: an unknown task (the message lists the valid ones).
+        """
+        from geomanip.envs.metaworld_scene import metaworld_vocabulary
+        from geomanip.errors import EnvError
+
+        try:
+            vocab = metaworld_vocabulary(task, all_parts)
+        except EnvError as exc:
+            raise PerceptionError(str(exc)) from exc
+        return cls.from_vocabulary(vocab)
 
     # -------------------------------------------------------------- objects
     def valid_names(self) -> str:
@@ -304,10 +324,14 @@ class LabelSelector:
     def _match_object(self, obj: str, *, fuzzy: bool) -> ObjectMatch | None:
         w = words_of(obj)
         text = " ".join(w)
-        for n in self._names:
-            if n.text == text:
-                return ObjectMatch(n.obj, f"name {n.text!r}" if n.part_word is None
-                                   else f"part name {n.text!r} → part {n.part_word!r}", n.part_word)
+        exact = [n for n in self._names if n.text == text]
+        if len(_unique(n.obj for n in exact)) > 1:
+            # a name several objects share (two black bowls, "mug" for two mugs): the choice
+            # is recorded (a referring expression decides between instances at select time)
+            return self._choose(exact, (), f"name {text!r}")
+        for n in exact:
+            return ObjectMatch(n.obj, f"name {n.text!r}" if n.part_word is None
+                               else f"part name {n.text!r} → part {n.part_word!r}", n.part_word)
         colours, noun = split_attributes(w)
         hits = [n for n in self._names if noun and n.noun == noun]
         rule = f"noun {noun!r}"

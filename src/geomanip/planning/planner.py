@@ -368,9 +368,10 @@ def plan_episode(planner: Planner, config: EpisodeConfig, env: Any | None = None
 def scene_vocabulary(task: str) -> Any:
     """The MetaWorld task's :class:`~geomanip.perception.selection.LabelSelector` (its objects'
     names), the vocabulary flow conditions may name objects from."""
+    from geomanip.envs.metaworld_scene import metaworld_vocabulary
     from geomanip.perception.selection import LabelSelector
 
-    return LabelSelector.for_metaworld(task)
+    return LabelSelector.from_vocabulary(metaworld_vocabulary(task))
 
 
 def run_planned_episode(
