@@ -146,10 +146,12 @@ class SceneRenderer:
 
     Anti-aliasing samples (``offsamples``), shadows and reflections are turned off (about 5×
     faster RGB on a software GL); sites are hidden, so goal markers never reach perception.
-    Use as a context manager or call :meth:`close`.
+    ``hidden_geom_groups`` are not drawn (robosuite keeps its collision geoms in group 0 and
+    draws only the visual ones). Use as a context manager or call :meth:`close`.
     """
 
-    def __init__(self, model: mujoco.MjModel, width: int, height: int) -> None:
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, *,
+                 hidden_geom_groups: tuple[int, ...] = ()) -> None:
         if width <= 0 or height <= 0:
             raise EnvError(f"image size must be positive, got width={width}, height={height}")
         model.vis.quality.offsamples = 0
@@ -176,6 +178,8 @@ class SceneRenderer:
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         self._option = mujoco.MjvOption()
         self._option.sitegroup[:] = 0
+        for group in hidden_geom_groups:
+            self._option.geomgroup[group] = 0
 
     @property
     def renderer(self) -> mujoco.Renderer:

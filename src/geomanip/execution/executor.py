@@ -1034,10 +1034,21 @@ class StageExecutor:
         g[2] = max(g[2] - self.config.grasp_depth_m, self.config.min_grasp_z_m)
         rot = np.asarray(obs.ee_pose.rotation)
         hand = np.asarray(obs.ee_pose.translation, dtype=np.float64)
+        chosen: dict[str, Any] = {}
+        if not self.env.translation_only:
+            # a 6-DoF hand turns to an antipodal pose the arm can reach (IK-checked)
+            pick = self._choose_grasp(pre, g, rot, chosen)
+            if pick is None:
+                record.solves.append({"target": target.key, "points": int(len(pre)), **chosen})
+                return False, (f"no grasp pose of {target.key} is reachable "
+                               f"({chosen.get('rejected', 0)} candidates rejected by IK)")
+            g = np.asarray(pick.point, dtype=np.float64).copy()
+            g[2] = max(g[2], self.config.min_grasp_z_m)
+            rot = np.asarray(pick.rotation, dtype=np.float64)
         above = g + np.array([0.0, 0.0, self.config.approach_height_m])
         safe_z = max(hand[2], above[2])
         record.solves.append({"grasp_point": _vec(g), "target": target.key,
-                              "points": int(len(pre))})
+                              "points": int(len(pre)), **chosen})
         if self._closed:  # an open hand needs no opening time; the approach keeps it open
             self._open()
         if hand[2] < safe_z - 1e-3:  # rise first, so the hand never sweeps low
@@ -1114,6 +1125,38 @@ class StageExecutor:
         why = "the fingers closed on nothing" if not fingers else (
             f"{target.key} did not rise with the hand ({moved:.3f} m of {lifted:.3f} m)")
         return False, why
+
+    def _reachable(self, pose: Pose) -> bool:
+        """Whether the arm reaches ``pose`` (the adapter's inverse kinematics, joint limits
+        included); True for an adapter without IK (MetaWorld's mocap hand)."""
+        check = getattr(self.env, "reachable", None)
+        if not callable(check):
+            return True
+        return bool(check(pose).reachable)
+
+    def _choose_grasp(self, pre: NDArray[np.float64], centre: NDArray[np.float64],
+                      rot: NDArray[np.float64], info: dict[str, Any]) -> Any:
+        """The first top-down antipodal grasp of the part seen as ``pre`` whose grasp and
+        pre-grasp poses the arm reaches (:mod:`geomanip.execution.grasp_pose`); ``None``
+        when none is. ``info`` receives what was chosen and how many were rejected."""
+        from geomanip.execution.grasp_pose import top_down_candidates
+
+        cands = top_down_candidates(
+            pre, centre, current_binormal=rot[:, 1],
+            shoulder=np.asarray(self.config.robot_shoulder_m, dtype=np.float64))
+        rejected = 0
+        for cand in cands[:16]:
+            point = np.asarray(cand.point, dtype=np.float64).copy()
+            point[2] = max(point[2], self.config.min_grasp_z_m)
+            above = point + np.array([0.0, 0.0, self.config.approach_height_m])
+            if self._reachable(Pose(cand.rotation, point)) and self._reachable(
+                    Pose(cand.rotation, above)):
+                info.update({"grasp_pose": cand.to_json(), "rejected": rejected,
+                             "candidates": len(cands)})
+                return cand
+            rejected += 1
+        info.update({"rejected": rejected, "candidates": len(cands)})
+        return None
 
     def _held_hidden(self, target: PartRef, pre: NDArray[np.float64], h0: NDArray[np.float64],
                      record: StageRecord) -> tuple[bool, NDArray[np.float64], dict[str, Any]]:
@@ -1389,6 +1432,19 @@ class StageExecutor:
             res = solve_subgoal(list(compiled.subgoal), start, self.config.solver)
         t2 = time.perf_counter()
         goal = Pose(np.asarray(start.rotation), np.asarray(res.pose.translation))
+        if not self.env.translation_only:
+            # 6-DoF: the solved rotation, unless the arm cannot reach it (IK) while it reaches
+            # the solved position at the current rotation; a pose it cannot reach at all is
+            # never sent: the stage fails and is replanned
+            turned = Pose(np.asarray(res.pose.rotation), np.asarray(res.pose.translation))
+            if self._reachable(turned):
+                goal = turned
+            elif not self._reachable(goal):
+                record.solves.append({"goal_m": _vec(goal.translation), "ik": "unreachable"})
+                return False, ("the solved pose is out of the arm's reach (inverse kinematics); "
+                               "not sent")
+            else:
+                record.solves.append({"ik": "solved rotation unreachable: kept the current one"})
         # Without path terms the path is the straight line to the goal: nothing to solve.
         path = solve_path(list(compiled.path), start, goal, self.config.solver) if compiled.path else None
         t3 = time.perf_counter()

@@ -1,0 +1,137 @@
+"""Grasp poses for a 6-DoF parallel gripper, chosen from a part's point cloud.
+
+A top-down antipodal grasp closes the fingers along a horizontal unit vector ``b`` (the
+binormal) with the approach ``a = −z``. Along ``b`` the part's visible points span
+
+    w(b) = q98(P · b) − q2(P · b),
+
+and the fingers can close on it when ``w(b) + 2 m ≤ W`` (``W`` the gripper's largest opening,
+``m`` a margin). Among the yaw angles of ``b`` (every :data:`YAW_STEP_DEG`), the *body* grasp
+takes the narrowest width through the part's completed centre
+(:func:`~geomanip.execution.executor.grasp_point`'s rule), at a height
+``z = max(z_top − d, z_bottom + h_min)``: ``d`` below the top, never lower than ``h_min``
+above the part's bottom.
+
+A part wider than the gripper in every direction (a bowl, a plate, a basket) is taken by its
+*rim*: a point ``r`` of the part's top ring (points within :data:`RIM_BAND_M` of the top),
+with ``b`` the radial direction from the centre to ``r`` — the fingers straddle the wall —
+``z = z_top − d_rim``. Rim points are ranked by their distance to the robot's shoulder in the
+plane (the near side first: shorter reach, the wall is seen by a camera in front).
+
+Each choice comes in both binormal signs; the one nearer the current binormal comes first
+(less wrist travel). The executor keeps the first candidate that the robot's inverse
+kinematics reaches (:meth:`~geomanip.envs.libero.LiberoEnv.reachable`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from geomanip.errors import GeometryError
+
+YAW_STEP_DEG = 10.0
+"""Resolution of the binormal's yaw search."""
+
+RIM_BAND_M = 0.012
+"""Points this close below a part's top form its rim."""
+
+
+@dataclass(frozen=True)
+class GraspCandidate:
+    """One gripper pose to close the fingers at.
+
+    Attributes:
+        point: the gripper centre (between the pads), world, metres.
+        rotation: (3, 3) gripper rotation (columns x, binormal, approach).
+        width_m: the part's extent between the fingers.
+        kind: ``"body"`` (across the narrowest width) or ``"rim"`` (across a wall).
+    """
+
+    point: NDArray[np.float64]
+    rotation: NDArray[np.float64]
+    width_m: float
+    kind: str
+
+    def to_json(self) -> dict[str, object]:
+        return {"point_m": [round(float(v), 4) for v in self.point], "kind": self.kind,
+                "width_m": round(self.width_m, 4),
+                "binormal": [round(float(v), 4) for v in self.rotation[:, 1]]}
+
+
+def top_down_rotation(binormal: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The gripper rotation with approach ``−z`` and the horizontal ``binormal``:
+    columns ``(b × a, b, a)``."""
+    b = np.array([binormal[0], binormal[1], 0.0], dtype=np.float64)
+    n = float(np.linalg.norm(b))
+    if n < 1e-9:
+        raise GeometryError("a top-down grasp needs a horizontal binormal")
+    b /= n
+    a = np.array([0.0, 0.0, -1.0])
+    return np.column_stack([np.cross(b, a), b, a])
+
+
+def top_down_candidates(
+    points: NDArray[np.float64],
+    centre: NDArray[np.float64],
+    *,
+    current_binormal: NDArray[np.float64],
+    shoulder: NDArray[np.float64],
+    max_opening_m: float = 0.075,
+    margin_m: float = 0.008,
+    depth_m: float = 0.025,
+    rim_depth_m: float = 0.02,
+    min_height_m: float = 0.012,
+    rim_points: int = 6,
+) -> list[GraspCandidate]:
+    """Grasp candidates for the part seen as ``points`` (N, 3) with completed centre
+    ``centre``, best first (see the module docstring). Raises GeometryError for an empty cloud."""
+    P = np.asarray(points, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) < 3:
+        raise GeometryError(f"cannot grasp a part with an empty or malformed cloud {P.shape}")
+    c = np.asarray(centre, dtype=np.float64)
+    z_top = float(np.percentile(P[:, 2], 98))
+    z_bot = float(np.percentile(P[:, 2], 2))
+    b_now = np.array([current_binormal[0], current_binormal[1], 0.0])
+    b_now = b_now / max(float(np.linalg.norm(b_now)), 1e-9)
+    yaws = np.deg2rad(np.arange(0.0, 180.0, YAW_STEP_DEG))
+    dirs = np.stack([np.cos(yaws), np.sin(yaws), np.zeros_like(yaws)], axis=1)
+    proj = P @ dirs.T
+    widths = np.percentile(proj, 98, axis=0) - np.percentile(proj, 2, axis=0)
+    out: list[GraspCandidate] = []
+    fits = widths + 2 * margin_m <= max_opening_m
+    z_body = max(z_top - depth_m, z_bot + min(min_height_m, 0.5 * (z_top - z_bot)))
+    order = np.argsort(widths)
+    for i in order[: max(1, int(fits.sum()))] if fits.any() else []:
+        b = dirs[i]
+        for s in _signs(b, b_now):
+            out.append(GraspCandidate(np.array([c[0], c[1], z_body]), top_down_rotation(s * b),
+                                      float(widths[i]), "body"))
+    rim = P[P[:, 2] >= z_top - RIM_BAND_M]
+    if len(rim) >= 3:
+        radial = rim[:, :2] - c[:2]
+        r = np.linalg.norm(radial, axis=1)
+        keep = r > 0.02
+        rim, radial, r = rim[keep], radial[keep], r[keep]
+        if len(rim):
+            sh = np.asarray(shoulder, dtype=np.float64)
+            rank = np.argsort(np.linalg.norm(rim[:, :2] - sh[:2], axis=1))
+            picked: list[int] = []
+            for k in rank:
+                if all(np.linalg.norm(rim[k, :2] - rim[j, :2]) > 0.02 for j in picked):
+                    picked.append(int(k))
+                if len(picked) >= rim_points:
+                    break
+            for k in picked:
+                b = np.array([radial[k, 0] / r[k], radial[k, 1] / r[k], 0.0])
+                point = np.array([rim[k, 0], rim[k, 1], z_top - rim_depth_m])
+                for s in _signs(b, b_now):
+                    out.append(GraspCandidate(point, top_down_rotation(s * b), 0.01, "rim"))
+    return out
+
+
+def _signs(b: NDArray[np.float64], b_now: NDArray[np.float64]) -> tuple[float, float]:
+    """Both binormal signs, the one nearer the current binormal first."""
+    return (1.0, -1.0) if float(b @ b_now) >= 0.0 else (-1.0, 1.0)
