@@ -362,7 +362,12 @@ class LiberoEnv:
         if self._ik is None:
             self._ik = _Ik(self._model, self._arm_joints)
         site = Pose(np.asarray(pose.rotation) @ SITE_FROM_GRIPPER, np.asarray(pose.translation))
-        return self._ik.solve(np.array(self._data.qpos), site, position_tol_m, rotation_tol_deg)
+        # the arm's joints only (proprioception); every other joint stays at the model's rest
+        q = np.array(self._model.qpos0, dtype=np.float64)
+        for j in self._arm_joints:
+            a = int(self._model.jnt_qposadr[j])
+            q[a] = self._data.qpos[a]
+        return self._ik.solve(q, site, position_tol_m, rotation_tol_deg)
 
     # ------------------------------------------------------------------ acting
     def execute(
