@@ -26,6 +26,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "geomanip.commands.bench_readme",
     "geomanip.commands.run",
     "geomanip.commands.bench_metaworld",
+    "geomanip.commands.bench_libero",
     "geomanip.commands.bench_perturb",
     "geomanip.commands.bench_corpus",
     "geomanip.commands.bench_sandbox",

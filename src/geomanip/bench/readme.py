@@ -111,12 +111,29 @@ def perturb_section(results: dict[str, Any]) -> str:
         "Command:", "Results: `benchmarks/results/perturb.json`. Command:", 1)
 
 
+def libero_section(results: dict[str, Any]) -> str:
+    """The LIBERO tables: per suite (inits 0–49, 0–24, 25–49) beside the published table, per
+    task, the timings, and the command (``"not run"`` wherever no episode ran)."""
+    from geomanip.bench.libero_runner import markdown_table, span_text
+
+    s = results["summary"]
+    proto = s["protocol"]
+    tasks = "" if proto.get("tasks") is None else f" --tasks {span_text(proto['tasks'])}"
+    ray = " --ray" if (s.get("machine") or {}).get("ray") else ""
+    cmd = (f"geomanip bench libero --suites {' '.join(proto['suites'])}{tasks} --inits "
+           f"{span_text(proto['inits'])} --workers {(s.get('machine') or {}).get('workers')}"
+           f"{ray} --out benchmarks/results/libero.json")
+    return (f"Command: `{cmd}` (results: `benchmarks/results/libero.json`, tables also in "
+            "`benchmarks/results/libero.md`)\n\n" + _demote(markdown_table(s)))
+
+
 SECTIONS: dict[str, Callable[[dict[str, Any]], str]] = {
     "solver": solver_section,
     "metaworld": metaworld_section,
     "corpus": corpus_section,
     "sandbox": sandbox_section,
     "perturb": perturb_section,
+    "libero": libero_section,
 }
 """README section name → renderer of ``benchmarks/results/<name>.json``."""
 
