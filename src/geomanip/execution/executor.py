@@ -1035,7 +1035,10 @@ class StageExecutor:
         rot = np.asarray(obs.ee_pose.rotation)
         hand = np.asarray(obs.ee_pose.translation, dtype=np.float64)
         chosen: dict[str, Any] = {}
-        if not self.env.translation_only:
+        front = self._front_grasp(target, pre, obs, chosen)  # a drawer's handle: from the front
+        if front is not None:
+            g, rot = np.asarray(front.point, dtype=np.float64).copy(), front.rotation
+        elif not self.env.translation_only:
             # a 6-DoF hand turns to an antipodal pose the arm can reach (IK-checked)
             pick = self._choose_grasp(pre, g, rot, chosen)
             if pick is None:
@@ -1046,6 +1049,8 @@ class StageExecutor:
             g[2] = max(g[2], self.config.min_grasp_z_m)
             rot = np.asarray(pick.rotation, dtype=np.float64)
         above = g + np.array([0.0, 0.0, self.config.approach_height_m])
+        if front is not None:
+            above = np.asarray(front.pre, dtype=np.float64)
         safe_z = max(hand[2], above[2])
         record.solves.append({"grasp_point": _vec(g), "target": target.key,
                               "points": int(len(pre)), **chosen})
@@ -1125,6 +1130,24 @@ class StageExecutor:
         why = "the fingers closed on nothing" if not fingers else (
             f"{target.key} did not rise with the hand ({moved:.3f} m of {lifted:.3f} m)")
         return False, why
+
+    def _front_grasp(self, target: PartRef, pre: NDArray[np.float64], obs: Observation,
+                     info: dict[str, Any]) -> Any:
+        """A reachable grasp from the front of a drawer's handle, a bar on a vertical face
+        that a top-down hand cannot reach past the handle above it
+        (:mod:`geomanip.execution.front_grasp`); ``None`` for other parts, a translation-only
+        hand, or when the arm reaches neither binormal sign."""
+        from geomanip.execution.front_grasp import front_grasps, wants_front_grasp
+
+        if (self.env.translation_only or self._part_lifts(target) is not False
+                or not wants_front_grasp(self._label_of(target), f"{target.part} of {target.obj}")):
+            return None
+        for cand in front_grasps(pre, np.asarray(obs.T_world_camera)[:3, 3]):
+            if self._reachable(Pose(cand.rotation, cand.point)) and self._reachable(
+                    Pose(cand.rotation, cand.pre)):
+                info["grasp_pose"] = cand.to_json()
+                return cand
+        return None
 
     def _reachable(self, pose: Pose) -> bool:
         """Whether the arm reaches ``pose`` (the adapter's inverse kinematics, joint limits

@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 from geomanip.envs.base import Observation
 from geomanip.errors import PartUnseenError, PerceptionError
 from geomanip.geometry.clouds import PartClouds
+from geomanip.perception.articulated_parts import carve_selection
 from geomanip.perception.backproject import backproject, voxel_downsample
 from geomanip.perception.candidates import CandidateSource, candidates
 from geomanip.perception.mask_ops import MaskOpProcessor, MaskProcessor
@@ -192,6 +193,7 @@ class GeometryParser:
                 continue
             try:
                 selection = self.selector.select(part, obs, cands)
+                selection = carve_selection(part, selection, obs)  # drawers, handles, knobs
                 points, parsed = self._cloud(part, selection, obs)
             except PartUnseenError as exc:
                 if unseen_ok:
