@@ -1040,7 +1040,7 @@ class StageExecutor:
             g, rot = np.asarray(front.point, dtype=np.float64).copy(), front.rotation
         elif not self.env.translation_only:
             # a 6-DoF hand turns to an antipodal pose the arm can reach (IK-checked)
-            pick = self._choose_grasp(pre, g, rot, chosen)
+            pick = self._choose_grasp(pre, g, rot, chosen, np.asarray(obs.T_world_camera)[:3, 3])
             if pick is None:
                 record.solves.append({"target": target.key, "points": int(len(pre)), **chosen})
                 return False, (f"no grasp pose of {target.key} is reachable "
@@ -1158,7 +1158,8 @@ class StageExecutor:
         return bool(check(pose).reachable)
 
     def _choose_grasp(self, pre: NDArray[np.float64], centre: NDArray[np.float64],
-                      rot: NDArray[np.float64], info: dict[str, Any]) -> Any:
+                      rot: NDArray[np.float64], info: dict[str, Any],
+                      camera_position: NDArray[np.float64] | None = None) -> Any:
         """The first top-down antipodal grasp of the part seen as ``pre`` whose grasp and
         pre-grasp poses the arm reaches (:mod:`geomanip.execution.grasp_pose`); ``None``
         when none is. ``info`` receives what was chosen and how many were rejected."""
@@ -1166,7 +1167,8 @@ class StageExecutor:
 
         cands = top_down_candidates(
             pre, centre, current_binormal=rot[:, 1],
-            shoulder=np.asarray(self.config.robot_shoulder_m, dtype=np.float64))
+            shoulder=np.asarray(self.config.robot_shoulder_m, dtype=np.float64),
+            camera_position=camera_position)
         rejected = 0
         for cand in cands[:16]:
             point = np.asarray(cand.point, dtype=np.float64).copy()

@@ -1,5 +1,6 @@
 """Grasp poses for a 6-DoF parallel gripper, chosen from a part's point cloud.
 
+The cloud is first completed by its mirror image behind the part (:func:`completed_cloud`).
 A top-down antipodal grasp closes the fingers along a horizontal unit vector ``b`` (the
 binormal) with the approach ``a = −z``. Along ``b`` the part's visible points span
 
@@ -85,6 +86,7 @@ def top_down_candidates(
     rim_depth_m: float = 0.02,
     min_height_m: float = 0.012,
     rim_points: int = 6,
+    camera_position: NDArray[np.float64] | None = None,
 ) -> list[GraspCandidate]:
     """Grasp candidates for the part seen as ``points`` (N, 3) with completed centre
     ``centre``, best first (see the module docstring). Raises GeometryError for an empty cloud."""
@@ -92,6 +94,8 @@ def top_down_candidates(
     if P.ndim != 2 or P.shape[1] != 3 or len(P) < 3:
         raise GeometryError(f"cannot grasp a part with an empty or malformed cloud {P.shape}")
     c = np.asarray(centre, dtype=np.float64)
+    if camera_position is not None:
+        P = completed_cloud(P, c, camera_position)
     z_top = float(np.percentile(P[:, 2], 98))
     z_bot = float(np.percentile(P[:, 2], 2))
     b_now = np.array([current_binormal[0], current_binormal[1], 0.0])
@@ -130,6 +134,25 @@ def top_down_candidates(
                 for s in _signs(b, b_now):
                     out.append(GraspCandidate(point, top_down_rotation(s * b), 0.01, "rim"))
     return out
+
+
+def completed_cloud(P: NDArray[np.float64], centre: NDArray[np.float64],
+                    camera_position: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The visible points and their mirror images through the vertical plane through
+    ``centre`` facing the camera: a camera sees only the near side of a part, so its extent
+    along the horizontal viewing direction ``v`` is completed symmetrically,
+    ``x' = x − 2 ((x − c) · v) v`` (the same symmetry :func:`~geomanip.execution.executor.
+    grasp_point` assumes for the centre). Without it the narrowest width is the visible
+    depth, an underestimate, and the fingers land on the part's top."""
+    v = np.asarray(centre, dtype=np.float64) - np.asarray(camera_position, dtype=np.float64)
+    v[2] = 0.0
+    n = float(np.linalg.norm(v))
+    if n < 1e-9:
+        return P
+    v /= n
+    s = (P - centre) @ v
+    mirror = P - 2.0 * s[:, None] * v[None, :]
+    return np.concatenate([P, mirror[s < 0.0]])
 
 
 def _signs(b: NDArray[np.float64], b_now: NDArray[np.float64]) -> tuple[float, float]:
