@@ -19,6 +19,10 @@ description still names the references its tuple lists. Names the selector canno
 left as they are (they fail, with their own error, only in the stage that perceives them),
 and so are names that mean one part of an object ("the backboard" of the hoop), whose
 rewriting would lose the part.
+A referring expression ("the black bowl next to the plate", :mod:`.referring`) is an object
+of its own — two of them may mean the two black bowls — and a bare name of the same object
+after exactly one such expression ("the black bowl", later) is rewritten to it, so the
+executor carries the bound instance under one name.
 The renames are returned for the run record.
 """
 
@@ -64,7 +68,8 @@ def _objects_in_order(program: TaskProgram) -> list[str]:
 
 
 def _plan_renames(program: TaskProgram, selector: LabelSelector) -> dict[str, str]:
-    first_by_object: dict[int, str] = {}
+    first_by_object: dict[object, str] = {}
+    referring_of: dict[int, list[str]] = {}
     renames: dict[str, str] = {}
     for name in _objects_in_order(program):
         try:
@@ -73,7 +78,16 @@ def _plan_renames(program: TaskProgram, selector: LabelSelector) -> dict[str, st
             continue
         if match.part_word is not None:  # "the backboard" means one part of the hoop: keep it
             continue
-        key = id(match.obj)
+        key: object = id(match.obj)
+        if match.referring is not None:
+            # a referring expression ("the left plate") is its own object: two of them may
+            # mean two look-alike instances; a bare name after exactly one of them means it
+            key = (id(match.obj), match.referring.text)
+            if key not in first_by_object:
+                referring_of.setdefault(id(match.obj), []).append(name)
+        elif key not in first_by_object and len(referring_of.get(id(match.obj), ())) == 1:
+            renames[name] = referring_of[id(match.obj)][0]
+            continue
         if key in first_by_object:
             renames[name] = first_by_object[key]
         else:

@@ -93,12 +93,17 @@ class ParseReport:
         unresolved: optional parts left out, with the reason (part, error message).
         unseen: parts not seen now (no visible pixel with valid depth), with the reason; only
             with ``parse(..., unseen_ok=True)``.
+        bindings: the selector's instance bindings so far in the episode (which of several
+            look-alike instances an object phrase means, chosen from geometry, with every
+            instance's score and any ambiguity warning: ``Binding.to_json()``); empty for
+            scenes without look-alikes.
     """
 
     camera: str
     parts: tuple[PartParse, ...] = field(default_factory=tuple)
     unresolved: tuple[tuple[PartRef, str], ...] = field(default_factory=tuple)
     unseen: tuple[tuple[PartRef, str], ...] = field(default_factory=tuple)
+    bindings: tuple[dict[str, Any], ...] = field(default_factory=tuple)
 
     @property
     def fallback_parts(self) -> tuple[PartRef, ...]:
@@ -133,6 +138,7 @@ class ParseReport:
             "gt_mask_parts": [p.key for p in self.fallback_parts],
             "unresolved": [{"part": part.key, "error": why} for part, why in self.unresolved],
             "unseen": [{"part": part.key, "why": why} for part, why in self.unseen],
+            **({"bindings": list(self.bindings)} if self.bindings else {}),
         }
 
 
@@ -213,9 +219,10 @@ class GeometryParser:
             clouds[part] = points
             report.append(parsed)
             logger.debug("parsed %s: %s", part.key, parsed)
+        bindings = tuple(b.to_json() for b in getattr(self.selector, "bindings", ()))
         return PartClouds(current=clouds), ParseReport(
             camera=obs.camera, parts=tuple(report), unresolved=tuple(unresolved),
-            unseen=tuple(unseen),
+            unseen=tuple(unseen), bindings=bindings,
         )
 
     def _cloud(self, part: PartRef, selection: Selection, obs: Observation) -> tuple[NDArray[np.float64], PartParse]:

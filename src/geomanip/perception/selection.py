@@ -93,6 +93,7 @@ import numpy as np
 from geomanip.envs.base import CandidatePart, Observation
 from geomanip.envs.vocabulary import SceneObject, SceneVocabulary
 from geomanip.errors import PerceptionError
+from geomanip.perception.backproject import backproject_observation
 from geomanip.perception.candidates import CandidateMask, union
 from geomanip.perception.names import (
     GENERIC_PART_WORDS,
@@ -108,12 +109,21 @@ from geomanip.perception.names import (
     words_match,
     words_of,
 )
-from geomanip.program.ir import PartRef, TaskProgram
+from geomanip.perception.referring import (
+    AMBIGUITY_MARGIN,
+    ReferringError,
+    ReferringPhrase,
+    Score,
+    parse_referring,
+    score_candidates,
+)
+from geomanip.program.ir import DEFAULT_PART, PartRef, TaskProgram
 
 log = logging.getLogger(__name__)
 
 __all__ = [
     "GENERIC_PART_WORDS",
+    "Binding",
     "LabelSelector",
     "ObjectMatch",
     "PartSelector",
@@ -171,12 +181,50 @@ class ObjectMatch:
             vague noun 'object'", "fuzzy: 'basketbal' ≈ 'basketball' (score 1.00)").
         part_word: the part a *part name* means ("backboard"), else None.
         fuzzy: the match was fuzzy (or chose between several objects).
+        referring: the object phrase was a referring expression ("black bowl next to the
+            plate"): its head found ``obj`` offline, and the instance it means is chosen from
+            geometry when the part is selected (:meth:`LabelSelector.select`); else None.
     """
 
     obj: SceneObject
     how: str
     part_word: str | None = None
     fuzzy: bool = False
+    referring: ReferringPhrase | None = None
+
+
+@dataclass(frozen=True)
+class Binding:
+    """Which instance an object phrase was bound to for the rest of the episode, and why.
+
+    Attributes:
+        phrase: the phrase as bound (a referring expression's canonical text, or the bare name).
+        key: the instances' group (their category, or the object's first name).
+        label: the chosen instance's label (its first default label).
+        relation: the relation scored (``"next_to"`` …), ``""`` for a bare name, ``"all"``.
+        scores: every instance's score, best first (empty when nothing was scored).
+        warning: why the choice may be wrong (the best two within the margin, a landmark
+            not seen, several instances and no relation), or ``""``.
+    """
+
+    phrase: str
+    key: str
+    label: str
+    relation: str = ""
+    scores: tuple[Score, ...] = ()
+    warning: str = ""
+
+    @property
+    def text(self) -> str:
+        best = ", ".join(f"{s.label} {s.score:.3f} ({s.detail})" for s in self.scores)
+        why = f" by {self.relation}: {best}" if self.scores else ""
+        warn = f" — WARNING: {self.warning}" if self.warning else ""
+        return f"{self.phrase!r} bound to {self.label}{why}{warn}"
+
+    def to_json(self) -> dict[str, object]:
+        return {"phrase": self.phrase, "key": self.key, "label": self.label,
+                "relation": self.relation, "scores": [x.to_json() for x in self.scores],
+                "warning": self.warning, "text": self.text}
 
 
 @dataclass(frozen=True)
@@ -269,7 +317,11 @@ class LabelSelector:
                 w = words_of(n)
                 names.append(_Name(" ".join(w), *split_attributes(w), o, pw))
         self._names = tuple(names)
+        self._name_texts = frozenset(n.text for n in names)
         self._cache: dict[PartRef, Resolution] = {}
+        self._by_phrase: dict[str, tuple[SceneObject, Binding]] = {}
+        self._by_key: dict[str, tuple[SceneObject, Binding]] = {}
+        self._bindings: list[Binding] = []
 
     @classmethod
     def from_vocabulary(cls, vocab: SceneVocabulary) -> LabelSelector:
@@ -296,6 +348,18 @@ class LabelSelector:
             raise PerceptionError(str(exc)) from exc
         return cls.from_vocabulary(vocab)
 
+    # -------------------------------------------------------------- bindings
+    @property
+    def bindings(self) -> tuple[Binding, ...]:
+        """The bindings made so far in this episode, in order."""
+        return tuple(self._bindings)
+
+    def reset_bindings(self) -> None:
+        """Forget every binding (a new episode)."""
+        self._by_phrase.clear()
+        self._by_key.clear()
+        self._bindings.clear()
+
     # -------------------------------------------------------------- objects
     def valid_names(self) -> str:
         """Every object's names, for error messages."""
@@ -314,6 +378,10 @@ class LabelSelector:
         found = self._match_object(obj, fuzzy=True)
         if found is not None:
             return found
+        try:
+            parse_referring(normal_form(obj), names=tuple(self._name_texts))
+        except ReferringError as exc:
+            raise ReferringError(f"{exc}; known objects: {self.valid_names()}") from None
         text = normal_form(obj)
         robot = (" — it is the robot: name its parts as '… of the robot', e.g. 'the center of "
                  "the gripper of the robot'") if is_robot_name(text) else ""
@@ -332,6 +400,16 @@ class LabelSelector:
         for n in exact:
             return ObjectMatch(n.obj, f"name {n.text!r}" if n.part_word is None
                                else f"part name {n.text!r} → part {n.part_word!r}", n.part_word)
+        # a referring expression: "black bowl next to the plate" → its head, "black bowl"
+        try:
+            ref = parse_referring(text, names=tuple(self._name_texts))
+        except ReferringError:
+            ref = None  # the rules below may still read it; match_object reports it otherwise
+        if ref is not None and ref.relation is not None and ref.head and ref.head != text:
+            inner = self._match_object(ref.head, fuzzy=fuzzy)
+            if inner is not None:
+                return replace(inner, how=f"referring {ref.text!r}: head {ref.head!r} is {inner.how} "
+                               "(the instance is chosen from geometry when selected)", referring=ref)
         colours, noun = split_attributes(w)
         hits = [n for n in self._names if noun and n.noun == noun]
         rule = f"noun {noun!r}"
@@ -533,6 +611,11 @@ class LabelSelector:
             return cached
         if part.is_robot:
             raise PerceptionError(f"{part.key!r} is a robot part: its geometry comes from the gripper pose")
+        lifted = self.lift_referring(part)
+        if lifted != part:
+            res = self.resolve_part(lifted)
+            self._cache[part] = res
+            return res
         m = self.match_object(part.obj)
         o = m.obj
         default = o.parts[m.part_word] if m.part_word is not None else o.default
@@ -623,6 +706,152 @@ class LabelSelector:
         return done(default, None, f"unknown part word {part.part!r}: default parts (whole object)",
                     fallback=True)
 
+    # -------------------------------------------------------------- instances
+    def lift_referring(self, part: PartRef) -> PartRef:
+        """``part`` with a referring expression that the program's "X of Y" reading split put
+        back together: "the rim of the black bowl in the top drawer of the wooden cabinet"
+        reads as part "rim of black bowl in the top drawer" of "wooden cabinet"; when a tail of
+        the part words plus "of <object>" is a referring expression whose head names an object
+        with look-alikes ("black bowl in the top drawer of the wooden cabinet"), that is the
+        object and the words before it the part ("rim"; none: the default part). Else
+        ``part`` itself (MetaWorld's scenes have no look-alikes: never changed there)."""
+        try:
+            if parse_referring(normal_form(part.obj), names=tuple(self._name_texts)).relation is not None:
+                return part  # the object is a referring expression already
+        except ReferringError:
+            pass
+        words = normal_form(part.part).split()
+        for i in range(len(words)):
+            if i > 0 and words[i - 1] != "of":
+                continue
+            tail = " ".join(words[i:]) + " of " + part.obj
+            try:
+                ref = parse_referring(tail, names=tuple(self._name_texts))
+            except ReferringError:
+                continue
+            if ref.relation is None or not ref.relation.landmarks or " of " in f" {ref.head} ":
+                continue
+            head = self._match_object(ref.head, fuzzy=False)
+            if head is None or len(self._instances(replace(head, referring=ref))) < 2:
+                continue
+            rest = " ".join(words[:max(0, i - 1)]) or DEFAULT_PART
+            return PartRef(rest, tail)
+        return part
+
+    def _instances(self, m: ObjectMatch) -> list[SceneObject]:
+        """The objects the matched name could mean: ``m.obj``, the objects of its category, and
+        those that answer to the same head name (scene order)."""
+        head = normal_form(m.referring.head) if m.referring is not None else ""
+        out = [o for o in self.objects
+               if o is m.obj or (m.obj.category and o.category == m.obj.category)
+               or (head and head in {normal_form(n) for n in o.names})]
+        return _unique(out)
+
+    @staticmethod
+    def _key(o: SceneObject) -> str:
+        return o.category or o.names[0]
+
+    def _cloud(self, o: SceneObject, obs: Observation,
+               candidates: Sequence[CandidateMask]) -> np.ndarray:
+        """The world cloud of every candidate showing ``o`` (its default and part labels)."""
+        labels = set(o.default) | {lbl for ls in o.parts.values() for lbl in ls}
+        masks = [c.mask for c in candidates if c.label in labels]
+        if not masks:
+            return np.zeros((0, 3))
+        return backproject_observation(obs, np.logical_or.reduce(masks))
+
+    def _landmark(self, phrase: str, obs: Observation, candidates: Sequence[CandidateMask]) -> np.ndarray:
+        """The cloud of a landmark phrase: its object, the instance a nested referring
+        expression chooses, or the bound instance of a look-alike."""
+        m = self.match_object(phrase)
+        o = m.obj
+        if m.referring is not None and m.referring.relation is not None and m.referring.relation.kind != "all":
+            o = self._choose_instance(m, phrase, obs, candidates)
+        elif self._key(m.obj) in self._by_key and len(self._instances(m)) > 1:
+            o = self._by_key[self._key(m.obj)][0]
+        return self._cloud(o, obs, candidates)
+
+    def _bind(self, phrase: str, o: SceneObject, b: Binding) -> SceneObject:
+        self._by_phrase[phrase] = (o, b)
+        self._by_key.setdefault(b.key, (o, b))
+        self._bindings.append(b)
+        log.info("%s", b.text)
+        return o
+
+    def _choose_instance(self, m: ObjectMatch, phrase: str, obs: Observation,
+                         candidates: Sequence[CandidateMask]) -> SceneObject:
+        """The instance a referring expression means (scored now, bound for the episode)."""
+        ref = m.referring
+        assert ref is not None and ref.relation is not None
+        key = ref.text
+        if key in self._by_phrase:
+            return self._by_phrase[key][0]
+        insts = self._instances(m)
+        rel = ref.relation
+        if len(insts) == 1:
+            return self._bind(key, insts[0], Binding(key, self._key(insts[0]), insts[0].default[0],
+                                                     rel.kind, warning=""))
+        clouds = {o.default[0]: self._cloud(o, obs, candidates) for o in insts}
+        try:
+            lms = [self._landmark(lm, obs, candidates) for lm in rel.landmarks]
+            support = next((o for o in self.objects if o.support_op), None)
+            table = self._cloud(support, obs, candidates) if support is not None else None
+            scores = score_candidates(rel, clouds, lms, T_world_camera=obs.T_world_camera,
+                                      table=table if table is not None and len(table) else None)
+        except PerceptionError as exc:
+            first = insts[0]
+            return self._bind(key, first, Binding(
+                key, self._key(first), first.default[0], rel.kind,
+                warning=f"could not score {ref.text!r} ({exc}); took the first instance in scene order"))
+        best = scores[0]
+        chosen = next(o for o in insts if o.default[0] == best.label)
+        warning = ""
+        margin = AMBIGUITY_MARGIN.get(rel.kind, 0.02)
+        if len(scores) > 1 and scores[1].score - best.score < margin:
+            warning = (f"ambiguous: {scores[1].label} scores {scores[1].score:.3f}, within "
+                       f"{margin} of the best {best.score:.3f}")
+        return self._bind(key, chosen, Binding(key, self._key(chosen), best.label, rel.kind, scores, warning))
+
+    def _resolve_instance(self, part: PartRef, obs: Observation,
+                          candidates: Sequence[CandidateMask]) -> tuple[tuple[str, ...], str | None, str]:
+        """(labels, hint, reason) of ``part`` on the instance its object phrase means now: a
+        referring expression's choice from geometry (bound for the episode), a bare name's
+        bound instance, or — for objects with no look-alike — :meth:`resolve`."""
+        part = self.lift_referring(part)
+        m = self.match_object(part.obj)
+        insts = self._instances(m)
+        if m.referring is None and len(insts) <= 1:
+            return self.resolve(part)
+        if m.referring is not None and m.referring.relation is not None and m.referring.relation.kind == "all":
+            labels: list[str] = []
+            hint = None
+            for o in insts:
+                r = self._resolve_on(part, replace(m, obj=o))
+                labels.extend(r.labels)
+                hint = r.op
+            return tuple(dict.fromkeys(labels)), hint, (f"{part.key!r}: {m.referring.text!r} means every "
+                                                         f"instance: {', '.join(o.default[0] for o in insts)}")
+        if m.referring is not None:
+            o = self._choose_instance(m, part.obj, obs, candidates)
+            b = self._by_phrase[m.referring.text][1]
+        else:
+            key = self._key(m.obj)
+            phrase = normal_form(part.obj)
+            if key in self._by_key:
+                o, b = self._by_key[key]
+            else:
+                o = m.obj
+                b = Binding(phrase, key, o.default[0], "", warning=(
+                    f"{len(insts)} instances answer to {phrase!r} and nothing told them apart; "
+                    "took the first in scene order"))
+                self._bind(phrase, o, b)
+        r = self._resolve_on(part, replace(m, obj=o))
+        return r.labels, r.op, f"{r.text}; instance: {b.text}"
+
+    def _resolve_on(self, part: PartRef, m: ObjectMatch) -> Resolution:
+        default = m.obj.parts[m.part_word] if m.part_word is not None else m.obj.default
+        return self._resolve_words(part, m, normal_form(part.part), default)
+
     def resolve(self, part: PartRef) -> tuple[tuple[str, ...], str | None, str]:
         """(labels, geometry hint, reason) for ``part``, without looking at an image."""
         r = self.resolve_part(part)
@@ -632,7 +861,7 @@ class LabelSelector:
     def select(self, part: PartRef, obs: Observation, candidates: Sequence[CandidateMask]) -> Selection:
         if part.is_robot:
             raise PerceptionError(f"{part.key!r} is a robot part: its geometry comes from the gripper pose")
-        labels, hint, reason = self.resolve(part)
+        labels, hint, reason = self._resolve_instance(part, obs, candidates)
         chosen = [c for c in candidates if c.label in labels]
         if chosen:
             merged = union(chosen) if len(chosen) > 1 else chosen[0]
