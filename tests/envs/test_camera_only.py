@@ -25,6 +25,8 @@ ALLOWED = frozenset({
     # scene knowledge that is no state: the segmenter's label set, and whether an object
     # category can be lifted at all (hinged and fixed objects cannot)
     "candidate_parts", "part_lifts",
+    # what the adapter declares: its scene's words and its robot (action space, reach, IK)
+    "scene_vocabulary", "executor_settings", "reachable",
     # display frames for a video (never read by perception)
     "frames",
 })

@@ -166,6 +166,8 @@ class _SensorsOnly:
         "release", "success", "steps", "max_steps", "close", "ee_pose", "holding", "hold",
         "candidate_parts", "frames", "gripper_opening",
         "part_lifts",  # a model property (free joint or not), like candidate_parts: no state
+        # what the adapter declares: its scene's words and its robot (action space, reach)
+        "scene_vocabulary", "executor_settings",
     })
 
     def __init__(self, env: object) -> None:

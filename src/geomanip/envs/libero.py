@@ -62,7 +62,11 @@ from geomanip.geometry.pose import Pose
 log = logging.getLogger(__name__)
 
 MAX_STEP_M = 0.03
-"""The controller's goal moves at most this far per control step (0.6 m/s at 20 Hz)."""
+"""The controller's goal moves at most this far per control step (0.6 m/s at 20 Hz) ..."""
+
+MAX_CARRY_STEP_M = 0.02
+"""... and this far with the fingers closed (0.4 m/s: a bowl pinched by its wall slips when
+swung faster)."""
 
 MAX_TURN_RAD = np.deg2rad(8.0)
 """... and turns at most this much."""
@@ -79,11 +83,13 @@ FINGER_JOINTS = ("gripper0_finger_joint1", "gripper0_finger_joint2")
 FINGER_TRAVEL_M = 0.08
 """Distance between the pads' slides at full opening: opening = (q1 − q2) / 0.08."""
 
-EMPTY_CLOSED_OPENING = 0.02
-"""Opening at or below which the closed fingers hold nothing (they close to ~0)."""
+EMPTY_CLOSED_OPENING = 0.0125
+"""Opening of the empty hand closed (measured: 0.029 after 14 steps, 0.023 after 19, 0.0125 from
+35 on)."""
 
-GRASP_MARGIN = 0.03
-"""An opening this far above the empty value means the fingers stopped on something."""
+GRASP_MARGIN = 0.0175
+"""An opening this far above the empty value (0.03: the pads 2.4 mm apart) means the fingers
+stopped on something — a bowl's wall, squeezed, still holds them ≥ 4 mm apart."""
 
 ROBOT_PREFIXES = ("robot0_", "gripper0_", "mount0_")
 """Body-name prefixes of the robot (arm, hand, pedestal)."""
@@ -410,7 +416,7 @@ class LiberoEnv:
                     truncated = True
                     break
                 gp, gR = self._goal
-                gp = _toward(gp, target_p, MAX_STEP_M)
+                gp = _toward(gp, target_p, MAX_CARRY_STEP_M if gripper_closed else MAX_STEP_M)
                 gR = _turn_toward(gR, target_R, MAX_TURN_RAD)
                 self._goal = (gp, gR)
                 if self._raw_step(gp, gR, grip):
@@ -460,7 +466,7 @@ class LiberoEnv:
                 break
         return done
 
-    def grasp(self, steps: int = 14, *, min_steps: int = 5, settle_tol: float = 0.004) -> bool:
+    def grasp(self, steps: int = 20, *, min_steps: int = 5, settle_tol: float = 0.002) -> bool:
         """Close the fingers holding position; True when they stopped on something (the
         opening settles above :data:`EMPTY_CLOSED_OPENING` + :data:`GRASP_MARGIN`), by
         proprioception only."""

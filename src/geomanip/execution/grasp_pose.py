@@ -83,7 +83,7 @@ def top_down_candidates(
     max_opening_m: float = 0.08,
     margin_m: float = 0.004,
     depth_m: float = 0.025,
-    rim_depth_m: float = 0.02,
+    rim_depth_m: float = 0.025,
     min_height_m: float = 0.012,
     rim_points: int = 6,
     camera_position: NDArray[np.float64] | None = None,
