@@ -115,6 +115,8 @@ class IKResult:
         rotation_error_deg: the remaining rotation, degrees.
         joints: the arm's 7 joint angles found, radians.
         iterations: solver iterations used.
+        limit_margin: the smallest distance of a joint to its limits there, as a fraction of
+            that joint's range.
     """
 
     reachable: bool
@@ -122,6 +124,7 @@ class IKResult:
     rotation_error_deg: float
     joints: tuple[float, ...]
     iterations: int
+    limit_margin: float = 0.0
 
 
 class LiberoGroundTruth:
@@ -627,7 +630,12 @@ def _angle_deg(R: NDArray[np.float64], Q: NDArray[np.float64]) -> float:
 
 
 class _Ik:
-    """``mink`` differential IK on the scene's model, moving only the arm's joints."""
+    """``mink`` differential IK on the scene's model, moving only the arm's joints.
+
+    From the given joint state first, then — when that does not converge (a local minimum
+    near a joint limit) — from the arm's rest posture (the model's ``qpos0``). The result's
+    ``limit_margin`` is the smallest distance of a joint to its limits, as a fraction of the
+    joint's range (0: at a limit; the executor prefers poses with room)."""
 
     def __init__(self, model: mujoco.MjModel, arm_joints: Sequence[int]) -> None:
         import mink
@@ -638,11 +646,26 @@ class _Ik:
         self.task = mink.FrameTask(GRIP_SITE, "site", position_cost=1.0, orientation_cost=0.3,
                                    lm_damping=1e-3)
         self.limits = [mink.ConfigurationLimit(model)]
-        self.arm_dofs = np.array([int(model.jnt_dofadr[j]) for j in arm_joints])
+        self.arm_joints = [int(j) for j in arm_joints]
+        self.arm_qpos = np.array([int(model.jnt_qposadr[j]) for j in self.arm_joints])
+        self.arm_dofs = np.array([int(model.jnt_dofadr[j]) for j in self.arm_joints])
         self.others = np.setdiff1d(np.arange(model.nv), self.arm_dofs)
+        self.low = np.array([model.jnt_range[j][0] for j in self.arm_joints])
+        self.high = np.array([model.jnt_range[j][1] for j in self.arm_joints])
+        self.limited = np.array([bool(model.jnt_limited[j]) for j in self.arm_joints])
 
     def solve(self, qpos: NDArray[np.float64], pose: Pose, pos_tol: float, rot_tol_deg: float,
               iterations: int = 60, dt: float = 0.2) -> IKResult:
+        first = self._from(qpos, pose, pos_tol, rot_tol_deg, iterations, dt)
+        if first.reachable:
+            return first
+        rest = np.array(qpos, dtype=np.float64)
+        rest[self.arm_qpos] = np.asarray(self.model.qpos0)[self.arm_qpos]
+        second = self._from(rest, pose, pos_tol, rot_tol_deg, iterations, dt)
+        return second if second.reachable else first
+
+    def _from(self, qpos: NDArray[np.float64], pose: Pose, pos_tol: float, rot_tol_deg: float,
+              iterations: int, dt: float) -> IKResult:
         mink = self.mink
         cfg = self.config
         cfg.update(qpos)
@@ -660,13 +683,11 @@ class _Ik:
             err_r = _angle_deg(T.rotation().as_matrix(), np.asarray(pose.rotation))
             if err_p <= pos_tol and err_r <= rot_tol_deg:
                 break
-        q = cfg.q
-        joints = tuple(float(q[self.model.jnt_qposadr[j]]) for j in range(self.model.njnt)
-                       if int(self.model.jnt_dofadr[j]) in set(self.arm_dofs.tolist()))
-        inside = all(
-            self.model.jnt_range[j][0] - 1e-6 <= q[self.model.jnt_qposadr[j]] <= self.model.jnt_range[j][1] + 1e-6
-            for j in range(self.model.njnt) if int(self.model.jnt_dofadr[j]) in set(self.arm_dofs.tolist())
-            and self.model.jnt_limited[j])
+        q = np.asarray(cfg.q)[self.arm_qpos]
+        span = np.where(self.limited, self.high - self.low, np.inf)
+        room = np.where(self.limited, np.minimum(q - self.low, self.high - q) / span, 1.0)
+        inside = bool(np.all(room >= -1e-6))
         return IKResult(reachable=bool(err_p <= pos_tol and err_r <= rot_tol_deg and inside),
-                        position_error_m=err_p, rotation_error_deg=err_r, joints=joints,
-                        iterations=used)
+                        position_error_m=err_p, rotation_error_deg=err_r,
+                        joints=tuple(float(v) for v in q), iterations=used,
+                        limit_margin=float(np.min(room)))

@@ -25,7 +25,8 @@ gripper keeps its rotation, so rotation constraints are left to the solver's fix
   gripper rotation is fixed).
 * **grasp ""** — close the gripper on nothing (to press with the closed fingers): the gripper
   is commanded closed and the fingers close during the next motion, which keeps them closed.
-* **release** — open, then move up by :attr:`ExecutorConfig.release_lift_m`.
+* **release** — open, then move up by :attr:`ExecutorConfig.release_lift_m` (out along the
+  face's normal after a front grasp of a drawer's handle).
 
 A grasped object is occluded by the hand, so its parts are not re-perceived after the grasp:
 each is kept as its last unoccluded cloud moved by the hand's displacement since the fingers
@@ -98,7 +99,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from geomanip.envs.base import EnvAdapter, ExecutionReport, Observation
+from geomanip.envs.base import BACKGROUND, EnvAdapter, ExecutionReport, Observation
 from geomanip.errors import (
     GeomanipError,
     GeometryError,
@@ -593,6 +594,9 @@ class StageExecutor:
         self._stage_start_clouds: dict[PartRef, NDArray[np.float64]] = {}
         self._attached: _Attachment | None = None
         self._last_grasp_stage: int | None = None
+        # outward normal of the face a front grasp (a drawer's handle) came in along: the
+        # release backs out along it (rising would hook the bar with the lower finger)
+        self._front_normal: NDArray[np.float64] | None = None
         self._lost_object = False
         self._execute_params: set[str] | None = None
         self._observe_takes_rgb: bool | None = None
@@ -1036,11 +1040,13 @@ class StageExecutor:
         hand = np.asarray(obs.ee_pose.translation, dtype=np.float64)
         chosen: dict[str, Any] = {}
         front = self._front_grasp(target, pre, obs, chosen)  # a drawer's handle: from the front
+        self._front_normal = None if front is None else np.asarray(front.normal, dtype=np.float64)
         if front is not None:
             g, rot = np.asarray(front.point, dtype=np.float64).copy(), front.rotation
         elif not self.env.translation_only:
             # a 6-DoF hand turns to an antipodal pose the arm can reach (IK-checked)
-            pick = self._choose_grasp(pre, g, rot, chosen, np.asarray(obs.T_world_camera)[:3, 3])
+            pick = self._choose_grasp(pre, g, rot, chosen, np.asarray(obs.T_world_camera)[:3, 3],
+                                      target)
             if pick is None:
                 record.solves.append({"target": target.key, "points": int(len(pre)), **chosen})
                 return False, (f"no grasp pose of {target.key} is reachable "
@@ -1159,29 +1165,53 @@ class StageExecutor:
 
     def _choose_grasp(self, pre: NDArray[np.float64], centre: NDArray[np.float64],
                       rot: NDArray[np.float64], info: dict[str, Any],
-                      camera_position: NDArray[np.float64] | None = None) -> Any:
+                      camera_position: NDArray[np.float64] | None = None,
+                      target: PartRef | None = None) -> Any:
         """The first top-down antipodal grasp of the part seen as ``pre`` whose grasp and
         pre-grasp poses the arm reaches (:mod:`geomanip.execution.grasp_pose`); ``None``
         when none is. ``info`` receives what was chosen and how many were rejected."""
-        from geomanip.execution.grasp_pose import top_down_candidates
+        from geomanip.execution.grasp_pose import fingers_clear, top_down_candidates
 
         cands = top_down_candidates(
             pre, centre, current_binormal=rot[:, 1],
             shoulder=np.asarray(self.config.robot_shoulder_m, dtype=np.float64),
             camera_position=camera_position)
-        rejected = 0
-        for cand in cands[:16]:
+        rejected = blocked = 0
+        found: list[tuple[float, Any]] = []
+        others = self._scene_points(exclude=self._object_labels(target))
+        for cand in cands[:24]:
+            if not fingers_clear(cand, others):
+                blocked += 1  # a finger would land on something else (a drawer's wall)
+                continue
             point = np.asarray(cand.point, dtype=np.float64).copy()
             point[2] = max(point[2], self.config.min_grasp_z_m)
             above = point + np.array([0.0, 0.0, self.config.approach_height_m])
-            if self._reachable(Pose(cand.rotation, point)) and self._reachable(
-                    Pose(cand.rotation, above)):
-                info.update({"grasp_pose": cand.to_json(), "rejected": rejected,
-                             "candidates": len(cands)})
-                return cand
-            rejected += 1
-        info.update({"rejected": rejected, "candidates": len(cands)})
-        return None
+            margin = self._limit_margin(Pose(cand.rotation, point))
+            if margin is not None and self._reachable(Pose(cand.rotation, above)):
+                found.append((margin, cand))
+                # the first few reachable candidates, the one with most room at the joints
+                # (a wrist at its limit cannot carry the part far)
+                if len(found) >= 4 or margin is np.inf:
+                    break
+            else:
+                rejected += 1
+        if not found:
+            info.update({"rejected": rejected, "blocked": blocked, "candidates": len(cands)})
+            return None
+        margin, best = max(found, key=lambda mc: mc[0])
+        info.update({"grasp_pose": best.to_json(), "rejected": rejected, "blocked": blocked,
+                     "candidates": len(cands),
+                     "joint_limit_margin": None if margin is np.inf else round(float(margin), 3)})
+        return best
+
+    def _limit_margin(self, pose: Pose) -> float | None:
+        """The IK solution's distance to the joint limits (fraction of the range) at ``pose``,
+        ``inf`` for an adapter without IK, ``None`` when unreachable."""
+        check = getattr(self.env, "reachable", None)
+        if not callable(check):
+            return np.inf
+        res = check(pose)
+        return float(getattr(res, "limit_margin", 0.0)) if res.reachable else None
 
     def _held_hidden(self, target: PartRef, pre: NDArray[np.float64], h0: NDArray[np.float64],
                      record: StageRecord) -> tuple[bool, NDArray[np.float64], dict[str, Any]]:
@@ -1289,7 +1319,9 @@ class StageExecutor:
         if self.done:
             raise EpisodeOver("episode over")
         pose = self.observe_pose()
-        up = np.asarray(pose.translation) + np.array([0.0, 0.0, self.config.release_lift_m])
+        away = np.array([0.0, 0.0, 1.0]) if self._front_normal is None else self._front_normal
+        self._front_normal = None
+        up = np.asarray(pose.translation) + self.config.release_lift_m * away
         self._track([Pose(np.asarray(pose.rotation), up)], record, closed=False, label="retreat")
         return True, "released"
 
@@ -1376,6 +1408,43 @@ class StageExecutor:
                 out.append(PartRef("body", rel.b.obj))  # where B's object is (the sense)
         have = set(parts)
         return tuple(p for p in dict.fromkeys(out) if p not in have)
+
+    def _clear_carry(self, start: Pose, goal: Pose, record: StageRecord) -> list[Pose]:
+        """:func:`~geomanip.execution.clearance.carry_waypoints` for the held object, against
+        every point of the stage's observation except the robot's and the held object's."""
+        from geomanip.execution.clearance import carry_waypoints
+
+        att = self._attached
+        if att is None or self._obs is None:
+            return [goal]
+        scene = self._scene_points(exclude={self._label_of(p) for p in att.clouds})
+        carried = att.at(np.asarray(start.translation, dtype=np.float64))
+        held = np.concatenate([np.asarray(v) for v in carried.values()]) if carried else np.zeros((0, 3))
+        waypoints, info = carry_waypoints(start, goal, held, scene)
+        if info and record.solves:
+            record.solves[-1]["clearance"] = info
+        return waypoints
+
+    def _object_labels(self, part: PartRef | None) -> set[str | None]:
+        """The labels perception selected for ``part``'s object (any of its parts)."""
+        if part is None:
+            return set()
+        return {self._label_of(p) for p in (*self._parts, part) if p.obj == part.obj}
+
+    def _scene_points(self, exclude: set[str | None]) -> NDArray[np.float64]:
+        """Every point of the last observation (1 cm voxels) except the robot's and those of
+        candidates labelled in ``exclude`` — what a moving hand or held object must clear."""
+        from geomanip.perception.backproject import backproject_observation, voxel_downsample
+
+        obs = self._obs
+        if obs is None:
+            return np.zeros((0, 3))
+        ids = [c.segment_id for c in obs.candidates if c.label in exclude]
+        seg = np.asarray(obs.segmentation)
+        mask = (seg != BACKGROUND) & ~np.isin(seg, ids)
+        if obs.robot_mask is not None:
+            mask &= ~np.asarray(obs.robot_mask, dtype=bool)
+        return voxel_downsample(backproject_observation(obs, mask), 0.01)
 
     def _label_of(self, part: PartRef) -> str | None:
         """The label the last perception of ``part`` selected, if any."""
@@ -1495,6 +1564,11 @@ class StageExecutor:
         # Without path constraints the path is the straight line, which the environment's own
         # controller follows: send the goal alone (fewer slow-downs at via points).
         waypoints = (list(path.waypoints[1:]) or [goal]) if path is not None else [goal]
+        if (path is None and held is not None and not self.env.translation_only
+                and self._attached is not None and not self._attached.anchored):
+            # 6-DoF: carry the held object clear of what the camera sees between (a drawer's
+            # front, a cabinet's top): rise, traverse, descend when the straight line is not
+            waypoints = self._clear_carry(start, goal, record)
         contact = getattr(compiled, "contact", None)
         if (contact is not None and contact.arc is not None and not contact.sense_given
                 and id(stage) not in self._reverse_turns and contact.direction is not None):

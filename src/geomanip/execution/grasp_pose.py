@@ -136,6 +136,26 @@ def top_down_candidates(
     return out
 
 
+def fingers_clear(cand: GraspCandidate, others: NDArray[np.float64], *,
+                  pad_m: float = 0.012, half_width_m: float = 0.012,
+                  below_m: float = 0.015, above_m: float = 0.12) -> bool:
+    """Whether the two open fingers of ``cand`` descend into free space: no point of
+    ``others`` (the scene without the part's object and the robot) lies in either finger's
+    box — centred ``w/2 + pad`` either side of the grasp point along the binormal (``w`` the
+    part's width between the fingers), ``±half_width_m`` across, from ``below_m`` under the
+    grasp point to ``above_m`` over it. A rim grasp beside a drawer's wall fails it."""
+    P = np.asarray(others, dtype=np.float64).reshape(-1, 3)
+    if len(P) == 0:
+        return True
+    R = np.asarray(cand.rotation, dtype=np.float64)
+    b, x = R[:, 1], R[:, 0]
+    d = P - np.asarray(cand.point, dtype=np.float64)
+    along, across, up = d @ b, d @ x, d[:, 2]
+    offset = 0.5 * cand.width_m + pad_m
+    vertical = (up >= -below_m) & (up <= above_m) & (np.abs(across) <= half_width_m)
+    return not any(np.any(vertical & (np.abs(along - side) <= pad_m)) for side in (offset, -offset))
+
+
 def completed_cloud(P: NDArray[np.float64], centre: NDArray[np.float64],
                     camera_position: NDArray[np.float64]) -> NDArray[np.float64]:
     """The visible points and their mirror images through the vertical plane through
