@@ -15,8 +15,9 @@ lowest point below the hand, and ``r`` its horizontal radius about the hand. A s
 
 and the segment is clear when, at every corridor point, the straight line's hand height is
 already at least that point's ``s_z + c − b``. The goal's own neighbourhood (within
-``r + c`` of ``g`` horizontally) is left out: the final vertical descent onto a support is
-what the solver asked for.
+``r + c + 5 cm`` of ``g`` horizontally: the support it is put on, a plate wider than the bowl)
+and the start's (within ``r + c``: what it was lifted from) are left out: the final descent
+onto a support is what the solver asked for.
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ def _segment_params(xy: NDArray[np.float64], a: NDArray[np.float64],
 
 def carry_waypoints(start: Pose, goal: Pose, held: NDArray[np.float64],
                     scene: NDArray[np.float64], *, clearance_m: float = 0.025,
-                    min_detour_m: float = 0.01) -> tuple[list[Pose], dict[str, float]]:
+                    min_detour_m: float = 0.01,
+                    goal_margin_m: float = 0.05) -> tuple[list[Pose], dict[str, float]]:
     """Waypoints from ``start`` to ``goal`` carrying the object seen as ``held`` (world points at
     the start), clear of ``scene`` (world points); ``[goal]`` when the straight line is clear.
     Returns the waypoints and what was measured (for the record)."""
@@ -54,7 +56,7 @@ def carry_waypoints(start: Pose, goal: Pose, held: NDArray[np.float64],
     radius = float(np.max(np.linalg.norm(H[:, :2] - h[:2], axis=1)))
     reach = radius + clearance_m
     dist, t = _segment_params(S[:, :2], h[:2], g[:2])
-    near_goal = np.linalg.norm(S[:, :2] - g[:2], axis=1) <= reach
+    near_goal = np.linalg.norm(S[:, :2] - g[:2], axis=1) <= reach + goal_margin_m
     near_start = np.linalg.norm(S[:, :2] - h[:2], axis=1) <= reach
     corridor = (dist <= reach) & ~near_goal & ~near_start
     if not corridor.any():
