@@ -1189,10 +1189,7 @@ class StageExecutor:
             margin = self._limit_margin(Pose(cand.rotation, point))
             if margin is not None and self._reachable(Pose(cand.rotation, above)):
                 found.append((margin, cand))
-                # the first few reachable candidates, the one with most room at the joints
-                # (a wrist at its limit cannot carry the part far)
-                if len(found) >= 4 or margin is np.inf:
-                    break
+                break  # the first reachable one (the near side, the least wrist travel)
             else:
                 rejected += 1
         if not found:
@@ -1203,6 +1200,31 @@ class StageExecutor:
                      "candidates": len(cands),
                      "joint_limit_margin": None if margin is np.inf else round(float(margin), 3)})
         return best
+
+    def _turned_about_held(self, start: Pose, goal: Pose) -> tuple[Pose, float] | None:
+        """A reachable alternative to an unreachable ``goal`` with a held object: the hand turned
+        by a yaw ``Δ`` about the vertical through the held object's centre, so that centre —
+        what the stage's constraints placed — stays where it is,
+        ``R' = R_z(Δ) R``, ``t' = c − R_z(Δ)(c − t)``; ``None`` when nothing is held or no
+        turn in ±45°, ±90°, 180° is reachable."""
+        att = self._attached
+        if att is None or att.anchored:
+            return None
+        carried = att.at(np.asarray(start.translation, dtype=np.float64))
+        pts = carried.get(att.target)
+        if pts is None or len(pts) == 0:
+            return None
+        offset = np.asarray(pts).mean(axis=0) - np.asarray(start.translation)
+        R_rel = np.asarray(goal.rotation) @ np.asarray(start.rotation).T
+        t = np.asarray(goal.translation, dtype=np.float64)
+        c = t + R_rel @ offset
+        for deg in (45.0, -45.0, 90.0, -90.0, 180.0):
+            a = np.deg2rad(deg)
+            Rz = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+            cand = Pose(Rz @ np.asarray(goal.rotation), c - Rz @ (c - t))
+            if self._reachable(cand):
+                return cand, deg
+        return None
 
     def _limit_margin(self, pose: Pose) -> float | None:
         """The IK solution's distance to the joint limits (fraction of the range) at ``pose``,
@@ -1533,12 +1555,17 @@ class StageExecutor:
             turned = Pose(np.asarray(res.pose.rotation), np.asarray(res.pose.translation))
             if self._reachable(turned):
                 goal = turned
-            elif not self._reachable(goal):
-                record.solves.append({"goal_m": _vec(goal.translation), "ik": "unreachable"})
-                return False, ("the solved pose is out of the arm's reach (inverse kinematics); "
-                               "not sent")
-            else:
+            elif self._reachable(goal):
                 record.solves.append({"ik": "solved rotation unreachable: kept the current one"})
+            else:
+                other = self._turned_about_held(start, goal)
+                if other is None:
+                    record.solves.append({"goal_m": _vec(goal.translation), "ik": "unreachable"})
+                    return False, ("the solved pose is out of the arm's reach (inverse "
+                                   "kinematics); not sent")
+                goal, yaw = other
+                record.solves.append({"ik": f"unreachable as solved: the hand turned {yaw:+.0f}° "
+                                            "about the vertical through the held object"})
         # Without path terms the path is the straight line to the goal: nothing to solve.
         path = solve_path(list(compiled.path), start, goal, self.config.solver) if compiled.path else None
         t3 = time.perf_counter()
