@@ -610,6 +610,7 @@ class StageExecutor:
         self._stale: dict[PartRef, _Remembered] = {}  # forgotten: restored only if confirmed
         self._stale_ok: set[PartRef] = set()  # stale views usable (unseen after a look again)
         self._looked_again: set[int] = set()
+        self._grasp_subgoals: Stage | None = None  # the grasp stage now running
         self.home: Pose | None = None
         self.calibrator: Any = None
         """The camera's :class:`~geomanip.perception.calibration.SelfCalibrator` (made at the
@@ -1003,8 +1004,11 @@ class StageExecutor:
             self._closed = True
             return True, "gripper commanded closed (the fingers close during the next motion)"
         self._last_grasp_stage = number
+        self._grasp_subgoals = stage
         record.solves.append({
-            "approach": "from above (the gripper's approach is fixed, pointing down)",
+            "approach": ("from above (the gripper's approach is fixed, pointing down)"
+                         if self.env.translation_only else
+                         "chosen among antipodal candidates by the approach constraints, then IK"),
             "approach_constraints": [c.description for c in stage.subgoals],
         })
         tries = 1 + self.config.grasp_retries
@@ -1176,11 +1180,14 @@ class StageExecutor:
             pre, centre, current_binormal=rot[:, 1],
             shoulder=np.asarray(self.config.robot_shoulder_m, dtype=np.float64),
             camera_position=camera_position)
+        cands, ranking = self._rank_by_approach(cands, target)
+        if ranking:
+            info["approach_ranking"] = ranking
         rejected = blocked = 0
         found: list[tuple[float, Any]] = []
         others = self._scene_points(exclude=self._object_labels(target))
         for cand in cands[:24]:
-            if not fingers_clear(cand, others):
+            if not fingers_clear(cand, others, floor_z=float(np.percentile(pre[:, 2], 2))):
                 blocked += 1  # a finger would land on something else (a drawer's wall)
                 continue
             point = np.asarray(cand.point, dtype=np.float64).copy()
@@ -1200,6 +1207,43 @@ class StageExecutor:
                      "candidates": len(cands),
                      "joint_limit_margin": None if margin is np.inf else round(float(margin), 3)})
         return best
+
+    def _rank_by_approach(self, cands: list[Any], target: PartRef | None
+                          ) -> tuple[list[Any], dict[str, Any]]:
+        """``cands`` ordered by the grasp stage's own sub-goal constraints (the approach and
+        binormal ones: "the approach of the gripper is parallel to the normal of the table",
+        "the binormal is perpendicular to the axis of the handle"): those every constraint
+        holds at come first, in their own order, then the rest by summed cost. The reach term
+        (the gripper at the target) is left out: every candidate is at the target. Constraints
+        whose parts cannot be perceived or read leave the order as it is (recorded)."""
+        stage = self._grasp_subgoals
+        if stage is None or not stage.subgoals or not cands or target is None:
+            return cands, {}
+        from geomanip.solver.objective import decision_vector
+
+        refs = tuple(dict.fromkeys(r.part_ref for c in stage.subgoals for r in c.refs
+                                   if not r.part_ref.is_robot))
+        try:
+            _obs, clouds = self._fresh_optional([target], [p for p in refs if p != target])
+            start = self.observe_pose()
+            compiled = self.compile_fn(stage, clouds, start, None)
+        except (GeomanipError, AssertionError) as exc:
+            return cands, {"skipped": f"{type(exc).__name__}: {exc}"[:200]}
+        terms = [t for t in compiled.subgoal if getattr(t, "constraint", None) is not None]
+        if not terms:
+            return cands, {}
+        R0 = np.asarray(start.rotation, dtype=np.float64)
+        scored = []
+        for i, cand in enumerate(cands):
+            x = decision_vector(Pose(np.asarray(cand.rotation), np.asarray(cand.point)), R0, False)
+            vals = [float(t.value(x)) for t in terms]
+            ok = all(v <= float(getattr(t, "tolerance", 1e-3)) for v, t in zip(vals, terms, strict=True))
+            scored.append((0 if ok else 1, 0.0 if ok else sum(vals), i, cand))
+        scored.sort(key=lambda r: (r[0], r[1], r[2]))
+        return [r[3] for r in scored], {
+            "constraints": [t.name for t in terms],
+            "satisfied_candidates": sum(1 for r in scored if r[0] == 0),
+            "candidates": len(scored)}
 
     def _turned_about_held(self, start: Pose, goal: Pose) -> tuple[Pose, float] | None:
         """A reachable alternative to an unreachable ``goal`` with a held object: the hand turned

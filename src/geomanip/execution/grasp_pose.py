@@ -138,12 +138,15 @@ def top_down_candidates(
 
 def fingers_clear(cand: GraspCandidate, others: NDArray[np.float64], *,
                   pad_m: float = 0.012, half_width_m: float = 0.012,
-                  below_m: float = 0.015, above_m: float = 0.12) -> bool:
+                  below_m: float = 0.015, above_m: float = 0.12,
+                  floor_z: float | None = None) -> bool:
     """Whether the two open fingers of ``cand`` descend into free space: no point of
     ``others`` (the scene without the part's object and the robot) lies in either finger's
     box — centred ``w/2 + pad`` either side of the grasp point along the binormal (``w`` the
     part's width between the fingers), ``±half_width_m`` across, from ``below_m`` under the
-    grasp point to ``above_m`` over it. A rim grasp beside a drawer's wall fails it."""
+    grasp point to ``above_m`` over it, and never below ``floor_z + 5 mm`` (the part's own
+    bottom: what it stands on is not in the fingers' way). A rim grasp beside a drawer's wall
+    fails it."""
     P = np.asarray(others, dtype=np.float64).reshape(-1, 3)
     if len(P) == 0:
         return True
@@ -151,6 +154,8 @@ def fingers_clear(cand: GraspCandidate, others: NDArray[np.float64], *,
     b, x = R[:, 1], R[:, 0]
     d = P - np.asarray(cand.point, dtype=np.float64)
     along, across, up = d @ b, d @ x, d[:, 2]
+    if floor_z is not None:
+        below_m = min(below_m, float(cand.point[2]) - floor_z - 0.005)
     offset = 0.5 * cand.width_m + pad_m
     vertical = (up >= -below_m) & (up <= above_m) & (np.abs(across) <= half_width_m)
     return not any(np.any(vertical & (np.abs(along - side) <= pad_m)) for side in (offset, -offset))
