@@ -1187,7 +1187,15 @@ class StageExecutor:
         found: list[tuple[float, Any]] = []
         others = self._scene_points(exclude=self._object_labels(target))
         for cand in cands[:24]:
-            if not fingers_clear(cand, others, floor_z=float(np.percentile(pre[:, 2], 2))):
+            blocking = others
+            if cand.kind == "rim":
+                # the outer finger must also miss the part's own protrusions (a mug's handle):
+                # its points beyond the wall on the outer side (away from the part's bulk; the
+                # inner finger closes on the inside wall, which it may touch)
+                along = (pre - np.asarray(cand.point)) @ np.asarray(cand.rotation)[:, 1]
+                outward = -1.0 if float(np.mean(along)) > 0.0 else 1.0
+                blocking = np.concatenate([others, pre[along * outward > 0.008]])
+            if not fingers_clear(cand, blocking, floor_z=float(np.percentile(pre[:, 2], 2))):
                 blocked += 1  # a finger would land on something else (a drawer's wall)
                 continue
             point = np.asarray(cand.point, dtype=np.float64).copy()
@@ -1252,13 +1260,14 @@ class StageExecutor:
         ``R' = R_z(Δ) R``, ``t' = c − R_z(Δ)(c − t)``; ``None`` when nothing is held or no
         turn in ±45°, ±90°, 180° is reachable."""
         att = self._attached
-        if att is None or att.anchored:
+        if att is not None and att.anchored:
             return None
-        carried = att.at(np.asarray(start.translation, dtype=np.float64))
-        pts = carried.get(att.target)
-        if pts is None or len(pts) == 0:
-            return None
-        offset = np.asarray(pts).mean(axis=0) - np.asarray(start.translation)
+        offset = np.zeros(3)  # an empty hand turns in place
+        if att is not None:
+            pts = att.at(np.asarray(start.translation, dtype=np.float64)).get(att.target)
+            if pts is None or len(pts) == 0:
+                return None
+            offset = np.asarray(pts).mean(axis=0) - np.asarray(start.translation)
         R_rel = np.asarray(goal.rotation) @ np.asarray(start.rotation).T
         t = np.asarray(goal.translation, dtype=np.float64)
         c = t + R_rel @ offset

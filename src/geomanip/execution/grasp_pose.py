@@ -1,6 +1,7 @@
 """Grasp poses for a 6-DoF parallel gripper, chosen from a part's point cloud.
 
-The cloud is first completed by its mirror image behind the part (:func:`completed_cloud`).
+The cloud is first completed by its mirror image behind the part (:func:`completed_cloud`)
+for the widths; rim points are taken from the visible points only.
 A top-down antipodal grasp closes the fingers along a horizontal unit vector ``b`` (the
 binormal) with the approach ``a = −z``. Along ``b`` the part's visible points span
 
@@ -14,8 +15,9 @@ takes the narrowest width through the part's completed centre
 above the part's bottom.
 
 A part wider than the gripper in every direction (a bowl, a plate, a basket) is taken by its
-*rim*: a point ``r`` of the part's top ring (points within :data:`RIM_BAND_M` of the top),
-with ``b`` the radial direction from the centre to ``r`` — the fingers straddle the wall —
+*rim*: a point ``r`` of the part's top ring (visible points within :data:`RIM_BAND_M` of the
+top; when they lie on a circle, :func:`fit_circle`, only those on it), with ``b`` the radial
+direction from the ring's centre to ``r`` — the fingers straddle the wall —
 ``z = z_top − d_rim``. Rim points are ranked by their distance to the robot's shoulder in the
 plane (the near side first: shorter reach, the wall is seen by a camera in front).
 
@@ -94,6 +96,7 @@ def top_down_candidates(
     if P.ndim != 2 or P.shape[1] != 3 or len(P) < 3:
         raise GeometryError(f"cannot grasp a part with an empty or malformed cloud {P.shape}")
     c = np.asarray(centre, dtype=np.float64)
+    seen = P  # rims are taken from what the camera sees (a bowl's far wall is seen inside it)
     if camera_position is not None:
         P = completed_cloud(P, c, camera_position)
     z_top = float(np.percentile(P[:, 2], 98))
@@ -113,9 +116,18 @@ def top_down_candidates(
         for s in _signs(b, b_now):
             out.append(GraspCandidate(np.array([c[0], c[1], z_body]), top_down_rotation(s * b),
                                       float(widths[i]), "body"))
-    rim = P[P[:, 2] >= z_top - RIM_BAND_M]
+    rim = seen[seen[:, 2] >= z_top - RIM_BAND_M]
     if len(rim) >= 3:
-        radial = rim[:, :2] - c[:2]
+        ring = fit_circle(rim[:, :2])
+        if ring is not None:
+            # an open container's rim is seen nearly whole from above: its circle's centre,
+            # not the completed cloud's, is what the wall's normal points away from
+            centre_xy, radius = ring
+            on = np.abs(np.linalg.norm(rim[:, :2] - centre_xy, axis=1) - radius) <= 0.01
+            rim = rim[on]
+        else:
+            centre_xy = c[:2]
+        radial = rim[:, :2] - centre_xy
         r = np.linalg.norm(radial, axis=1)
         keep = r > 0.02
         rim, radial, r = rim[keep], radial[keep], r[keep]
@@ -159,6 +171,31 @@ def fingers_clear(cand: GraspCandidate, others: NDArray[np.float64], *,
     offset = 0.5 * cand.width_m + pad_m
     vertical = (up >= -below_m) & (up <= above_m) & (np.abs(across) <= half_width_m)
     return not any(np.any(vertical & (np.abs(along - side) <= pad_m)) for side in (offset, -offset))
+
+
+def fit_circle(xy: NDArray[np.float64], *, min_radius_m: float = 0.02,
+               max_radius_m: float = 0.2, max_rms_m: float = 0.006
+               ) -> tuple[NDArray[np.float64], float] | None:
+    """The circle through the points ``xy`` (N, 2) by linear least squares (Kåsa:
+    ``x² + y² = 2 a x + 2 b y + c``, centre ``(a, b)``, radius ``√(c + a² + b²)``), or ``None``
+    when it is not a plausible rim: too few points, a radius outside the bounds, or an rms
+    distance to the circle above ``max_rms_m``."""
+    P = np.asarray(xy, dtype=np.float64)
+    if len(P) < 8:
+        return None
+    A = np.column_stack([2.0 * P[:, 0], 2.0 * P[:, 1], np.ones(len(P))])
+    rhs = (P ** 2).sum(axis=1)
+    sol, *_ = np.linalg.lstsq(A, rhs, rcond=None)
+    a, b, c0 = (float(v) for v in sol)
+    r2 = c0 + a * a + b * b
+    if r2 <= 0.0:
+        return None
+    r = float(np.sqrt(r2))
+    centre = np.array([a, b])
+    rms = float(np.sqrt(np.mean((np.linalg.norm(P - centre, axis=1) - r) ** 2)))
+    if not (min_radius_m <= r <= max_radius_m) or rms > max_rms_m:
+        return None
+    return centre, r
 
 
 def completed_cloud(P: NDArray[np.float64], centre: NDArray[np.float64],
