@@ -125,3 +125,16 @@ def test_carry_ignores_the_goal_support() -> None:
     plate = _box((0.4, 0.0, 0.05), (0.08, 0.08, 0.01), n=1000)
     wps, _info = carry_waypoints(start, goal, held, plate)
     assert wps == [goal]
+
+
+def test_a_rim_circle_is_fitted_and_noise_is_refused() -> None:
+    from geomanip.execution.grasp_pose import fit_circle
+
+    a = RNG.uniform(0.3, 2.6, 200)  # two thirds of a ring, as a camera sees a mug's rim
+    xy = np.stack([0.1 + 0.045 * np.cos(a), -0.2 + 0.045 * np.sin(a)], 1) + RNG.normal(0, 0.001, (200, 2))
+    fit = fit_circle(xy)
+    assert fit is not None
+    centre, r = fit
+    assert np.linalg.norm(centre - [0.1, -0.2]) < 0.003 and r == pytest.approx(0.045, abs=0.003)
+    assert fit_circle(RNG.uniform(-0.1, 0.1, (200, 2))) is None  # a filled square is no rim
+    assert fit_circle(xy[:5]) is None
