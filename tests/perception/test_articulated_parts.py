@@ -1,6 +1,7 @@
 """Drawers, handles and the stove's knob carved from the cabinet's and the stove's own clouds
 (geomanip.perception.articulated_parts), checked against the simulator's geoms (ground truth,
-read here only), and one short LIBERO episode per family (drawer, knob)."""
+read here only; a drawer is pulled open by setting its slide), and one short LIBERO episode per
+family (drawer, knob, a bowl into the drawer opened first)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,12 @@ import pytest
 
 from geomanip.envs.libero import LiberoEnv
 from geomanip.execution.libero_episode import LiberoEpisodeConfig, run_libero_episode
-from geomanip.perception.articulated_parts import articulated_part, carve_articulated
+from geomanip.perception.articulated_parts import (
+    CabinetFront,
+    articulated_part,
+    carve_articulated,
+    fit_cabinet_front,
+)
 from geomanip.perception.backproject import backproject_observation
 
 pytestmark = pytest.mark.slow
@@ -36,6 +42,13 @@ def _geom(env: LiberoEnv, name: str) -> np.ndarray:
     return np.array(data.geom_xpos[gid])
 
 
+def _front(env: LiberoEnv, label: str) -> CabinetFront:
+    obs = env.observe("agentview", rgb=False)
+    sid = next(c.segment_id for c in obs.candidates if c.label == label)
+    pts = backproject_observation(obs, obs.segmentation == sid)
+    return fit_cabinet_front(pts, np.asarray(obs.T_world_camera)[:3, 3])
+
+
 def _carve(env: LiberoEnv, label: str, part: str) -> np.ndarray:
     obs = env.observe("agentview", rgb=False)
     sid = next(c.segment_id for c in obs.candidates if c.label == label)
@@ -50,6 +63,8 @@ def test_part_words() -> None:
     assert articulated_part("flat_stove", "knob of stove") == ("knob", None)
     assert articulated_part("flat_stove", "burner of stove") is None
     assert articulated_part("wooden_cabinet", "top surface of cabinet") is None
+    assert articulated_part("wooden_cabinet", "inside of top drawer of cabinet") == ("inside", 2)
+    assert articulated_part("white_cabinet", "opening of bottom drawer") == ("opening", 0)
 
 
 @pytest.mark.parametrize("init", [0, 3, 7])
@@ -80,7 +95,75 @@ def test_knob_matches_the_stove(goal_env: LiberoEnv, init: int) -> None:
     assert 0.0 < pts.mean(axis=0)[2] - truth[2] < 0.04
 
 
-@pytest.mark.parametrize("task", ["libero_goal/0", "libero_goal/7"])
-def test_articulated_episode_succeeds(task: str) -> None:
-    r = run_libero_episode(LiberoEpisodeConfig(task=task, init=0))
+def _set_slide(env: LiberoEnv, joint: str, q: float) -> None:
+    """Pull a drawer out by ``q`` (test setup only: the simulator's own joint)."""
+    model, data = env._model, env._data
+    jid = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint))
+    data.qpos[model.jnt_qposadr[jid]] = q
+    mujoco.mj_forward(model, data)
+
+
+def _region_box(env: LiberoEnv, site: str) -> tuple[np.ndarray, np.ndarray]:
+    """LIBERO's own containment box of a region site (ground truth: its ``in_box``)."""
+    model, data = env._model, env._data
+    sid = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site))
+    half = np.abs(data.site_xmat[sid].reshape(3, 3) @ model.site_size[sid])
+    return data.site_xpos[sid] - half, data.site_xpos[sid] + half
+
+
+@pytest.mark.parametrize("init", [0, 4])
+@pytest.mark.parametrize("q", [-0.08, -0.15])
+def test_front_found_with_a_drawer_open(goal_env: LiberoEnv, init: int, q: float) -> None:
+    """An open drawer stands out of the front: the front is still the face with the handles
+    (its normal and plane as with every drawer shut, not the side the open drawer's inner
+    wall makes), and it spans the three drawers' heights."""
+    goal_env.reset(init)
+    shut = _front(goal_env, "wooden_cabinet_1")
+    _set_slide(goal_env, "wooden_cabinet_1_top_level", q)
+    front = _front(goal_env, "wooden_cabinet_1")
+    assert float(front.normal @ shut.normal) > 0.99, (front.normal, shut.normal)
+    assert abs(front.face_m - shut.face_m) < 0.015
+    assert abs(front.z_range_m[0] - shut.z_range_m[0]) < 0.02
+    bottom = _geom(goal_env, f"wooden_cabinet_1_{HANDLE_GEOMS['bottom']}")
+    lo, hi = front.slab(0)
+    assert lo < bottom[2] < hi
+
+
+@pytest.mark.parametrize("init", [0, 4])
+def test_open_drawer_inside_is_in_its_region(goal_env: LiberoEnv, init: int) -> None:
+    """The centre of an open drawer's inside lies in LIBERO's region of that drawer, at least
+    3 cm inside it across the table (where a bowl set down over it counts as in the drawer);
+    a shut drawer shows (almost) no inside."""
+    goal_env.reset(init)
+    shut = _carve(goal_env, "wooden_cabinet_1", "inside of top drawer of cabinet")
+    assert len(shut) < 30
+    _set_slide(goal_env, "wooden_cabinet_1_top_level", -0.15)
+    pts = _carve(goal_env, "wooden_cabinet_1", "inside of top drawer of cabinet")
+    assert len(pts) >= 100
+    lo, hi = _region_box(goal_env, "wooden_cabinet_1_top_region")
+    c = pts.mean(axis=0)
+    assert np.all(c[:2] > lo[:2] + 0.03) and np.all(c[:2] < hi[:2] - 0.03), (c, lo, hi)
+
+
+def test_open_bottom_drawer_of_white_cabinet() -> None:
+    """libero_10 3 starts with the white cabinet's bottom drawer open (its front faces the
+    other way): the inside's centre lies in its region, the handle in front of it."""
+    env = LiberoEnv("libero_10/3", camera_size=(256, 256))
+    try:
+        env.reset(0)
+        pts = _carve(env, "white_cabinet_1", "inside of bottom drawer of cabinet")
+        handle = _carve(env, "white_cabinet_1", "handle of bottom drawer of cabinet")
+        assert len(pts) >= 100 and len(handle) >= 30
+        lo, hi = _region_box(env, "white_cabinet_1_bottom_region")
+        c = pts.mean(axis=0)
+        assert np.all(c[:2] > lo[:2] + 0.03) and np.all(c[:2] < hi[:2] - 0.03), (c, lo, hi)
+        assert float(handle.mean(axis=0)[1]) < lo[1]  # the handle stands out of the front
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize(("task", "init"), [("libero_goal/0", 0), ("libero_goal/7", 0),
+                                            ("libero_goal/3", 6)])
+def test_articulated_episode_succeeds(task: str, init: int) -> None:
+    r = run_libero_episode(LiberoEpisodeConfig(task=task, init=init))
     assert r.success, [(s["stage"], s["ok"], s["message"]) for s in r.stages]

@@ -61,6 +61,10 @@ FACE_SEARCH_M = 0.08
 """The face plane of a direction is searched within this depth of its outermost points."""
 FACE_SHARPNESS = 3.0
 """A face plane's bin holds at least this many times the median bin of that window."""
+OPEN_SEARCH_M = 0.2
+"""... and within this when the front is not at the outer end (a drawer stands open out of it)."""
+MAX_OUT_FRACTION = 0.5
+"""An open front has at most this fraction of the cabinet's points standing out of it."""
 FACE_BIN_M = 0.005
 """Histogram bin for face planes, metres."""
 FACE_BAND_M = 0.006
@@ -69,6 +73,13 @@ HANDLE_OUT_M = 0.012
 """A handle's points stand at least this far out of their drawer's front panel, metres."""
 SLAB_MARGIN = 0.08
 """Fraction of a slab's height left out at its top and bottom (the joins between drawers)."""
+INSIDE_OUT_M = 0.02
+"""An open drawer's inside stands at least this far out of the cabinet's face, metres."""
+INSIDE_BAND_M = 0.025
+"""Half-width of the band about the midplane of an open drawer's inside, metres."""
+PANEL_SEARCH_M = 0.06
+"""An open drawer's front panel is searched within this of its slab's outermost point (its
+handle), metres."""
 KNOB_ABOVE_M = 0.012
 """The knob's points stand at least this far above the stove's top plane, metres."""
 KNOB_LINK_M = 0.03
@@ -114,6 +125,10 @@ def articulated_part(category: str, part: str) -> tuple[str, int | None] | None:
             k = 2
         if "handle" in words:
             return ("handle", k)
+        if any(w in words for w in ("inside", "interior")):
+            return ("inside", k if k is not None else 1)
+        if any(w in words for w in ("opening", "slot", "mouth")):
+            return ("opening", k if k is not None else 1)
         if "drawer" in words or "layer" in words or (k is not None and "compartment" in words):
             return ("drawer", k if k is not None else 1)
         return None
@@ -135,8 +150,35 @@ def _mode(s: NDArray[np.float64], lo: float, hi: float) -> float:
     return float(0.5 * (edges[i] + edges[i + 1]))
 
 
-def fit_cabinet_front(points: NDArray[np.float64]) -> CabinetFront:
-    """The :class:`CabinetFront` of a cabinet's world points (N, 3), metres.
+def _outer_face(s: NDArray[np.float64]) -> float | None:
+    """The face plane at the outer end of the offsets ``s = p · n`` (area-weighted points), or
+    ``None``. Candidates: the densest :data:`FACE_BIN_M` bin within :data:`FACE_SEARCH_M` of
+    the outermost point, and the densest within :data:`OPEN_SEARCH_M` of it (a drawer stands
+    open out of the front: its small panel is the outermost plane), each kept when it holds
+    :data:`FACE_SHARPNESS` × its window's median bin and at most :data:`MAX_OUT_FRACTION` of
+    the points stand out of it (a face, not a plane seen from behind); the denser wins (the
+    cabinet's whole front holds more than one drawer's panel)."""
+    top = float(s.max())
+    best: tuple[int, float] | None = None
+    for window in (FACE_SEARCH_M, OPEN_SEARCH_M):
+        bins = np.arange(top - window, top + 1.5 * FACE_BIN_M, FACE_BIN_M)
+        counts, edges = np.histogram(s, bins=bins)
+        i = int(np.argmax(counts))
+        if counts[i] < FACE_SHARPNESS * max(float(np.median(counts)), 1.0):
+            continue
+        if np.mean(s > edges[i + 1]) > MAX_OUT_FRACTION:
+            continue
+        if best is None or counts[i] > best[0]:
+            best = (int(counts[i]), float(0.5 * (edges[i] + edges[i + 1])))
+    return None if best is None else best[1]
+
+
+def fit_cabinet_front(points: NDArray[np.float64],
+                      camera_m: NDArray[np.float64] | None = None) -> CabinetFront:
+    """The :class:`CabinetFront` of a cabinet's world points (N, 3), metres. With the camera's
+    centre ``camera_m`` (world, metres), a face whose outward normal ``n`` points away from it
+    (``n · (c − p̄) ≤ 0``, ``p̄`` the centroid) is not a face the camera sees from outside
+    (an open drawer's inner wall, the front seen from behind) and is skipped.
 
     Raises:
         PerceptionError: too few points to fit the box's yaw.
@@ -148,15 +190,12 @@ def fit_cabinet_front(points: NDArray[np.float64]) -> CabinetFront:
     for d in (np.array([c, s_, 0.0]), np.array([-s_, c, 0.0])):
         for sign in (1.0, -1.0):
             n = sign * d
-            s = area @ n
-            top = float(s.max())
-            bins = np.arange(top - FACE_SEARCH_M, top + 1.5 * FACE_BIN_M, FACE_BIN_M)
-            counts, edges = np.histogram(s, bins=bins)
-            i = int(np.argmax(counts))
-            if counts[i] < FACE_SHARPNESS * max(float(np.median(counts)), 1.0):
+            if camera_m is not None and float(n @ (np.asarray(camera_m) - points.mean(axis=0))) <= 0:
+                continue  # the camera cannot see this side from outside
+            face = _outer_face(area @ n)
+            if face is None:
                 continue  # no face plane at this side's outer end (a side seen edge-on, or unseen)
-            face = float(0.5 * (edges[i] + edges[i + 1]))
-            out = int(np.sum(s > edges[i + 1] + FACE_BIN_M))
+            out = int(np.sum(area @ n > face + 1.5 * FACE_BIN_M))
             if best is None or out > best[0]:
                 best = (out, n, face)
     if best is None:
@@ -187,6 +226,38 @@ def _drawer_and_handle(points: NDArray[np.float64], front: CabinetFront, k: int
         # out of the cabinet's face by the posts' length
         handle = in_slab & (s > front.face_m + HANDLE_OUT_M)
     return in_slab, handle
+
+
+def _inside(points: NDArray[np.float64], front: CabinetFront, k: int) -> NDArray[np.bool_]:
+    """The inside of drawer ``k`` pulled open: its slab's points standing out of the cabinet's
+    face by more than :data:`INSIDE_OUT_M` and behind the drawer's own front panel by more
+    than :data:`FACE_BAND_M` (the floor and the side walls' tops, seen from above); empty
+    while the drawer is shut. The panel is the densest plane within :data:`PANEL_SEARCH_M`
+    of the slab's outermost point (the handle stands just out of it). Only the points within
+    :data:`INSIDE_BAND_M` of the plane halfway between the face and the panel are kept: the
+    camera sees the front of the floor better than its back, and the centre of what is seen
+    would lie too near the panel."""
+    slab, _ = _drawer_and_handle(points, front, k)
+    s = points @ front.normal
+    lo, hi = front.slab(k)
+    if not slab.any():
+        return slab
+    top = float(s[slab].max())
+    panel = _mode(s[slab], max(front.face_m + INSIDE_OUT_M, top - PANEL_SEARCH_M), top)
+    mid = 0.5 * (front.face_m + panel)
+    return ((points[:, 2] >= lo) & (points[:, 2] <= hi)
+            & (s > front.face_m + INSIDE_OUT_M) & (s < panel - FACE_BAND_M)
+            & (np.abs(s - mid) <= INSIDE_BAND_M))
+
+
+def _opening(points: NDArray[np.float64], front: CabinetFront, k: int) -> NDArray[np.bool_]:
+    """Where drawer ``k`` sits in the cabinet's face: its slab's points on the face plane
+    (``|s − f| ≤`` :data:`FACE_BAND_M`) — the shut drawer's panel, or the frame around the
+    hole an open drawer slid out of. Its centre lies on the face, behind the handle along the
+    front's inward normal: the point a drawer is pushed shut towards."""
+    s = points @ front.normal
+    lo, hi = front.slab(k)
+    return (points[:, 2] >= lo) & (points[:, 2] <= hi) & (np.abs(s - front.face_m) <= FACE_BAND_M)
 
 
 def _knob(points: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -242,12 +313,18 @@ def carve_articulated(label: str, part: str, mask: NDArray[np.bool_], obs: Obser
         how = f"knob of {label}: {int(keep.sum())} px standing > {KNOB_ABOVE_M * 100:.1f} cm above its top"
     else:
         try:
-            front = fit_cabinet_front(points)
+            front = fit_cabinet_front(points, T[:3, 3])
         except PerceptionError as exc:
             return out, f"{part!r} of {label}: {exc}"
         drawers = [k] if k is not None else list(range(len(DRAWERS)))
         keep = np.zeros(len(points), dtype=bool)
         for i in drawers:
+            if kind == "inside":
+                keep |= _inside(points, front, i)
+                continue
+            if kind == "opening":
+                keep |= _opening(points, front, i)
+                continue
             slab, handle = _drawer_and_handle(points, front, i)
             keep |= handle if kind == "handle" else slab & ~handle
         names = "/".join(DRAWERS[i] for i in drawers)
