@@ -1184,9 +1184,9 @@ class StageExecutor:
         if ranking:
             info["approach_ranking"] = ranking
         rejected = blocked = 0
-        found: list[tuple[float, Any]] = []
+        found: list[tuple[Any, ...]] = []
         others = self._scene_points(exclude=self._object_labels(target))
-        for cand in cands[:24]:
+        for cand in cands[:40]:
             blocking = others
             if cand.kind == "rim":
                 # the outer finger must also miss the part's own protrusions (a mug's handle):
@@ -1208,9 +1208,13 @@ class StageExecutor:
             else:
                 rejected += 1
         if not found:
-            info.update({"rejected": rejected, "blocked": blocked, "candidates": len(cands)})
-            return None
-        margin, best = max(found, key=lambda mc: mc[0])
+            leaned = self._leaned_grasp(cands[:12], others, pre)
+            if leaned is None:
+                info.update({"rejected": rejected, "blocked": blocked, "candidates": len(cands)})
+                return None
+            found.append(leaned)
+            info["leaned_deg"] = leaned[2]
+        margin, best = max(found, key=lambda mc: mc[0])[:2]
         info.update({"grasp_pose": best.to_json(), "rejected": rejected, "blocked": blocked,
                      "candidates": len(cands),
                      "joint_limit_margin": None if margin is np.inf else round(float(margin), 3)})
@@ -1253,12 +1257,12 @@ class StageExecutor:
             "satisfied_candidates": sum(1 for r in scored if r[0] == 0),
             "candidates": len(scored)}
 
-    def _turned_about_held(self, start: Pose, goal: Pose) -> tuple[Pose, float] | None:
-        """A reachable alternative to an unreachable ``goal`` with a held object: the hand turned
-        by a yaw ``Δ`` about the vertical through the held object's centre, so that centre —
-        what the stage's constraints placed — stays where it is,
-        ``R' = R_z(Δ) R``, ``t' = c − R_z(Δ)(c − t)``; ``None`` when nothing is held or no
-        turn in ±45°, ±90°, 180° is reachable."""
+    def _turned_about_held(self, start: Pose, goal: Pose) -> tuple[Pose, str] | None:
+        """A reachable alternative to an unreachable ``goal``: the hand turned by a rotation
+        ``Q`` (:meth:`_turns_to_try`) about the held object's centre ``c``, so that centre —
+        what the stage's constraints placed — stays where it is, ``R' = Q R``,
+        ``t' = c − Q (c − t)`` (an empty hand turns about its own centre, ``c = t``); ``None``
+        for an anchored part or when no turn is reachable."""
         att = self._attached
         if att is not None and att.anchored:
             return None
@@ -1271,12 +1275,68 @@ class StageExecutor:
         R_rel = np.asarray(goal.rotation) @ np.asarray(start.rotation).T
         t = np.asarray(goal.translation, dtype=np.float64)
         c = t + R_rel @ offset
-        for deg in (45.0, -45.0, 90.0, -90.0, 180.0):
-            a = np.deg2rad(deg)
-            Rz = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
-            cand = Pose(Rz @ np.asarray(goal.rotation), c - Rz @ (c - t))
+        for label, Rt in self._turns_to_try(t, holding=att is not None):
+            cand = Pose(Rt @ np.asarray(goal.rotation), c - Rt @ (c - t))
             if self._reachable(cand):
-                return cand, deg
+                return cand, label
+        return None
+
+    def _turns_to_try(self, at: NDArray[np.float64], *, holding: bool
+                      ) -> list[tuple[str, NDArray[np.float64]]]:
+        """Rotations to turn an unreachable hand pose by, in order: yaws about the vertical
+        (±45°, ±90°, 180°), then pitches that lean the fingertips away from the shoulder
+        (about ``z × d``, ``d`` the horizontal direction from the shoulder to ``at``: 20° and
+        35°, and 50° with an empty hand) — a vertical hand far from the base has its elbow
+        straight; leaning it forward reaches further."""
+        from scipy.spatial.transform import Rotation
+
+        out: list[tuple[str, NDArray[np.float64]]] = []
+        for deg in (45.0, -45.0, 90.0, -90.0, 180.0):
+            out.append((f"yaw {deg:+.0f}°", Rotation.from_euler("z", deg, degrees=True).as_matrix()))
+        d = np.asarray(at, dtype=np.float64) - np.asarray(self.config.robot_shoulder_m)
+        d[2] = 0.0
+        if float(np.linalg.norm(d)) > 1e-6:
+            d /= np.linalg.norm(d)
+            axis = np.cross(np.array([0.0, 0.0, 1.0]), d)  # turning about it moves -z toward d
+            for deg in ((20.0, 35.0) if holding else (20.0, 35.0, 50.0)):
+                out.append((f"lean {deg:.0f}° forward",
+                            Rotation.from_rotvec(np.deg2rad(deg) * axis).as_matrix()))
+        return out
+
+    def _leaned_grasp(self, cands: Sequence[Any], others: NDArray[np.float64],
+                      pre: NDArray[np.float64]) -> tuple[float, Any, float] | None:
+        """A grasp far from the base that no vertical hand reaches (the elbow straight): each
+        candidate turned about its own binormal — the fingers still close across the same
+        width — so that the approach leans away from the shoulder by 20°, 35° or 50°; the first
+        the arm reaches at the grasp and at the pre-grasp above it, with free fingers, as
+        (margin, candidate, degrees)."""
+        from dataclasses import replace as dc_replace
+
+        from scipy.spatial.transform import Rotation
+
+        from geomanip.execution.grasp_pose import fingers_clear
+
+        floor = float(np.percentile(pre[:, 2], 2))
+        for deg in (20.0, 35.0, 50.0):
+            for cand in cands:
+                R = np.asarray(cand.rotation, dtype=np.float64)
+                b = R[:, 1]
+                d = np.asarray(cand.point) - np.asarray(self.config.robot_shoulder_m)
+                d[2] = 0.0
+                for sign in (1.0, -1.0):
+                    Q = Rotation.from_rotvec(sign * np.deg2rad(deg) * b).as_matrix()
+                    a = Q @ R[:, 2]
+                    if float(a @ d) <= 0.0:
+                        continue  # leans toward the robot: no further reach
+                    leaned = dc_replace(cand, rotation=Q @ R)
+                    point = np.asarray(cand.point, dtype=np.float64).copy()
+                    point[2] = max(point[2], self.config.min_grasp_z_m)
+                    above = point + np.array([0.0, 0.0, self.config.approach_height_m])
+                    if not fingers_clear(leaned, others, floor_z=floor):
+                        continue
+                    margin = self._limit_margin(Pose(leaned.rotation, point))
+                    if margin is not None and self._reachable(Pose(leaned.rotation, above)):
+                        return margin, leaned, deg
         return None
 
     def _limit_margin(self, pose: Pose) -> float | None:
@@ -1616,9 +1676,9 @@ class StageExecutor:
                     record.solves.append({"goal_m": _vec(goal.translation), "ik": "unreachable"})
                     return False, ("the solved pose is out of the arm's reach (inverse "
                                    "kinematics); not sent")
-                goal, yaw = other
-                record.solves.append({"ik": f"unreachable as solved: the hand turned {yaw:+.0f}° "
-                                            "about the vertical through the held object"})
+                goal, how = other
+                record.solves.append({"ik": f"unreachable as solved: the hand turned ({how}) "
+                                            "about the held object's centre"})
         # Without path terms the path is the straight line to the goal: nothing to solve.
         path = solve_path(list(compiled.path), start, goal, self.config.solver) if compiled.path else None
         t3 = time.perf_counter()

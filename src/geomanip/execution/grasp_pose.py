@@ -41,6 +41,15 @@ YAW_STEP_DEG = 10.0
 RIM_BAND_M = 0.012
 """Points this close below a part's top form its rim."""
 
+HAND_HALF_LENGTH_M = 0.09
+"""The parallel gripper's hand (palm) reaches this far either side along the binormal ..."""
+
+HAND_HALF_WIDTH_M = 0.035
+"""... this far across it ..."""
+
+HAND_BOTTOM_M = 0.035
+"""... and starts this far above the grasp point (the Panda's palm: a jar's lid met it 3.4 cm above the pads' centre)."""
+
 
 @dataclass(frozen=True)
 class GraspCandidate:
@@ -87,7 +96,7 @@ def top_down_candidates(
     depth_m: float = 0.025,
     rim_depth_m: float = 0.025,
     min_height_m: float = 0.012,
-    rim_points: int = 6,
+    rim_points: int = 12,
     camera_position: NDArray[np.float64] | None = None,
 ) -> list[GraspCandidate]:
     """Grasp candidates for the part seen as ``points`` (N, 3) with completed centre
@@ -157,8 +166,10 @@ def fingers_clear(cand: GraspCandidate, others: NDArray[np.float64], *,
     box — centred ``w/2 + pad`` either side of the grasp point along the binormal (``w`` the
     part's width between the fingers), ``±half_width_m`` across, from ``below_m`` under the
     grasp point to ``above_m`` over it, and never below ``floor_z + 5 mm`` (the part's own
-    bottom: what it stands on is not in the fingers' way). A rim grasp beside a drawer's wall
-    fails it."""
+    bottom: what it stands on is not in the fingers' way) — nor in the hand's box above them
+    (:data:`HAND_HALF_LENGTH_M`, :data:`HAND_HALF_WIDTH_M`, from :data:`HAND_BOTTOM_M` up).
+    A rim grasp beside a drawer's wall, or a flat box's grasp whose palm would meet the jar
+    beside it, fails it."""
     P = np.asarray(others, dtype=np.float64).reshape(-1, 3)
     if len(P) == 0:
         return True
@@ -170,7 +181,13 @@ def fingers_clear(cand: GraspCandidate, others: NDArray[np.float64], *,
         below_m = min(below_m, float(cand.point[2]) - floor_z - 0.005)
     offset = 0.5 * cand.width_m + pad_m
     vertical = (up >= -below_m) & (up <= above_m) & (np.abs(across) <= half_width_m)
-    return not any(np.any(vertical & (np.abs(along - side) <= pad_m)) for side in (offset, -offset))
+    if any(np.any(vertical & (np.abs(along - side) <= pad_m)) for side in (offset, -offset)):
+        return False
+    # the hand above the fingers: HAND_HALF_LENGTH_M along the binormal, from
+    # HAND_BOTTOM_M over the grasp point up (a jar beside a flat box meets the palm)
+    palm = ((up >= HAND_BOTTOM_M) & (up <= above_m) & (np.abs(along) <= HAND_HALF_LENGTH_M)
+            & (np.abs(across) <= HAND_HALF_WIDTH_M))
+    return not bool(np.any(palm))
 
 
 def fit_circle(xy: NDArray[np.float64], *, min_radius_m: float = 0.02,
