@@ -26,6 +26,10 @@ the densest 5 mm bin of ``z`` of the stove's points; the knob is the points with
 ``z > z_t + KNOB_ABOVE_M``, the largest connected group of them (within 3 cm of each other,
 which keeps off the burner plate's raised rim).
 
+**Vessels.** "The handle" of any other object (a mug, a moka pot) is what stands out of its
+round body sideways (:mod:`geomanip.perception.handle_carve`); when nothing does in view, the
+whole object is kept and the note says so.
+
 A part whose carve finds no points is returned empty (the part is unseen now).
 """
 
@@ -134,6 +138,8 @@ def articulated_part(category: str, part: str) -> tuple[str, int | None] | None:
         return None
     if category in STOVES and any(w in words for w in ("knob", "button", "switch", "dial")):
         return ("knob", None)
+    if "handle" in words:
+        return ("vessel handle", None)  # a mug's or a pot's: what stands out of its body
     return None
 
 
@@ -308,7 +314,19 @@ def carve_articulated(label: str, part: str, mask: NDArray[np.bool_], obs: Obser
     cam = np.stack([(cols - K.cx) * d / K.fx, (rows - K.cy) * d / K.fy, d], axis=1)
     T = np.asarray(obs.T_world_camera, dtype=np.float64)
     points = cam @ T[:3, :3].T + T[:3, 3]
-    if kind == "knob":
+    if kind == "vessel handle":
+        from geomanip.perception.handle_carve import HANDLE_OUT_M as OUT
+        from geomanip.perception.handle_carve import handle_points
+
+        found = handle_points(points)
+        if found is None:
+            # no handle in view (it faces away): the whole object, said so
+            return np.asarray(mask, dtype=bool).copy(), (
+                f"handle of {label}: nothing stands out of its body in view; the whole object")
+        keep = found
+        how = (f"handle of {label}: {int(keep.sum())} px standing > {OUT * 100:.1f} cm out of "
+               "its body's radius")
+    elif kind == "knob":
         keep = _knob(points)
         how = f"knob of {label}: {int(keep.sum())} px standing > {KNOB_ABOVE_M * 100:.1f} cm above its top"
     else:
