@@ -138,3 +138,17 @@ def test_a_rim_circle_is_fitted_and_noise_is_refused() -> None:
     assert np.linalg.norm(centre - [0.1, -0.2]) < 0.003 and r == pytest.approx(0.045, abs=0.003)
     assert fit_circle(RNG.uniform(-0.1, 0.1, (200, 2))) is None  # a filled square is no rim
     assert fit_circle(xy[:5]) is None
+
+
+def test_the_palm_must_miss_a_neighbour_of_a_body_grasp() -> None:
+    """A flat box's grasp whose hand, 3.5 cm over the pads, would meet the jar beside it along
+    the binormal is refused; turned 90° (the jar off the hand's length) it is not."""
+    along_y = GraspCandidate(np.array([0.0, 0.0, 0.01]), top_down_rotation(np.array([0.0, 1.0, 0.0])),
+                             0.045, "body")
+    across = GraspCandidate(np.array([0.0, 0.0, 0.01]), top_down_rotation(np.array([1.0, 0.0, 0.0])),
+                            0.045, "body")
+    jar = _box((0.0, -0.08, 0.04), (0.03, 0.01, 0.04), n=800)  # 8 cm tall, 8 cm away along y
+    assert not fingers_clear(along_y, jar)
+    assert fingers_clear(across, jar)
+    rim = GraspCandidate(along_y.point, along_y.rotation, 0.01, "rim")
+    assert fingers_clear(rim, jar)  # a rim grasp's hand is above the part's own top

@@ -166,8 +166,9 @@ def fingers_clear(cand: GraspCandidate, others: NDArray[np.float64], *,
     box — centred ``w/2 + pad`` either side of the grasp point along the binormal (``w`` the
     part's width between the fingers), ``±half_width_m`` across, from ``below_m`` under the
     grasp point to ``above_m`` over it, and never below ``floor_z + 5 mm`` (the part's own
-    bottom: what it stands on is not in the fingers' way) — nor in the hand's box above them
-    (:data:`HAND_HALF_LENGTH_M`, :data:`HAND_HALF_WIDTH_M`, from :data:`HAND_BOTTOM_M` up).
+    bottom: what it stands on is not in the fingers' way) — nor, for a body grasp (low, among
+    the neighbours), in the hand's box above them (:data:`HAND_HALF_LENGTH_M`,
+    :data:`HAND_HALF_WIDTH_M`, from :data:`HAND_BOTTOM_M` up).
     A rim grasp beside a drawer's wall, or a flat box's grasp whose palm would meet the jar
     beside it, fails it."""
     P = np.asarray(others, dtype=np.float64).reshape(-1, 3)
@@ -185,6 +186,8 @@ def fingers_clear(cand: GraspCandidate, others: NDArray[np.float64], *,
         return False
     # the hand above the fingers: HAND_HALF_LENGTH_M along the binormal, from
     # HAND_BOTTOM_M over the grasp point up (a jar beside a flat box meets the palm)
+    if cand.kind == "rim":
+        return True  # a rim grasp holds the hand above the part's top, over its own opening
     palm = ((up >= HAND_BOTTOM_M) & (up <= above_m) & (np.abs(along) <= HAND_HALF_LENGTH_M)
             & (np.abs(across) <= HAND_HALF_WIDTH_M))
     return not bool(np.any(palm))
