@@ -1225,7 +1225,8 @@ class StageExecutor:
         """``cands`` ordered by the grasp stage's own sub-goal constraints (the approach and
         binormal ones: "the approach of the gripper is parallel to the normal of the table",
         "the binormal is perpendicular to the axis of the handle"): those every constraint
-        holds at come first, in their own order, then the rest by summed cost. The reach term
+        holds at (within one tolerance) come first, in their own order, then the rest by their
+        violation in whole tolerances, ties in their own order. The reach term
         (the gripper at the target) is left out: every candidate is at the target. Constraints
         whose parts cannot be perceived or read leave the order as it is (recorded)."""
         stage = self._grasp_subgoals
@@ -1245,14 +1246,18 @@ class StageExecutor:
         if not terms:
             return cands, {}
         R0 = np.asarray(start.rotation, dtype=np.float64)
+        tols = [max(float(getattr(t, "tolerance", 1e-3)), 1e-6) for t in terms]
         scored = []
         for i, cand in enumerate(cands):
             x = decision_vector(Pose(np.asarray(cand.rotation), np.asarray(cand.point)), R0, False)
-            vals = [float(t.value(x)) for t in terms]
-            ok = all(v <= float(getattr(t, "tolerance", 1e-3)) for v, t in zip(vals, terms, strict=True))
-            scored.append((0 if ok else 1, 0.0 if ok else sum(vals), i, cand))
-        scored.sort(key=lambda r: (r[0], r[1], r[2]))
-        return [r[3] for r in scored], {
+            # violation in units of the tolerances, in whole steps: candidates the constraints
+            # cannot tell apart (every top-down pose against "approach along the table's
+            # normal") keep their own order (near side, least wrist travel first)
+            excess = sum(max(0.0, float(t.value(x)) - tol) / tol
+                         for t, tol in zip(terms, tols, strict=True))
+            scored.append((int(np.floor(excess)), i, cand))
+        scored.sort(key=lambda r: (r[0], r[1]))
+        return [r[2] for r in scored], {
             "constraints": [t.name for t in terms],
             "satisfied_candidates": sum(1 for r in scored if r[0] == 0),
             "candidates": len(scored)}
@@ -1284,14 +1289,15 @@ class StageExecutor:
     def _turns_to_try(self, at: NDArray[np.float64], *, holding: bool
                       ) -> list[tuple[str, NDArray[np.float64]]]:
         """Rotations to turn an unreachable hand pose by, in order: yaws about the vertical
-        (±45°, ±90°, 180°), then pitches that lean the fingertips away from the shoulder
+        (±30°, ±60°: the controller turns the wrist on the way, and a half turn runs it into
+        its limits), then pitches that lean the fingertips away from the shoulder
         (about ``z × d``, ``d`` the horizontal direction from the shoulder to ``at``: 20° and
         35°, and 50° with an empty hand) — a vertical hand far from the base has its elbow
         straight; leaning it forward reaches further."""
         from scipy.spatial.transform import Rotation
 
         out: list[tuple[str, NDArray[np.float64]]] = []
-        for deg in (45.0, -45.0, 90.0, -90.0, 180.0):
+        for deg in (30.0, -30.0, 60.0, -60.0):
             out.append((f"yaw {deg:+.0f}°", Rotation.from_euler("z", deg, degrees=True).as_matrix()))
         d = np.asarray(at, dtype=np.float64) - np.asarray(self.config.robot_shoulder_m)
         d[2] = 0.0
