@@ -26,7 +26,7 @@ the densest 5 mm bin of ``z`` of the stove's points; the knob is the points with
 ``z > z_t + KNOB_ABOVE_M``, the largest connected group of them (within 3 cm of each other,
 which keeps off the burner plate's raised rim).
 
-**Vessels.** "The handle" of any other object (a mug, a moka pot) is what stands out of its
+**Vessels** (:data:`VESSELS`). "The handle" of a mug or a moka pot is what stands out of its
 round body sideways (:mod:`geomanip.perception.handle_carve`); when nothing does in view, the
 whole object is kept and the note says so.
 
@@ -57,6 +57,10 @@ CABINETS = ("wooden_cabinet", "white_cabinet", "yellow_cabinet")
 
 STOVES = ("flat_stove",)
 """Categories carved for their knob."""
+
+VESSELS = ("moka_pot", "porcelain_mug", "white_yellow_mug", "red_coffee_mug")
+"""Round vessels whose handle has no segmentation id of its own: carved as what stands out of
+the body (a part with a label of its own — MetaWorld's door handle — is never carved)."""
 
 DRAWERS = ("bottom", "middle", "top")
 """Drawer words, from the lowest slab up."""
@@ -138,7 +142,7 @@ def articulated_part(category: str, part: str) -> tuple[str, int | None] | None:
         return None
     if category in STOVES and any(w in words for w in ("knob", "button", "switch", "dial")):
         return ("knob", None)
-    if "handle" in words:
+    if category in VESSELS and "handle" in words:
         return ("vessel handle", None)  # a mug's or a pot's: what stands out of its body
     return None
 
