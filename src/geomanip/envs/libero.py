@@ -232,7 +232,21 @@ class LiberoEnv:
             raise EnvError(f"{self.name} has init states 0..{len(inits) - 1}, got {seed}")
         with _quiet():
             self._libero.reset()
+            mujoco.mj_resetData(self._inner.sim.model._model, self._inner.sim.data._data)
             self._libero.set_init_state(inits[int(seed)])
+        # One simulator serves every episode (hard_reset=False), so what a fresh one would not
+        # carry over is cleared: all of MuJoCo's dynamic state before the init state is loaded,
+        # and the gripper model's accumulated command (robosuite sets it only when the model
+        # is built), the warm start, applied forces and controls after. Without this an init
+        # state's episode depended on the episode before it.
+        for robot in self._inner.robots:
+            robot.gripper.current_action = np.zeros(robot.gripper.dof)
+        data = self._inner.sim.data._data
+        data.qacc_warmstart[:] = 0.0
+        data.qfrc_applied[:] = 0.0
+        data.xfrc_applied[:] = 0.0
+        data.ctrl[:] = 0.0
+        mujoco.mj_forward(self._inner.sim.model._model, data)
         # robosuite builds a new controller on every reset: switch that one to absolute goals.
         self._controller = self._inner.robots[0].controller
         self._controller.use_delta = False
