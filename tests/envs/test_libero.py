@@ -164,7 +164,7 @@ ALLOWED = frozenset({
     "close", "steps", "max_steps", "success", "ee_pose", "gripper_opening", "hold", "holding",
     "candidate_parts", "part_lifts", "frames",
     # the robot's own kinematics and what the adapter declares about it and the scene's words
-    "reachable", "executor_settings", "scene_vocabulary",
+    "reachable", "executor_settings", "scene_vocabulary", "side_directions",
 })
 
 

@@ -353,6 +353,14 @@ class LiberoEnv:
         """The arm's 7 joint angles, radians (proprioception)."""
         return np.array([self._data.qpos[self._model.jnt_qposadr[j]] for j in self._arm_joints])
 
+    def side_directions(self) -> dict[str, tuple[float, float, float]]:
+        """What the side words of a program mean in this scene's world, as LIBERO's own
+        instructions use them — the view of a person facing the robot across the table (the
+        agentview camera's): right is world +y (the image's right), front is world +x (toward
+        that person, away from the robot). The robot's base sits at −x facing +x."""
+        return {"right": (0.0, 1.0, 0.0), "left": (0.0, -1.0, 0.0),
+                "front": (1.0, 0.0, 0.0), "back": (-1.0, 0.0, 0.0)}
+
     def executor_settings(self) -> dict[str, object]:
         """What the executor must know about this robot and workspace (its
         :class:`~geomanip.execution.executor.ExecutorConfig` fields), from the robot's own

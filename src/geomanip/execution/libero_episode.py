@@ -119,9 +119,14 @@ def run_libero_episode(
                        max_replans=config.max_replans, max_steps=int(env.max_steps),
                        image_size=(int(config.image_size[0]), int(config.image_size[1])),
                        video=False, self_calibrate=config.self_calibrate)
+    from geomanip.geometry.features import side_directions
+
     scene = LabelSelector.from_vocabulary(env.scene_vocabulary())
-    result = run_metaworld_episode(ep, program=program, program_text=program_text,
-                                   program_source=program_source, env=env, scene=scene)
+    sides = getattr(env, "side_directions", None)
+    with side_directions(sides() if callable(sides) else None):
+        # "right of", "in front of" mean the scene's directions (LIBERO: the viewer's)
+        result = run_metaworld_episode(ep, program=program, program_text=program_text,
+                                       program_source=program_source, env=env, scene=scene)
     if config.video:
         # the environment recorded this episode (it stays open for the next one)
         result = dataclasses.replace(result, config=dataclasses.replace(ep, video=True),

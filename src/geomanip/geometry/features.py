@@ -54,7 +54,10 @@ Geometry words (``GeometricRef.geometry``) map to a :class:`FeatureKind` with
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import enum
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,7 +90,9 @@ class FeatureKind(enum.Enum):
 
 
 class Side(enum.Enum):
-    """A world direction (paper convention: +x right, +y front, +z up)."""
+    """A world direction (paper convention: +x right, +y front — away from the robot —, +z
+    up). A scene whose world axes differ declares its own directions
+    (:func:`side_directions`, e.g. LIBERO's: right +y, front +x)."""
 
     LEFT = "left"
     RIGHT = "right"
@@ -98,8 +103,41 @@ class Side(enum.Enum):
 
     @property
     def vector(self) -> NDArray[np.float64]:
-        """The unit world vector of this side."""
+        """The unit world vector of this side (the scene's, inside :func:`side_directions`)."""
+        scene = _SCENE_SIDES.get()
+        if scene is not None and self in scene:
+            return np.array(scene[self], dtype=np.float64)
         return np.array(_SIDE_VECTORS[self], dtype=np.float64)
+
+
+_SCENE_SIDES: contextvars.ContextVar[dict[Side, tuple[float, float, float]] | None] = (
+    contextvars.ContextVar("scene_sides", default=None))
+
+
+@contextlib.contextmanager
+def side_directions(sides: Mapping[str, Sequence[float]] | None) -> Iterator[None]:
+    """Within the block, the side words mean the scene's world directions ``sides``
+    (``{"right": (0, 1, 0), "front": (1, 0, 0), …}``; the words of :class:`Side`, unit
+    vectors, horizontal for the four horizontal sides). ``None`` or empty: the paper's axes.
+
+    Raises:
+        GeometryError: an unknown side word or a vector that is not a unit vector.
+    """
+    table: dict[Side, tuple[float, float, float]] = {}
+    for word, vec in (sides or {}).items():
+        try:
+            side = Side(word)
+        except ValueError:
+            raise GeometryError(f"unknown side {word!r}; sides: {', '.join(s.value for s in Side)}") from None
+        v = np.asarray(vec, dtype=np.float64).reshape(-1)
+        if v.shape != (3,) or abs(float(np.linalg.norm(v)) - 1.0) > 1e-6:
+            raise GeometryError(f"the direction of side {word!r} must be a unit 3-vector, got {vec!r}")
+        table[side] = (float(v[0]), float(v[1]), float(v[2]))
+    token = _SCENE_SIDES.set(table or None)
+    try:
+        yield
+    finally:
+        _SCENE_SIDES.reset(token)
 
 
 _SIDE_VECTORS: dict[Side, tuple[float, float, float]] = {
