@@ -52,19 +52,32 @@ def _front(env: LiberoEnv, label: str) -> CabinetFront:
 def _carve(env: LiberoEnv, label: str, part: str) -> np.ndarray:
     obs = env.observe("agentview", rgb=False)
     sid = next(c.segment_id for c in obs.candidates if c.label == label)
-    out = carve_articulated(label, part, obs.segmentation == sid, obs)
+    kind = "knob" if label.startswith("flat_stove") else "drawers"  # as the vocabulary declares
+    out = carve_articulated(label, part, obs.segmentation == sid, obs, kind)
     assert out is not None
     return backproject_observation(obs, out[0])
 
 
 def test_part_words() -> None:
-    assert articulated_part("wooden_cabinet", "handle of middle drawer of cabinet") == ("handle", 1)
-    assert articulated_part("white_cabinet", "body of bottom drawer") == ("drawer", 0)
-    assert articulated_part("flat_stove", "knob of stove") == ("knob", None)
-    assert articulated_part("flat_stove", "burner of stove") is None
-    assert articulated_part("wooden_cabinet", "top surface of cabinet") is None
-    assert articulated_part("wooden_cabinet", "inside of top drawer of cabinet") == ("inside", 2)
-    assert articulated_part("white_cabinet", "opening of bottom drawer") == ("opening", 0)
+    assert articulated_part("drawers", "handle of middle drawer of cabinet") == ("handle", 1)
+    assert articulated_part("drawers", "body of bottom drawer") == ("drawer", 0)
+    assert articulated_part("knob", "knob of stove") == ("knob", None)
+    assert articulated_part("knob", "burner of stove") is None
+    assert articulated_part("drawers", "top surface of cabinet") is None
+    assert articulated_part("drawers", "inside of top drawer of cabinet") == ("inside", 2)
+    assert articulated_part("drawers", "opening of bottom drawer") == ("opening", 0)
+    assert articulated_part("handle", "handle of white mug") == ("vessel handle", None)
+    # an object whose vocabulary declares no carve is never carved (MetaWorld's door handle)
+    assert articulated_part("", "handle of door") is None
+
+
+def test_the_vocabulary_declares_what_is_carved() -> None:
+    from geomanip.envs.libero_scene import libero_object
+
+    assert libero_object("wooden_cabinet_1").carve == "drawers"
+    assert libero_object("flat_stove_1").carve == "knob"
+    assert libero_object("moka_pot_2").carve == "handle"
+    assert libero_object("akita_black_bowl_1").carve == ""
 
 
 @pytest.mark.parametrize("init", [0, 3, 7])

@@ -297,11 +297,24 @@ def _run_guarded(fn: EpisodeFn, spec: EpisodeSpec) -> dict[str, Any]:
 
 
 def worker_init() -> None:
-    """A benchmark worker process's environment: headless EGL rendering, one BLAS thread."""
+    """A benchmark worker process's environment: headless EGL rendering, one BLAS thread, and
+    a watchdog that ends the worker when its parent is gone (a benchmark killed with a signal
+    leaves no orphans holding an environment's memory and CPU)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    import threading
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
 
 
 # ----------------------------------------------------------------------------- journal

@@ -55,6 +55,7 @@ class Category:
             top layer (``support_op = "top surface"``).
         part_names: part words (of ``parts``) that name the instance's part when used as an
             object name ("the top drawer" = the cabinet's top drawer).
+        carve: how perception carves its parts (:attr:`SceneObject.carve`).
     """
 
     names: tuple[str, ...]
@@ -63,6 +64,7 @@ class Category:
     parts: tuple[str, ...] = ()
     support: bool = False
     part_names: tuple[str, ...] = ()
+    carve: str = ""
 
 
 _TABLE_NAMES = ("table", "tabletop", "table top", "table surface", "wooden table", "brown table",
@@ -93,16 +95,17 @@ CATEGORIES: Mapping[str, Category] = MappingProxyType({
                                 "drawer cabinet", "chest of drawers", "dresser", "drawers",
                                 "drawer unit"),
                                ("brown", "wooden", "wood"), False, _CABINET_PARTS,
-                               part_names=_DRAWER_NAMES),
+                               part_names=_DRAWER_NAMES, carve="drawers"),
     "white_cabinet": Category(("white cabinet", "cabinet", "drawer cabinet", "chest of drawers",
                                "drawers", "drawer unit"),
-                              ("white",), False, _CABINET_PARTS, part_names=_DRAWER_NAMES),
+                              ("white",), False, _CABINET_PARTS, part_names=_DRAWER_NAMES,
+                              carve="drawers"),
     "flat_stove": Category(("flat stove", "stove", "stovetop", "stove top", "cooktop", "burner",
                             "hob", "cooker", "electric stove", "black stove"),
                            ("black", "grey", "gray"), False,
                            ("burner", "stove burner", "cooking area", "cook region", "hotplate", "knob", "stove knob",
                             "button", "switch", "dial", "top", "surface"),
-                           part_names=("burner", "knob", "stove knob", "stove burner")),
+                           part_names=("burner", "knob", "stove knob", "stove burner"), carve="knob"),
     "wine_rack": Category(("wine rack", "rack", "bottle rack", "wooden rack", "wine holder"),
                           ("brown", "wooden", "wood"), False, ("slot", "top", "opening", "holder")),
     "microwave": Category(("microwave", "microwave oven", "oven", "white microwave"),
@@ -158,15 +161,15 @@ CATEGORIES: Mapping[str, Category] = MappingProxyType({
     "moka_pot": Category(("moka pot", "moka", "coffee pot", "espresso pot", "coffee maker", "pot",
                           "silver pot"),
                          ("silver", "metal", "metallic", "grey", "gray"), True,
-                         ("handle", "lid", "spout", "base", "top", "bottom")),
+                         ("handle", "lid", "spout", "base", "top", "bottom"), carve="handle"),
     "white_yellow_mug": Category(("yellow and white mug", "white and yellow mug", "yellow white mug",
                                   "white yellow mug", "yellow mug", "yellow cup", "mug", "cup"),
-                                 ("yellow", "white"), True, _MUG_PARTS),
+                                 ("yellow", "white"), True, _MUG_PARTS, carve="handle"),
     "porcelain_mug": Category(("white mug", "porcelain mug", "white cup", "porcelain cup", "mug",
                                "cup"),
-                              ("white",), True, _MUG_PARTS),
+                              ("white",), True, _MUG_PARTS, carve="handle"),
     "red_coffee_mug": Category(("red coffee mug", "red mug", "coffee mug", "red cup", "mug", "cup"),
-                               ("red",), True, _MUG_PARTS),
+                               ("red",), True, _MUG_PARTS, carve="handle"),
     "chefmate_8_frypan": Category(("frying pan", "frypan", "fry pan", "pan", "skillet",
                                    "chefmate frypan", "black pan"),
                                   ("black", "dark"), True, ("handle", "rim", "inside", "surface")),
@@ -221,6 +224,7 @@ def libero_object(instance: str, sub_labels: Sequence[str] = ()) -> SceneObject:
         movable=cat.movable,
         support_op="top surface" if cat.support else None,
         category=category_of(instance),
+        carve=cat.carve,
     )
 
 

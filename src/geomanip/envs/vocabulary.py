@@ -48,6 +48,10 @@ class SceneObject:
             of one category share their names, and a referring expression ("the black bowl
             next to the plate") chooses between them from geometry
             (:mod:`geomanip.perception.referring`). ``""`` when unused (MetaWorld).
+        carve: how perception carves the parts this object's segmentation does not separate
+            (:mod:`geomanip.perception.articulated_parts`): ``"drawers"`` (a cabinet's drawers,
+            their handles, insides and openings), ``"knob"`` (a stove's knob), ``"handle"``
+            (a round vessel's handle); ``""``: its part words mean its own labels.
     """
 
     names: tuple[str, ...]
@@ -58,6 +62,7 @@ class SceneObject:
     movable: bool = False
     support_op: str | None = None
     category: str = ""
+    carve: str = ""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "parts", MappingProxyType(dict(self.parts)))

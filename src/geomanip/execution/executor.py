@@ -1150,7 +1150,7 @@ class StageExecutor:
         from geomanip.execution.front_grasp import front_grasps, wants_front_grasp
 
         if (self.env.translation_only or self._part_lifts(target) is not False
-                or not wants_front_grasp(self._label_of(target), f"{target.part} of {target.obj}")):
+                or not wants_front_grasp(self._carve_of(target), f"{target.part} of {target.obj}")):
             return None
         for cand in front_grasps(pre, np.asarray(obs.T_world_camera)[:3, 3]):
             if self._reachable(Pose(cand.rotation, cand.point)) and self._reachable(
@@ -1586,6 +1586,15 @@ class StageExecutor:
         if obs.robot_mask is not None:
             mask &= ~np.asarray(obs.robot_mask, dtype=bool)
         return voxel_downsample(backproject_observation(obs, mask), 0.01)
+
+    def _carve_of(self, part: PartRef) -> str | None:
+        """The carve kind the last perception of ``part`` reported (its object's, as the
+        scene's vocabulary declares), if any."""
+        for rep in reversed(self.perception_reports):
+            for entry in rep.get("parts") or ():
+                if entry.get("part") == part.key:
+                    return str(entry.get("carve") or "") or None
+        return None
 
     def _label_of(self, part: PartRef) -> str | None:
         """The label the last perception of ``part`` selected, if any."""

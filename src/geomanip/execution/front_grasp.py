@@ -79,12 +79,13 @@ def front_grasps(points: NDArray[np.float64], camera_m: NDArray[np.float64]) -> 
     return out
 
 
-def wants_front_grasp(label: str | None, part_text: str) -> bool:
+def wants_front_grasp(carve: str | None, part_text: str) -> bool:
     """Whether the part is a drawer's handle (:mod:`geomanip.perception.articulated_parts`):
-    a bar on a vertical face, taken from the front."""
-    from geomanip.perception.articulated_parts import articulated_part, category_of_label
+    a bar on a vertical face, taken from the front. ``carve`` is the carve kind the scene's
+    vocabulary declares for the part's object (the perception report's ``carve``)."""
+    from geomanip.perception.articulated_parts import articulated_part
 
-    if not label or "+" in label:
+    if not carve:
         return False
-    what = articulated_part(category_of_label(label), part_text)
+    what = articulated_part(carve, part_text)
     return what is not None and what[0] == "handle"

@@ -1,8 +1,10 @@
 """Parts of articulated fixtures that have no segmentation id of their own — a cabinet's
 drawers and their handles, a stove's knob — carved from the fixture's own mask and cloud by
-geometry. Only the observation is read (depth, segmentation, intrinsics, extrinsics).
+geometry. Only the observation is read (depth, segmentation, intrinsics, extrinsics). Which
+objects are carved, and how, the scene's vocabulary declares (its adapter's knowledge,
+:attr:`~geomanip.envs.vocabulary.SceneObject.carve`: :data:`CARVES`).
 
-**Cabinet** (``wooden_cabinet``, ``white_cabinet``, ``yellow_cabinet``). Back-project the
+**Cabinet** (carve ``"drawers"``: LIBERO's wooden and white cabinets). Back-project the
 cabinet's pixels (world points ``p``, metres). The box's yaw ``ψ`` is the one at which its
 faces pile up in few histogram bins (:func:`~geomanip.perception.frame_fit.fit_upright_frame`,
 modulo 90°). Of the four horizontal directions ``d ∈ {±x̂, ±ŷ}`` the *front* is the one with
@@ -21,12 +23,12 @@ out of the front only. With the front ``n`` and its plane ``f``:
 * its own front plane ``f_k`` is the densest bin of ``s`` among them, and its *handle* is the
   slab's points with ``s > f_k + HANDLE_OUT_M`` (the bar and its posts stand out of the panel).
 
-**Stove** (``flat_stove``). The knob stands above the stove's flat top: the top plane ``z_t`` is
+**Stove** (carve ``"knob"``: LIBERO's flat stove). The knob stands above the stove's flat top: the top plane ``z_t`` is
 the densest 5 mm bin of ``z`` of the stove's points; the knob is the points with
 ``z > z_t + KNOB_ABOVE_M``, the largest connected group of them (within 3 cm of each other,
 which keeps off the burner plate's raised rim).
 
-**Vessels** (:data:`VESSELS`). "The handle" of a mug or a moka pot is what stands out of its
+**Vessels** (carve ``"handle"``). "The handle" of a mug or a moka pot is what stands out of its
 round body sideways (:mod:`geomanip.perception.handle_carve`); when nothing does in view, the
 whole object is kept and the note says so.
 
@@ -52,15 +54,10 @@ from geomanip.program.ir import PartRef
 
 log = logging.getLogger(__name__)
 
-CABINETS = ("wooden_cabinet", "white_cabinet", "yellow_cabinet")
-"""Categories carved as a front of three stacked drawers."""
-
-STOVES = ("flat_stove",)
-"""Categories carved for their knob."""
-
-VESSELS = ("moka_pot", "porcelain_mug", "white_yellow_mug", "red_coffee_mug")
-"""Round vessels whose handle has no segmentation id of its own: carved as what stands out of
-the body (a part with a label of its own — MetaWorld's door handle — is never carved)."""
+CARVES = ("drawers", "knob", "handle")
+"""The carve kinds a scene vocabulary may declare for an object
+(:attr:`~geomanip.envs.vocabulary.SceneObject.carve`): a cabinet's drawers, a stove's knob, a
+round vessel's handle. Which objects they are is the adapter's knowledge, not perception's."""
 
 DRAWERS = ("bottom", "middle", "top")
 """Drawer words, from the lowest slab up."""
@@ -120,12 +117,13 @@ def category_of_label(label: str) -> str:
     return re.sub(r"_\d+$", "", label)
 
 
-def articulated_part(category: str, part: str) -> tuple[str, int | None] | None:
-    """What an articulated part phrase means on ``category``: ``("drawer", k)``,
-    ``("handle", k)`` (``k`` the drawer, ``None`` = any), ``("knob", None)``; ``None`` when the
-    phrase names no carved part of it (the whole object is meant)."""
+def articulated_part(carve: str, part: str) -> tuple[str, int | None] | None:
+    """What an articulated part phrase means on an object of carve kind ``carve``
+    (:data:`CARVES`): ``("drawer", k)``, ``("handle", k)`` (``k`` the drawer, ``None`` = any),
+    ``("knob", None)``, ``("vessel handle", None)``; ``None`` when the phrase names no carved
+    part of it (the whole object is meant)."""
     words = re.findall(r"[a-z]+", part.lower())
-    if category in CABINETS:
+    if carve == "drawers":
         k = next((DRAWERS.index(w) for w in words if w in DRAWERS), None)
         if k is None and "lower" in words:
             k = 0
@@ -140,9 +138,9 @@ def articulated_part(category: str, part: str) -> tuple[str, int | None] | None:
         if "drawer" in words or "layer" in words or (k is not None and "compartment" in words):
             return ("drawer", k if k is not None else 1)
         return None
-    if category in STOVES and any(w in words for w in ("knob", "button", "switch", "dial")):
+    if carve == "knob" and any(w in words for w in ("knob", "button", "switch", "dial")):
         return ("knob", None)
-    if category in VESSELS and "handle" in words:
+    if carve == "handle" and "handle" in words:
         return ("vessel handle", None)  # a mug's or a pot's: what stands out of its body
     return None
 
@@ -297,13 +295,12 @@ def _knob(points: NDArray[np.float64]) -> NDArray[np.bool_]:
     return out
 
 
-def carve_articulated(label: str, part: str, mask: NDArray[np.bool_], obs: Observation
-                      ) -> tuple[NDArray[np.bool_], str] | None:
+def carve_articulated(label: str, part: str, mask: NDArray[np.bool_], obs: Observation,
+                      carve: str) -> tuple[NDArray[np.bool_], str] | None:
     """The pixels of ``mask`` (the instance ``label``'s own) that show the articulated part
-    ``part`` names, and how they were found; ``None`` when ``part`` names no carved part of
-    the instance's category (the module docstring)."""
-    category = category_of_label(label)
-    what = articulated_part(category, part)
+    ``part`` names, and how they were found; ``None`` when ``part`` names no part that the
+    object's carve kind ``carve`` (:data:`CARVES`) carves (the module docstring)."""
+    what = articulated_part(carve, part)
     if what is None:
         return None
     kind, k = what
@@ -360,13 +357,14 @@ def carve_articulated(label: str, part: str, mask: NDArray[np.bool_], obs: Obser
 def carve_selection(part: PartRef, selection: Selection, obs: Observation) -> Selection:
     """``selection`` with its mask narrowed to the articulated part ``part`` names (its part
     and object words together: "the handle of the middle drawer of the cabinet", "the body of
-    the top drawer"), when its candidate is one instance of a carved category; otherwise
-    unchanged. The part's own words decide which drawer, so a geometry hint the selector read
+    the top drawer"), when its candidate is one instance whose vocabulary declares a carve
+    kind (``selection.carve``); otherwise unchanged. The part's own words decide which drawer, so a geometry hint the selector read
     from them ("top") is dropped."""
     cand = selection.candidate
-    if "+" in cand.label or not cand.label:
+    if "+" in cand.label or not cand.label or not selection.carve:
         return selection
-    carved = carve_articulated(cand.label, f"{part.part} of {part.obj}", np.asarray(cand.mask), obs)
+    carved = carve_articulated(cand.label, f"{part.part} of {part.obj}", np.asarray(cand.mask), obs,
+                               selection.carve)
     if carved is None:
         return selection
     mask, how = carved

@@ -70,6 +70,8 @@ class PartParse:
             (the ground-truth mask of the visible pixels, :data:`TINY_PART_NOTE`).
         note: selection reason and remarks.
         mapping: the selector's account of how the program's words were mapped to the scene.
+        carve: the carve kind the scene's vocabulary declares for the selected object
+            (``"drawers"``, ``"knob"``, ``"handle"``; ``""`` when none).
     """
 
     part: PartRef
@@ -81,6 +83,7 @@ class PartParse:
     used_fallback: bool = False
     note: str = ""
     mapping: str = ""
+    carve: str = ""
 
 
 @dataclass(frozen=True)
@@ -132,6 +135,7 @@ class ParseReport:
                     "gt_mask_fallback": p.used_fallback,
                     "note": p.note,
                     "mapping": p.mapping,
+                    **({"carve": p.carve} if p.carve else {}),
                 }
                 for p in self.parts
             ],
@@ -267,4 +271,5 @@ class GeometryParser:
             used_fallback=tiny,
             note=note,
             mapping=selection.reason,
+            carve=selection.carve,
         )

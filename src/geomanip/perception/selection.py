@@ -148,12 +148,15 @@ class Selection:
         geometry_hint: a mask-operation name to apply to the mask, or None.
         members: segment ids of the candidates that make up ``candidate``.
         reason: how the selection was made, for reports.
+        carve: how the selected object's parts are carved from its own cloud, as its
+            vocabulary declares (:attr:`~geomanip.envs.vocabulary.SceneObject.carve`), or ``""``.
     """
 
     candidate: CandidateMask
     geometry_hint: str | None = None
     members: tuple[int, ...] = ()
     reason: str = ""
+    carve: str = ""
 
 
 class PartSelector(Protocol):
@@ -865,7 +868,9 @@ class LabelSelector:
         chosen = [c for c in candidates if c.label in labels]
         if chosen:
             merged = union(chosen) if len(chosen) > 1 else chosen[0]
-            return Selection(merged, hint, tuple(c.segment_id for c in chosen), reason)
+            kinds = {o.carve for o in self.objects if o.carve and set(o.default) & set(labels)}
+            return Selection(merged, hint, tuple(c.segment_id for c in chosen), reason,
+                             carve=kinds.pop() if len(kinds) == 1 else "")
         hidden = [p for p in self.all_parts if p.label in labels]
         if hidden:
             shape = candidates[0].mask.shape if candidates else obs.segmentation.shape
