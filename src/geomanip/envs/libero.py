@@ -473,7 +473,7 @@ class LiberoEnv:
         return ExecutionReport(
             steps=self._steps - start,
             final_error_m=float(np.linalg.norm(np.asarray(waypoints[-1].translation) - p_end)),
-            max_error_m=float(np.nanmax(errors)) if errors else 0.0,
+            max_error_m=max((e for e in errors if np.isfinite(e)), default=0.0),
             reached=reached_last, success_seen=success_here, truncated=truncated,
             notes=tuple(notes))
 
