@@ -610,7 +610,7 @@ class StageExecutor:
         self._stale: dict[PartRef, _Remembered] = {}  # forgotten: restored only if confirmed
         self._stale_ok: set[PartRef] = set()  # stale views usable (unseen after a look again)
         self._looked_again: set[int] = set()
-        self._grasp_subgoals: Stage | None = None  # the grasp stage now running
+        self._grasp_stage_now: Stage | None = None  # the grasp stage now running
         self.home: Pose | None = None
         self.calibrator: Any = None
         """The camera's :class:`~geomanip.perception.calibration.SelfCalibrator` (made at the
@@ -1004,7 +1004,7 @@ class StageExecutor:
             self._closed = True
             return True, "gripper commanded closed (the fingers close during the next motion)"
         self._last_grasp_stage = number
-        self._grasp_subgoals = stage
+        self._grasp_stage_now = stage
         record.solves.append({
             "approach": ("from above (the gripper's approach is fixed, pointing down)"
                          if self.env.translation_only else
@@ -1229,7 +1229,7 @@ class StageExecutor:
         violation in whole tolerances, ties in their own order. The reach term
         (the gripper at the target) is left out: every candidate is at the target. Constraints
         whose parts cannot be perceived or read leave the order as it is (recorded)."""
-        stage = self._grasp_subgoals
+        stage = self._grasp_stage_now
         if stage is None or not stage.subgoals or not cands or target is None:
             return cands, {}
         from geomanip.solver.objective import decision_vector

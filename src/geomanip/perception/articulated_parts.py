@@ -112,11 +112,6 @@ class CabinetFront:
         return (z0 + (k + SLAB_MARGIN) * h, z0 + (k + 1 - SLAB_MARGIN) * h)
 
 
-def category_of_label(label: str) -> str:
-    """The category of an instance label (``wooden_cabinet_1`` → ``wooden_cabinet``)."""
-    return re.sub(r"_\d+$", "", label)
-
-
 def articulated_part(carve: str, part: str) -> tuple[str, int | None] | None:
     """What an articulated part phrase means on an object of carve kind ``carve``
     (:data:`CARVES`): ``("drawer", k)``, ``("handle", k)`` (``k`` the drawer, ``None`` = any),
