@@ -270,23 +270,9 @@ def _knob(points: NDArray[np.float64]) -> NDArray[np.bool_]:
     out = np.zeros(len(points), dtype=bool)
     if len(above) == 0:
         return out
-    pts = points[above]
-    # single-link groups on a coarse grid: points within KNOB_LINK_M join
-    label = -np.ones(len(pts), dtype=np.int64)
-    current = 0
-    for i in range(len(pts)):
-        if label[i] >= 0:
-            continue
-        label[i] = current
-        stack = [i]
-        while stack:
-            j = stack.pop()
-            near = np.flatnonzero((label < 0) & (np.linalg.norm(pts - pts[j], axis=1) < KNOB_LINK_M))
-            label[near] = current
-            stack.extend(near.tolist())
-        current += 1
-    biggest = int(np.argmax(np.bincount(label)))
-    out[above[label == biggest]] = True
+    from geomanip.perception.handle_carve import largest_linked_group
+
+    out[above[largest_linked_group(points[above], KNOB_LINK_M)]] = True  # points within 3 cm join
     return out
 
 

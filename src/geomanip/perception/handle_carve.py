@@ -62,7 +62,20 @@ def handle_points(points: NDArray[np.float64]) -> NDArray[np.bool_] | None:
     out = np.flatnonzero(rho > body + HANDLE_OUT_M)
     if len(out) < MIN_POINTS:
         return None
-    pts = P[out]
+    group = largest_linked_group(P[out], LINK_M)
+    if int(group.sum()) < MIN_POINTS:
+        return None
+    keep = np.zeros(len(P), dtype=bool)
+    keep[out[group]] = True
+    return keep
+
+
+def largest_linked_group(points: NDArray[np.float64], link_m: float) -> NDArray[np.bool_]:
+    """Which of ``points`` (N, 3) form the largest single-link group: points closer than
+    ``link_m`` (metres) to a member join it. All ``False`` for no points."""
+    pts = np.asarray(points, dtype=np.float64)
+    if len(pts) == 0:
+        return np.zeros(0, dtype=bool)
     label = -np.ones(len(pts), dtype=np.int64)
     current = 0
     for i in range(len(pts)):
@@ -72,14 +85,8 @@ def handle_points(points: NDArray[np.float64]) -> NDArray[np.bool_] | None:
         stack = [i]
         while stack:
             j = stack.pop()
-            near = np.flatnonzero((label < 0) & (np.linalg.norm(pts - pts[j], axis=1) < LINK_M))
+            near = np.flatnonzero((label < 0) & (np.linalg.norm(pts - pts[j], axis=1) < link_m))
             label[near] = current
             stack.extend(near.tolist())
         current += 1
-    counts = np.bincount(label)
-    biggest = int(np.argmax(counts))
-    if counts[biggest] < MIN_POINTS:
-        return None
-    keep = np.zeros(len(P), dtype=bool)
-    keep[out[label == biggest]] = True
-    return keep
+    return np.asarray(label == int(np.argmax(np.bincount(label))), dtype=bool)
