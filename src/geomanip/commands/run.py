@@ -162,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the episode and write its record; exit status 0 when the episode ran, whether or
     not the task succeeded (the record says), 1 when it ended in an error (result.json still
     written, with the error), 2 on a bad argument."""
-    from geomanip.execution.episode import EpisodeConfig, run_metaworld_episode, write_video
+    from geomanip.execution.episode import EpisodeConfig, run_metaworld_episode
 
     suite, task = parse_target(args.target)
     if suite == "libero":
@@ -220,15 +220,27 @@ def run(args: argparse.Namespace) -> int:
         return 1
     doc = result.to_json()
     doc["llm_attempts"] = attempt_records(out / "llm")
-    if args.video and result.frames:
-        video = out / "video.mp4"
-        write_video(result.frames, video)
-        doc["video"] = str(video)
+    code = write_result(result, doc, out, video=args.video,
+                        label=f"metaworld:{task} seed {args.seed} camera {args.camera}")
+    log.info("result: %s", json.dumps({k: doc[k] for k in ("success", "steps", "replans")}))
+    return code
+
+
+def write_result(result: Any, doc: dict[str, Any], out: Path, *, video: bool, label: str) -> int:
+    """Write ``DIR/video.mp4`` (when ``video`` and frames were recorded) and ``DIR/result.json``
+    (``doc``, with the video's path), print the run's one-line outcome under ``label``;
+    returns the exit status (1 when the episode ended in an error)."""
+    from geomanip.bench.metaworld_runner import write_json_atomic
+    from geomanip.execution.episode import write_video
+
+    if video and result.frames:
+        path = out / "video.mp4"
+        write_video(result.frames, path)
+        doc["video"] = str(path)
     write_json_atomic(out / "result.json", doc)
     status = "success" if result.success else "failure"
-    print(f"metaworld:{task} seed {args.seed} camera {args.camera}: {status} in {result.steps} "
-          f"steps, {result.replans} replans, {result.wall_s:.2f} s → {out / 'result.json'}")
-    log.info("result: %s", json.dumps({k: doc[k] for k in ("success", "steps", "replans")}))
+    print(f"{label}: {status} in {result.steps} steps, {result.replans} replans, "
+          f"{result.wall_s:.2f} s → {out / 'result.json'}")
     if result.error:
         print(f"  error: {result.error[:500]}")
         return 1
@@ -323,7 +335,6 @@ def run_libero(args: argparse.Namespace, task_key: str) -> int:
     (out / "program.txt").write_text(program_file[1], encoding="utf-8")
     from geomanip.bench.metaworld_runner import write_json_atomic
     from geomanip.errors import GeomanipError
-    from geomanip.execution.episode import write_video
     from geomanip.execution.libero_episode import LiberoEpisodeConfig, run_libero_episode
 
     config = LiberoEpisodeConfig(task=task.key, init=init, camera=camera,
@@ -352,18 +363,7 @@ def run_libero(args: argparse.Namespace, task_key: str) -> int:
         return 1
     doc = result.to_json()
     doc["libero"] = about
-    if args.video and result.frames:
-        video = out / "video.mp4"
-        write_video(result.frames, video)
-        doc["video"] = str(video)
-    write_json_atomic(out / "result.json", doc)
-    status = "success" if result.success else "failure"
-    print(f"{label}: {status} in {result.steps} steps, {result.replans} replans, "
-          f"{result.wall_s:.2f} s → {out / 'result.json'}")
-    if result.error:
-        print(f"  error: {result.error[:500]}")
-        return 1
-    return 0
+    return write_result(result, doc, out, video=args.video, label=label)
 
 
 def libero_failed_result(config: Any, about: dict[str, Any], error: str, *,
