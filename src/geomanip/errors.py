@@ -70,3 +70,13 @@ class SandboxError(GeomanipError):
 
 class LLMError(GeomanipError):
     """A language-model endpoint failed, or its answer could not be used."""
+
+
+class AgentError(GeomanipError):
+    """The interactive agent (``geomanip serve``): a bad upload, a scene that cannot be
+    loaded, an action that needs something the session does not have yet."""
+
+
+class UploadError(AgentError):
+    """An uploaded file is not what was asked for (the message says what was wrong and what
+    would be right)."""
