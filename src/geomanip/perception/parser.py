@@ -28,7 +28,7 @@ whole parse.
 from __future__ import annotations
 
 import logging
-from collections.abc import Collection, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -100,6 +100,9 @@ class ParseReport:
             look-alike instances an object phrase means, chosen from geometry, with every
             instance's score and any ambiguity warning: ``Binding.to_json()``); empty for
             scenes without look-alikes.
+        masks: each parsed part's processed mask in the observation's image, (H, W) bool
+            (the pixels its cloud was back-projected from; for display, not in
+            :meth:`to_json`).
     """
 
     camera: str
@@ -107,6 +110,8 @@ class ParseReport:
     unresolved: tuple[tuple[PartRef, str], ...] = field(default_factory=tuple)
     unseen: tuple[tuple[PartRef, str], ...] = field(default_factory=tuple)
     bindings: tuple[dict[str, Any], ...] = field(default_factory=tuple)
+    masks: Mapping[PartRef, NDArray[np.bool_]] = field(default_factory=dict, repr=False,
+                                                       compare=False)
 
     @property
     def fallback_parts(self) -> tuple[PartRef, ...]:
@@ -194,6 +199,7 @@ class GeometryParser:
         """
         cands = self.candidate_source(obs)
         clouds: dict[PartRef, NDArray[np.float64]] = {}
+        masks: dict[PartRef, NDArray[np.bool_]] = {}
         report: list[PartParse] = []
         unresolved: list[tuple[PartRef, str]] = []
         unseen: list[tuple[PartRef, str]] = []
@@ -204,7 +210,7 @@ class GeometryParser:
             try:
                 selection = self.selector.select(part, obs, cands)
                 selection = carve_selection(part, selection, obs)  # drawers, handles, knobs
-                points, parsed = self._cloud(part, selection, obs)
+                points, parsed, masks[part] = self._cloud(part, selection, obs)
             except PartUnseenError as exc:
                 if unseen_ok:
                     logger.info("%s is not seen now: %s", part.key, exc)
@@ -226,11 +232,13 @@ class GeometryParser:
         bindings = tuple(b.to_json() for b in getattr(self.selector, "bindings", ()))
         return PartClouds(current=clouds), ParseReport(
             camera=obs.camera, parts=tuple(report), unresolved=tuple(unresolved),
-            unseen=tuple(unseen), bindings=bindings,
+            unseen=tuple(unseen), bindings=bindings, masks=masks,
         )
 
-    def _cloud(self, part: PartRef, selection: Selection, obs: Observation) -> tuple[NDArray[np.float64], PartParse]:
-        """The part's cloud from its selected mask in ``obs`` (its visible pixels only).
+    def _cloud(self, part: PartRef, selection: Selection, obs: Observation
+               ) -> tuple[NDArray[np.float64], PartParse, NDArray[np.bool_]]:
+        """The part's cloud from its selected mask in ``obs`` (its visible pixels only), its
+        parse record and the processed mask it was back-projected from.
 
         Raises:
             PartUnseenError: the selected mask is empty, or none of its processed pixels has
@@ -272,4 +280,4 @@ class GeometryParser:
             note=note,
             mapping=selection.reason,
             carve=selection.carve,
-        )
+        ), processed
