@@ -7,6 +7,11 @@ that model answers with the entry's text — every time, so a repair loop asking
 same answer, as from a model that repeats itself. An unknown model is an HTTP 404 with an
 OpenAI-style error body naming the known models' count. Standard library only
 (``http.server``, one thread per request).
+
+For scripted conversations (the agent's tests) a model may instead have a *list* of answers,
+served in turn, the last one repeated once the list is used up (a malformed first answer and
+its repair). Every request body (the parsed JSON) is kept per model in :attr:`AnswerServer.bodies`
+so a test can check what the real client sent.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ from __future__ import annotations
 import json
 import logging
 import threading
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
@@ -41,13 +46,29 @@ def completion(text: str, model: str, number: int) -> dict[str, Any]:
 class AnswerServer:
     """Serves ``answers[model]`` to every chat request for ``model``.
 
+    ``answers[model]`` is one text (served every time) or a sequence of texts (the k-th
+    request gets the k-th, the last one again after the end; an empty sequence is refused).
     Use as a context manager (or :meth:`start` / :meth:`stop`); :attr:`base_url` is the API
-    root to give the client. :attr:`requests` counts the chat requests served per model.
+    root to give the client. :attr:`requests` counts the chat requests served per model;
+    :attr:`bodies` holds each request's parsed JSON body per model, in order.
+
+    Raises:
+        ConfigError: a model with an empty list of answers.
     """
 
-    def __init__(self, answers: Mapping[str, str]) -> None:
-        self.answers = dict(answers)
+    def __init__(self, answers: Mapping[str, str | Sequence[str]]) -> None:
+        self.answers: dict[str, str | tuple[str, ...]] = {}
+        for model, value in answers.items():
+            if isinstance(value, str):
+                self.answers[model] = value
+            else:
+                texts = tuple(str(v) for v in value)
+                if not texts:
+                    raise ConfigError(f"model {model!r} has an empty list of answers; give at "
+                                      "least one answer text")
+                self.answers[model] = texts
         self.requests: dict[str, int] = {}
+        self.bodies: dict[str, list[Any]] = {}
         self._lock = threading.Lock()
         self._httpd: ThreadingHTTPServer | None = None
         self._thread: threading.Thread | None = None
@@ -60,10 +81,14 @@ class AnswerServer:
             raise ConfigError("the answer server is not running; call start() first")
         return f"http://127.0.0.1:{self.port}/v1"
 
-    def _answer(self, model: str) -> tuple[str | None, int]:
+    def _answer(self, model: str, body: Any = None) -> tuple[str | None, int]:
         with self._lock:
             n = self.requests[model] = self.requests.get(model, 0) + 1
-            return self.answers.get(model), sum(self.requests.values()) + n
+            self.bodies.setdefault(model, []).append(body)
+            value = self.answers.get(model)
+            if isinstance(value, tuple):
+                value = value[min(n, len(value)) - 1]
+            return value, sum(self.requests.values()) + n
 
     def start(self) -> AnswerServer:
         server = self
@@ -92,11 +117,12 @@ class AnswerServer:
                                                f"route is {CHAT_PATH}"}})
                     return
                 try:
-                    model = str(json.loads(raw or b"{}").get("model", ""))
-                except (json.JSONDecodeError, AttributeError):
+                    body = json.loads(raw or b"{}")
+                    model = str(body.get("model", ""))
+                except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
                     self._send(400, {"error": {"message": "the request body is not a JSON object"}})
                     return
-                text, number = server._answer(model)
+                text, number = server._answer(model, body)
                 if text is None:
                     self._send(404, {"error": {
                         "message": f"no answer for model {model!r}; this server knows "
