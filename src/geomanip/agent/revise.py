@@ -168,12 +168,21 @@ class Reviser:
             ``video_frames``).
         run_dir: where attempt records are written (one sub-folder per question); None
             records nothing. Never point this into the source tree.
+        cost_mode: ``"typed"`` (every constraint must be readable by the typed compiler, as
+            the planner asks), or ``"auto"`` / ``"code"``, where an unreadable constraint runs
+            as model-written cost code and is accepted (flows are still checked).
     """
 
-    def __init__(self, client: LLMClient, run_dir: Path | None = None) -> None:
+    def __init__(self, client: LLMClient, run_dir: Path | None = None, *,
+                 cost_mode: str = "typed") -> None:
+        from geomanip.planning.llm_planner import check_for_cost_mode
+
         self.client = client
         self.config = client.config
         self.run_dir = Path(run_dir) if run_dir is not None else None
+        self.cost_mode = cost_mode
+        check = check_for_cost_mode(cost_mode)  # raises ConfigError for an unknown mode
+        self._check = check if check is not None else check_program
         self._counter: dict[str, int] = {}
 
     # ------------------------------------------------------------------ questions
@@ -267,11 +276,15 @@ class Reviser:
                 raise ProgramError("the program has no stages; write at least one stage")
             if task and not program.task:
                 program = dataclasses.replace(program, task=task)
-            check_program(program, scene=scene)
+            if self.cost_mode == "typed":
+                check_program(program, scene=scene)
+            else:
+                self._check(program)
             if scene is not None:  # the page's own check: every part is in the scene
-                errors = [i.message for i in validate_program(print_program(program),
-                                                              scene=scene).issues
-                          if i.severity == "error"]
+                errors = [i.message for i in validate_program(
+                    print_program(program), scene=scene,
+                    code_fallback=self.cost_mode != "typed").issues
+                    if i.severity == "error"]
                 if errors:
                     raise ProgramError("; ".join(errors))
             return program

@@ -79,12 +79,16 @@ class StageLines:
     tuples: tuple[TupleItem, ...]
 
 
-def validate_program(text: str, *, scene: LabelSelector | None = None) -> Validation:
+def validate_program(text: str, *, scene: LabelSelector | None = None,
+                     code_fallback: bool = False) -> Validation:
     """The live check of ``text`` (see the module docstring). Never raises.
 
     Args:
         text: the program in the paper's text form, as the user typed it.
         scene: the scene's vocabulary; with it, every part must resolve in the scene.
+        code_fallback: a cost mode with model-written code is on (``auto``/``code``): a
+            constraint the typed compiler cannot read is a warning (it runs as code), not an
+            error.
 
     Returns:
         ``Validation(ok, program, issues)``: ``ok`` when the text parses and has no issue of
@@ -92,14 +96,14 @@ def validate_program(text: str, *, scene: LabelSelector | None = None) -> Valida
         ``issues`` sorted by line.
     """
     try:
-        return _validate(text, scene)
+        return _validate(text, scene, code_fallback)
     except Exception as exc:  # the page must never break on what the user types
         log.exception("validate_program failed on a %d-character text", len(text or ""))
         return Validation(False, None, (ProgramIssue(0, 0, f"the program could not be checked: "
                                                            f"{type(exc).__name__}: {exc}"),))
 
 
-def _validate(text: str, scene: LabelSelector | None) -> Validation:
+def _validate(text: str, scene: LabelSelector | None, code_fallback: bool = False) -> Validation:
     if not isinstance(text, str):
         return Validation(False, None, (ProgramIssue(0, 0, "the program must be text"),))
     if len(text) > MAX_TEXT_CHARS:
@@ -111,7 +115,7 @@ def _validate(text: str, scene: LabelSelector | None) -> Validation:
     syntax, program, items = _parse_all(text)
     issues = list(syntax)
     if program is not None:
-        issues.extend(semantic_issues(program, items, scene=scene))
+        issues.extend(semantic_issues(program, items, scene=scene, code_fallback=code_fallback))
     issues.sort(key=lambda i: (i.line, i.column))
     ok = not syntax and not any(i.severity == "error" for i in issues)
     return Validation(ok, program if not syntax else None, tuple(issues))
@@ -220,9 +224,11 @@ def _find_tuple(where: StageLines, ttype: TupleType, description: str | None,
 
 # ------------------------------------------------------------------------------ checks
 def semantic_issues(program: TaskProgram, items: Sequence[Item], *,
-                    scene: LabelSelector | None = None) -> list[ProgramIssue]:
+                    scene: LabelSelector | None = None,
+                    code_fallback: bool = False) -> list[ProgramIssue]:
     """The relation, flow and scene issues of ``program`` built from the lexer ``items``
-    (each at its line); see the module docstring."""
+    (each at its line); see the module docstring. With ``code_fallback`` an unreadable
+    relation is a warning: it will run as model-written cost code."""
     from geomanip.constraints.relations import parse_relation
     from geomanip.errors import RelationError
 
@@ -243,8 +249,15 @@ def semantic_issues(program: TaskProgram, items: Sequence[Item], *,
             try:
                 parse_relation(c)
             except RelationError as exc:
-                issues.append(ProgramIssue(line, col, f"stage {number} ({st.name!r}), "
-                                                      f"{c.kind.value} constraint: {exc}"))
+                if code_fallback:
+                    first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                    issues.append(ProgramIssue(
+                        line, col, f"stage {number} ({st.name!r}), {c.kind.value} constraint: "
+                                   f"the typed compiler cannot read it ({first}); it runs as "
+                                   "model-written cost code", severity="warning"))
+                else:
+                    issues.append(ProgramIssue(line, col, f"stage {number} ({st.name!r}), "
+                                                          f"{c.kind.value} constraint: {exc}"))
             except GeomanipError as exc:
                 issues.append(ProgramIssue(line, col, f"stage {number}: {exc}"))
     issues.extend(_flow_issues(program, where, scene))
