@@ -64,6 +64,9 @@ def tolerance(word: str) -> int:
 def resolve_tuple_type(written: str) -> TupleType | None:
     """The tuple type ``written`` means, or ``None`` when it is no (unambiguous) near match."""
     text = collapse_spaces(written.replace("`", "").lower()).strip("\"' ")
+    exact = TUPLE_TYPES.get(text)
+    if exact is not None:  # distance 0 is the unique best: no edit distances needed
+        return exact
     scored = [(edit_distance(text, w), w) for w in TUPLE_TYPES]
     within = [(d, w) for d, w in scored if d <= tolerance(w)]
     if not within:
