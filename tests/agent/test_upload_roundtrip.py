@@ -193,6 +193,8 @@ def test_session_previews_an_upload_and_refuses_to_run_it(frame: Frame, tmp_path
     try:
         info = session.load_upload(**frame.files.upload_arguments())
         assert not info.can_run and info.image.shape == (240, 320, 3)
+        # shown upright like the simulated scene (the corner camera is upside down)
+        np.testing.assert_array_equal(info.image, frame.sim.display_rgb)
         edit = session.edit(BASKETBALL)
         assert edit.applied and edit.validation.ok
         assert edit.preview is not None and edit.preview.errors == ()

@@ -649,7 +649,11 @@ def load_uploaded_scene(
         gripper_opening=1.0,
     )
     spec = SceneSpec("upload", name, 0, "upload", (W, H))
-    return Scene(spec, obs, vocab, command, flipped=False)
+    from geomanip.envs.render import is_upside_down
+
+    # shown upright, as a simulated scene is: a camera whose image "down" points up in the
+    # world is turned by π for display (its masks are turned with it, Scene.to_display)
+    return Scene(spec, obs, vocab, command, flipped=is_upside_down(T))
 
 
 __all__ = ["KINDS", "MAX_UPLOAD_BYTES", "Scene", "SceneCatalogue", "SceneSpec",
