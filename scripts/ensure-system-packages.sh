@@ -4,6 +4,8 @@
 #   The OSMesa fallback:  libosmesa6.
 #   The sandbox's jail:   bubblewrap (PID, mount, network, IPC and UTS namespaces around each
 #                         worker) and libseccomp2 (the system-call filter, through pyseccomp).
+#   The web agent's browser tests and benchmark: Debian's chromium at /usr/bin/chromium
+#                         (Playwright drives it; `playwright install` is never run).
 # Does nothing when everything is present; uses apt-get (as root, or through sudo) otherwise.
 set -euo pipefail
 
@@ -17,6 +19,7 @@ have_lib 'libgbm.so.1' || missing+=(libgbm1)
 python3 -c 'import venv, ensurepip' 2>/dev/null || missing+=(python3-venv)
 command -v bwrap >/dev/null 2>&1 || missing+=(bubblewrap)
 have_lib 'libseccomp.so.2' || missing+=(libseccomp2)
+[ -x /usr/bin/chromium ] || missing+=(chromium)
 
 [ ${#missing[@]} -eq 0 ] && exit 0
 

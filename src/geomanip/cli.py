@@ -30,6 +30,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "geomanip.commands.bench_perturb",
     "geomanip.commands.bench_corpus",
     "geomanip.commands.bench_sandbox",
+    "geomanip.commands.serve",
+    "geomanip.commands.bench_web",
 )
 """Modules with a ``register(subparsers, bench_subparsers)`` function, in help order."""
 

@@ -1,0 +1,135 @@
+"""One agent per browser session, created on first use and closed when the session ends.
+
+Gradio gives every page load its own ``session_hash``; the page's ``gr.State`` holds that
+session's :class:`BrowserSession` (returned by each handler, never deep-copied: its initial
+value is ``None``). The :class:`SessionPool` also keeps each one by ``session_hash`` so that
+the page's unload event (the tab closed or reloaded) and the server's shutdown close the
+agent (its simulator) at once rather than when Gradio's state expires.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import re
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from geomanip.agent.session import AgentSession
+    from geomanip.agent.types import Diagnosis
+    from geomanip.llm.config import LLMConfig
+
+log = logging.getLogger(__name__)
+
+_SAFE = re.compile(r"[^A-Za-z0-9_-]")
+
+
+@dataclass
+class BrowserSession:
+    """What one browser session has: its agent and what the page last showed.
+
+    Attributes:
+        key: the Gradio session hash (in the name of its run folder).
+        agent: the agent session (simulator, program, runs).
+        outcome: the last run (``RunOutcome``), for the failure and demonstration buttons.
+        diagnosis: the last offline diagnosis, whose proposal the accept button applies.
+        events: how many events of this session were handled (the page's ``#event-seq``).
+    """
+
+    key: str
+    agent: AgentSession
+    outcome: Any = None
+    diagnosis: Diagnosis | None = None
+    events: int = 0
+    closed: bool = False
+    lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    def close(self) -> None:
+        """Close the agent (idempotent)."""
+        with self.lock:
+            if self.closed:
+                return
+            self.closed = True
+        try:
+            self.agent.close()
+        except Exception:  # noqa: BLE001 - closing must not raise into Gradio's cleanup
+            log.exception("closing the agent session %s failed", self.key)
+
+
+class SessionPool:
+    """The server's browser sessions by session hash.
+
+    Args:
+        runs_root: each session writes under ``runs_root/session-<time>-<session hash>``.
+        llm: the model endpoint every agent uses (``None``: offline).
+    """
+
+    def __init__(self, runs_root: Path, llm: LLMConfig | None,
+                 max_upload_bytes: int | None = None) -> None:
+        self.runs_root = runs_root
+        self.llm = llm
+        self.max_upload_bytes = max_upload_bytes
+        self._sessions: dict[str, BrowserSession] = {}
+        self._lock = threading.Lock()
+        self._closed = False
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._sessions)
+
+    def open(self, current: BrowserSession | None, session_hash: str | None) -> BrowserSession:
+        """The browser session's state, created now when ``current`` is ``None``.
+
+        Raises:
+            AgentError: the server is shutting down.
+        """
+        if current is not None and not current.closed:
+            return current
+        from geomanip.agent.session import AgentSession, SessionConfig
+        from geomanip.errors import AgentError
+
+        key = _SAFE.sub("_", session_hash or "anonymous")[:40] or "anonymous"
+        with self._lock:
+            if self._closed:
+                raise AgentError("the server is shutting down; reload the page when it is back")
+            existing = self._sessions.get(key)
+            if existing is not None and not existing.closed:
+                return existing
+            cfg = SessionConfig(runs_root=self.runs_root, llm=self.llm)
+            if self.max_upload_bytes is not None:
+                cfg = dataclasses.replace(cfg, max_upload_bytes=self.max_upload_bytes)
+            agent = AgentSession(cfg, session_id=key)
+            session = BrowserSession(key=key, agent=agent)
+            self._sessions[key] = session
+        log.info("browser session %s opened (%d open)", key, len(self))
+        return session
+
+    def close(self, session_hash: str | None) -> None:
+        """Close the session of ``session_hash`` (the page was closed or reloaded)."""
+        key = _SAFE.sub("_", session_hash or "anonymous")[:40] or "anonymous"
+        with self._lock:
+            session = self._sessions.pop(key, None)
+        if session is not None:
+            session.close()
+            log.info("browser session %s closed (%d open)", key, len(self))
+
+    def discard(self, session: BrowserSession | None) -> None:
+        """Gradio's state delete callback: close a session whose state expired."""
+        if session is None:
+            return
+        with self._lock:
+            if self._sessions.get(session.key) is session:
+                del self._sessions[session.key]
+        session.close()
+
+    def close_all(self) -> None:
+        """Close every session; later :meth:`open` calls fail (the server is stopping)."""
+        with self._lock:
+            self._closed = True
+            sessions = list(self._sessions.values())
+            self._sessions.clear()
+        for s in sessions:
+            s.close()
