@@ -30,6 +30,12 @@ UPLOAD_MB = 1.0
 EVENT_TIMEOUT_MS = 60_000
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    # Gradio's queue sets pandas options that pandas 3 deprecates (not ours to fix)
+    config.addinivalue_line("filterwarnings", "ignore:.*no_silent_downcasting:Warning")
+    config.addinivalue_line("filterwarnings", "ignore:The copy keyword is deprecated:Warning")
+
+
 @pytest.fixture(scope="session")
 def browser() -> Iterator[Any]:
     if not Path(CHROMIUM).exists():
@@ -125,6 +131,16 @@ class AgentPage:
                                return el && parseInt(el.value || '0') >= target; }""",
             arg=[target], timeout=timeout_ms)
         self.seq = self.event_count()
+
+    def wait_until(self, check: Any, what: str, timeout_s: float = EVENT_TIMEOUT_MS / 1000) -> None:
+        """Poll ``check()`` until it is true (for updates that are not counted events)."""
+        import time
+
+        deadline = time.monotonic() + timeout_s
+        while not check():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out waiting for {what}")
+            self.page.wait_for_timeout(100)
 
     def wait_status(self, pattern: str, timeout_ms: int = EVENT_TIMEOUT_MS) -> str:
         from playwright.sync_api import expect

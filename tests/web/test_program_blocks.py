@@ -87,10 +87,9 @@ def test_stage_selector_shows_that_stage_only(offline_page: AgentPage) -> None:
     ap = offline_page
     ap.load_scene("button-press", seed=0)
     ap.plan()
+    assert {r[0] for r in ap.table("term-table")} == {"2", "3"}
     ap.pick("stage-pick", "2:")
-    ap.wait_event()
-    rows = ap.table("term-table")
-    assert rows and {r[0] for r in rows} == {"2"}, rows
+    ap.wait_until(lambda: {r[0] for r in ap.table("term-table")} == {"2"}, "stage 2's terms")
 
 
 def test_an_action_before_a_scene_says_what_to_do(offline_page: AgentPage) -> None:

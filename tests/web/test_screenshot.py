@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
 from PIL import Image
 
 from tests.web.conftest import AgentPage
@@ -25,9 +26,13 @@ def test_screenshot_of_the_planned_basketball_task(offline_page: AgentPage, tmp_
     write = os.environ.get("GEOMANIP_WRITE_SCREENSHOT") == "1"
     out = REPO / "docs" / "web-agent.png" if write else tmp_path / "web-agent.png"
     out.parent.mkdir(parents=True, exist_ok=True)
-    ap.page.screenshot(path=str(out), full_page=True)
-    with Image.open(out) as im:
-        w, h = im.size
-        colours = len(set(im.convert("RGB").resize((64, 64)).getdata()))
+    raw = tmp_path / "raw.png"
+    ap.page.screenshot(path=str(raw), full_page=True)
+    with Image.open(raw) as im:
+        rgb = im.convert("RGB")
+    # a 256-colour palette keeps the committed file small
+    rgb.quantize(256, dither=Image.Dither.NONE).save(out, optimize=True)
+    w, h = rgb.size
+    colours = len(np.unique(np.asarray(rgb.resize((64, 64))).reshape(-1, 3), axis=0))
     assert w >= 1200 and h >= 1500, (w, h)
     assert colours > 50, "the screenshot is nearly blank"

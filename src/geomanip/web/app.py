@@ -301,7 +301,10 @@ def _wire(ui: dict[str, Any], pool: SessionPool, catalogue: Any) -> None:
                                   show_progress="hidden", api_name=False,
                                   trigger_mode="always_last")
 
-    fn, out = _bind(handlers.on_stage, ui, pool, ("terms", "code", "overlay", "plot"))
+    # the stage selector redraws blocks (iii)-(v) only (not counted: the dropdown may send
+    # its input event twice)
+    fn, out = _bind(handlers.on_stage, ui, pool, ("terms", "code", "overlay", "plot"),
+                    counted=False)
     ui["stage_pick"].input(fn, [ui["state"], ui["stage_pick"]], out, api_name=False)
 
     fn, out = _bind(handlers.on_run, ui, pool, ("run_summary", "run_video", "run_archive",
