@@ -31,6 +31,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "geomanip.commands.bench_corpus",
     "geomanip.commands.bench_sandbox",
     "geomanip.commands.serve",
+    "geomanip.commands.export_frame",
     "geomanip.commands.bench_web",
 )
 """Modules with a ``register(subparsers, bench_subparsers)`` function, in help order."""

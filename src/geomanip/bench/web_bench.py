@@ -10,9 +10,9 @@ Chromium driven by Playwright:
   and the clock runs until the page shows stage 2's new solved pose (the pose readout, in
   the same server message as the stage table, the check and the diff) and the browser has
   painted it (two animation frames), ``repeats`` times;
-* **edit → 3D view**: the same edits, until the plotly 3D view (drawn in the update that
-  follows) holds the new solved pose and is painted — WebGL, in headless Chromium's
-  software renderer here;
+* **edit → 3D view**: the same edits, until the plotly 3D view (the same server message;
+  redrawn in place, :mod:`geomanip.web.trajectory_view`) holds the new solved pose and is
+  painted — WebGL, in headless Chromium's software renderer here;
 * **backend edit** (the baseline, same run): :meth:`AgentSession.edit` of the same texts
   without a browser.
 
@@ -43,7 +43,9 @@ TASK = "button-press"
 SEED = 0
 CAMERA = "corner"
 BASE_DISTANCE = "by 8 cm"
-TARGETS_S = {"page_load": 2.0, "edit_to_screen": 1.0}
+TARGETS_S = {"page_load": 2.0, "edit_to_screen": 1.0, "edit_to_3d_view": 1.0}
+"""The issue's targets (median seconds): the page loads in under 2 s, and an edit's
+re-solved trajectory is on screen — the poses and stage table, and the 3D view — in under 1 s."""
 TIMEOUT_MS = 60_000
 
 
@@ -201,5 +203,6 @@ def run_benchmark(repeats: int = 10) -> dict[str, Any]:
         "ratio_edit_to_screen_over_backend": screen["median_s"] / max(base["median_s"], 1e-9),
         "targets_s": TARGETS_S,
         "meets_targets": {"page_load": page["median_s"] < TARGETS_S["page_load"],
-                          "edit_to_screen": screen["median_s"] < TARGETS_S["edit_to_screen"]},
+                          "edit_to_screen": screen["median_s"] < TARGETS_S["edit_to_screen"],
+                          "edit_to_3d_view": plot["median_s"] < TARGETS_S["edit_to_3d_view"]},
     }

@@ -30,7 +30,7 @@ from typing import Any
 import gradio as gr
 
 from geomanip.errors import GeomanipError
-from geomanip.web import handlers, views
+from geomanip.web import handlers, trajectory_view, views
 from geomanip.web.server import ServerConfig
 from geomanip.web.sessions import BrowserSession, SessionPool
 
@@ -49,7 +49,7 @@ ELEMENTS: dict[str, str] = {
     "pose": "pose-readout",
     "stage_pick": "stage-pick", "terms": "term-table", "code": "cost-code",
     "overlay": "mask-image",
-    "plot": "trajectory-plot", "run": "run", "run_summary": "run-summary",
+    "plot": "trajectory-json", "plot_view": "trajectory-plot", "run": "run", "run_summary": "run-summary",
     "run_video": "run-video", "run_archive": "run-archive",
     "chat": "chatbot", "chat_input": "chat-input", "chat_send": "chat-send",
     "analyse": "analyse", "diagnosis": "diagnosis", "accept": "accept",
@@ -74,12 +74,14 @@ VIDEO_TYPES = list(handlers.VIDEO_SUFFIXES)
 
 @dataclass
 class WebApp:
-    """The built page with what ``launch`` needs (Gradio 6 takes theme and CSS there)."""
+    """The built page with what ``launch`` needs (Gradio 6 takes theme, CSS and the head
+    there)."""
 
     blocks: gr.Blocks
     pool: SessionPool
     theme: gr.themes.Base
     css: str
+    head: str = ""
 
 
 def _bind(fn: Callable[..., handlers.Update], ui: dict[str, Any], pool: SessionPool,
@@ -204,7 +206,9 @@ def build_app(config: ServerConfig, runs_root: Path) -> WebApp:
         gr.Markdown("## (v) trajectory")
         with gr.Row(equal_height=False):
             with gr.Column(scale=3):
-                ui["plot"] = gr.Plot(label="solved poses and path", elem_id=ids["plot"])
+                ui["plot_view"] = gr.HTML(trajectory_view.VIEW_HTML, label="solved poses and path",
+                                          elem_id=ids["plot_view"])
+                ui["plot"] = gr.Textbox(visible="hidden", elem_id=ids["plot"])
             with gr.Column(scale=2):
                 ui["run"] = gr.Button("Run", variant="primary", elem_id=ids["run"])
                 ui["run_summary"] = gr.Textbox(label="result", interactive=False, lines=3,
@@ -257,7 +261,8 @@ def build_app(config: ServerConfig, runs_root: Path) -> WebApp:
         _wire(ui, pool, catalogue)
         blocks.unload(_unload(pool))
     blocks.queue(default_concurrency_limit=config.concurrency)
-    return WebApp(blocks=blocks, pool=pool, theme=theme, css=CSS)
+    return WebApp(blocks=blocks, pool=pool, theme=theme, css=CSS,
+                  head=trajectory_view.head_html())
 
 
 def _unload(pool: SessionPool) -> Callable[..., None]:
@@ -291,15 +296,14 @@ def _wire(ui: dict[str, Any], pool: SessionPool, catalogue: Any) -> None:
     ui["plan"].click(fn, [ui["state"], ui["command"], ui["video"], ui["stage_pick"],
                           ui["chat"]], out, api_name=False)
 
-    # a live edit shows the check, diff, stage table and poses at once; the 3D view (the
-    # slowest element to draw) follows in its own update
-    fn, out = _bind(handlers.on_edit, ui, pool, tuple(v for v in views_out if v != "plot"))
-    plot_fn, plot_out = _bind(handlers.on_plot, ui, pool, ("plot",), counted=False)
+    # a live edit shows the check, diff, stage table, poses and the 3D view in one update
+    # (the view is redrawn in place in the browser: geomanip.web.trajectory_view)
+    fn, out = _bind(handlers.on_edit, ui, pool, views_out)
     ui["program"].input(fn, [ui["state"], ui["program"], ui["stage_pick"]], out,
                         trigger_mode="always_last", show_progress="hidden", api_name=False,
-                        ).success(plot_fn, [ui["state"], ui["stage_pick"]], plot_out,
-                                  show_progress="hidden", api_name=False,
-                                  trigger_mode="always_last")
+                        queue=False)
+    ui["plot"].change(None, [ui["plot"]], None, js=trajectory_view.DRAW_JS, queue=False,
+                      api_name=False, show_progress="hidden")
 
     # the stage selector redraws blocks (iii)-(v) only (not counted: the dropdown may send
     # its input event twice)

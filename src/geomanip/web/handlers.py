@@ -144,7 +144,7 @@ def on_load(bs: BrowserSession, suite: str, task: str | None, seed: float | None
         "code": "",
         "overlay": info.image,
         "stage_pick": gr.Dropdown(choices=views.stage_choices(None), value=views.ALL_STAGES),
-        "plot": None,
+        "plot": "",
         "run_summary": "",
         "run_video": None,
         "run_archive": None,
@@ -184,17 +184,10 @@ def on_edit(bs: BrowserSession, text: str, stage_value: str | None) -> Update:
     resolved = res.preview.resolved if res.preview is not None else ()
     out = program_views(bs, diff=res.diff, what="edit", stage_value=stage_value, set_text=False,
                         validation=res.validation)
-    out.pop("plot")  # drawn by on_plot, after the rest is on screen
     out["status"] = ("edit applied; re-solved stage" + ("s " if len(resolved) != 1 else " ")
                      + ", ".join(map(str, resolved)) if resolved else
                      "edit applied; nothing to re-solve")
     return out
-
-
-def on_plot(bs: BrowserSession, stage_value: str | None) -> Update:
-    """The 3D view of the current preview (after a live edit, drawn in its own update)."""
-    stage = views.parse_stage(stage_value, bs.agent.preview)
-    return {"plot": views.trajectory(bs.agent.preview, stage)}
 
 
 def on_stage(bs: BrowserSession, stage_value: str | None) -> Update:

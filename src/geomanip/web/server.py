@@ -28,6 +28,7 @@ from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 from geomanip.errors import ConfigError
+from geomanip.web import trajectory_view
 
 if TYPE_CHECKING:
     from geomanip.llm.config import LLMConfig
@@ -202,10 +203,11 @@ def start_server(config: ServerConfig) -> ServerHandle:
                 pwa=False,
                 enable_monitoring=False,
                 footer_links=[],
-                allowed_paths=[str(runs_root)],
+                allowed_paths=[str(runs_root), str(trajectory_view.plotly_js())],
                 max_file_size=int(config.max_upload_mb * HARD_UPLOAD_FACTOR * 1e6),
                 theme=app.theme,
                 css=app.css,
+                head=app.head,
             )
         except OSError as exc:
             app.pool.close_all()

@@ -144,13 +144,15 @@ def code_text(preview: ProgramPreview | None) -> str:
     return coded(preview) or "# no model-written code: every term is a typed relation"
 
 
-def trajectory(preview: ProgramPreview | None, stage: int | None) -> Any:
-    """Block (v)'s 3D figure (plotly), ``None`` without a preview."""
+def trajectory(preview: ProgramPreview | None, stage: int | None) -> str:
+    """Block (v)'s 3D figure (plotly) as JSON for the page's persistent view
+    (:mod:`geomanip.web.trajectory_view`); ``""`` without a preview."""
     if preview is None:
-        return None
+        return ""
     from geomanip.agent.figures import trajectory_figure
+    from geomanip.web.trajectory_view import figure_json
 
-    return trajectory_figure(preview, stage)
+    return figure_json(trajectory_figure(preview, stage))
 
 
 def overlay(scene: Any, preview: ProgramPreview | None, stage: int | None) -> Any:
