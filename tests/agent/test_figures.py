@@ -5,6 +5,7 @@ Previews are built here from synthetic clouds, masks and poses (no simulator).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from typing import Any
@@ -15,7 +16,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from geomanip.agent.figure3d import APPROACH_LENGTH_M, BINORMAL_LENGTH_M, FADED
+from geomanip.agent.figure3d import (
+    APPROACH_LENGTH_M,
+    BINORMAL_LENGTH_M,
+    FADED,
+    LABEL_CHARS,
+    stage_label,
+)
 from geomanip.agent.figures import (
     STAGE_HEADERS,
     TERM_HEADERS,
@@ -248,10 +255,10 @@ def test_each_stage_has_a_path_from_its_start_to_its_goal() -> None:
     preview = demo_preview()
     fig = trajectory_figure(preview)
     for s in preview.stages:
-        path = _xyz(_trace(fig, f"stage {s.number} path"))
+        path = _xyz(_trace(fig, stage_label(s)))
         assert np.allclose(path[0], s.start.translation) and np.allclose(path[-1], s.goal.translation)
         assert len(path) == len(s.waypoints)
-        assert list(_trace(fig, f"stage {s.number} path").text)[-1] == str(s.number)
+        assert list(_trace(fig, stage_label(s)).text)[-1] == str(s.number)
         assert np.allclose(_xyz(_trace(fig, f"stage {s.number} goal"))[0], s.goal.translation)
 
 
@@ -280,6 +287,36 @@ def test_held_part_moves_rigidly_with_the_gripper() -> None:
     names = {t.name for t in fig.data}
     assert f"{BALL.key} at stage 1 goal" not in names  # not held in the grasp stage
     assert not any(n.startswith(RIM.key + " at") for n in names)
+
+
+def test_the_legend_has_one_entry_per_part_and_per_stage_grouping_its_traces() -> None:
+    """Clicking a stage's entry toggles its group: the path, markers, axes and the held
+    cloud at its goal are all in ``"stage k"``; only the path is listed, by the stage's name."""
+    preview = demo_preview()
+    fig = trajectory_figure(preview)
+    listed = [t.name for t in fig.data if t.showlegend is not False]
+    parts = sorted(preview.clouds)
+    assert listed == [p.key for p in parts] + [stage_label(s) for s in preview.stages]
+    assert stage_label(preview.stages[2]) == "stage 3: carry it above the hoop"
+    assert fig.layout.legend.groupclick == "togglegroup"
+    for s in preview.stages:
+        group = [t for t in fig.data if t.legendgroup == f"stage {s.number}"]
+        names = {t.name for t in group}
+        assert {f"stage {s.number} {w}{a}" for w in ("goal", "start")
+                for a in ("", " approach", " binormal")} | {stage_label(s)} <= names
+        held = f"{BALL.key} at stage {s.number} goal"
+        assert (held in names) == (s.held == BALL)
+        assert sum(t.showlegend is not False for t in group) == 1
+    for p in parts:  # an observed cloud is its own group, apart from the stages
+        assert _trace(fig, p.key).legendgroup == p.key
+
+
+def test_a_long_stage_name_is_cut_in_the_legend() -> None:
+    s = demo_preview(1).stages[0]
+    label = stage_label(dataclasses.replace(s, name="move the ball " + "a" * 80))
+    assert len(label) == LABEL_CHARS and label.startswith("stage 1: move the ball a")
+    assert label[-1] == "…"
+    assert stage_label(dataclasses.replace(s, name="")) == "stage 1"
 
 
 @settings(max_examples=25, deadline=None)
@@ -324,8 +361,8 @@ def test_the_figure_serialises_small_with_equal_axes_and_a_kept_camera() -> None
 
 def test_the_selected_stage_is_highlighted_and_the_others_faded() -> None:
     fig = trajectory_figure(demo_preview(), stage=3)
-    assert _trace(fig, "stage 3 path").opacity == 1.0
-    assert _trace(fig, "stage 2 path").opacity == pytest.approx(FADED)
+    assert _trace(fig, "stage 3: carry it above the hoop").opacity == 1.0
+    assert _trace(fig, "stage 2: lift the ball").opacity == pytest.approx(FADED)
     assert _trace(fig, "stage 3 start").opacity < _trace(fig, "stage 3 goal").opacity
     assert "stage 3: carry it above the hoop" in _trace(fig, "stage 3 goal").hovertext[0]
     with pytest.raises(AgentError, match="no stage 7"):

@@ -9,12 +9,17 @@ or a browser can find it):
   part moves rigidly with the gripper: over a stage from ``start`` to ``goal`` its points move
   by ``T = goal ∘ start⁻¹``; the transforms of successive holding stages compose, so the cloud
   at stage ``k``'s goal is ``T_k ∘ … ∘ T_j`` applied to the observed cloud.
-* ``"stage k path"``: the waypoints' translations, ``start`` first and ``goal`` last, labelled
-  with the stage number at the goal.
+* ``"stage k: <stage name>"`` (:func:`stage_label`): the stage's path, the waypoints'
+  translations, ``start`` first and ``goal`` last, labelled with the stage number at the goal.
 * ``"stage k goal"`` / ``"stage k start"``: the pose's centre ``t``; hover shows the stage and
   the pose. ``"stage k goal approach"``: the line from ``t`` to ``t + 0.08 m · R[:, 2]`` (red);
   ``"stage k goal binormal"``: ``t`` to ``t + 0.05 m · R[:, 1]`` (green); the same for the
   start, faded.
+
+**Legend.** One entry per observed part cloud and one per stage (its path, named by
+:func:`stage_label`). Every trace of stage ``k`` — its path, start and goal markers, gripper
+axes and the held part's cloud at its goal — is in the legend group ``"stage k"``, so a click
+on the stage's entry hides or shows all of them together (``groupclick="togglegroup"``).
 
 With ``stage`` given, that stage's traces are drawn fully and the others faded. The view
 keeps equal scales on the three axes (``aspectmode="data"``) and a fixed ``uirevision``, so a
@@ -57,6 +62,20 @@ START_FADE = 0.4
 SUBSAMPLE_SEED = 0
 """Seed of the deterministic cloud subsampling."""
 DEFAULT_UIREVISION = "geomanip-trajectory"
+LABEL_CHARS = 60
+"""The longest stage legend entry (characters); a longer stage name is cut with an ellipsis."""
+
+
+def stage_group(number: int) -> str:
+    """The legend group of every trace of stage ``number``: ``"stage 3"``."""
+    return f"stage {number}"
+
+
+def stage_label(s: StagePreview) -> str:
+    """The stage's legend entry and the name of its path trace:
+    ``"stage 3: move the basketball over the hoop"`` (at most :data:`LABEL_CHARS`)."""
+    label = f"stage {s.number}: {s.name}" if s.name else f"stage {s.number}"
+    return label if len(label) <= LABEL_CHARS else label[:LABEL_CHARS - 1].rstrip() + "…"
 
 
 def finite_points(points: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -152,7 +171,7 @@ def _stage_traces(s: StagePreview, highlighted: bool | None) -> list[go.Scatter3
     ``highlighted``: ``None`` (no stage selected, all drawn fully), ``True`` or ``False``."""
     opacity = 1.0 if highlighted is None or highlighted else FADED
     width = 7.0 if highlighted else 4.0
-    group = f"stage {s.number}"
+    group = stage_group(s.number)
     colour = STAGE_COLOURS[(s.number - 1) % len(STAGE_COLOURS)]
     ways = [w.translation for w in s.waypoints] or [s.start.translation, s.goal.translation]
     path = np.asarray(ways, dtype=np.float64)
@@ -163,7 +182,7 @@ def _stage_traces(s: StagePreview, highlighted: bool | None) -> list[go.Scatter3
     traces = [
         go.Scatter3d(
             x=path[:, 0], y=path[:, 1], z=path[:, 2], mode="lines+markers+text",
-            name=f"stage {s.number} path", legendgroup=group, opacity=opacity,
+            name=stage_label(s), legendgroup=group, showlegend=True, opacity=opacity,
             line={"color": colour, "width": width}, marker={"size": 2.5, "color": colour},
             text=text, textposition="top center", textfont={"color": colour, "size": 14},
             hovertext=hover, hoverinfo="text",
@@ -194,7 +213,8 @@ def _cloud_trace(c: _Cloud, colour: RGB, label: str | None, opacity: float,
     said = f"<br>label: {label}" if label else ""
     return go.Scatter3d(
         x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="markers", name=c.name,
-        legendgroup=c.part.key, opacity=opacity,
+        legendgroup=c.part.key if c.stage is None else stage_group(c.stage),
+        showlegend=c.stage is None, opacity=opacity,
         marker={"size": size, "color": rgba(colour, 1.0)},
         hovertemplate=(f"{c.part.key}{said}{where}"
                        "<br>(%{x:.3f}, %{y:.3f}, %{z:.3f}) m<extra></extra>"),
@@ -260,7 +280,7 @@ def trajectory_figure(
             "zaxis": {"title": {"text": "z (m)"}},
             "uirevision": uirevision,
         },
-        legend={"itemsizing": "constant", "groupclick": "togglegroup"},
+        legend={"itemsizing": "constant", "groupclick": "togglegroup", "tracegroupgap": 4},
         margin={"l": 0, "r": 0, "t": 32, "b": 0},
         showlegend=True,
     )

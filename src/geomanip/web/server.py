@@ -45,6 +45,9 @@ DEFAULT_PORT = 7860
 DEFAULT_RUNS = Path("runs/serve")
 """Where each browser session's runs, archives and datasets are written."""
 
+COST_MODES = ("typed", "auto", "code")
+"""The cost modes of :attr:`ServerConfig.cost_mode`."""
+
 DEFAULT_MAX_UPLOAD_MB = 64.0
 """The largest uploaded file the page accepts (MB, 10^6 bytes); a larger one is refused
 with a message in the page. Gradio itself refuses anything over :data:`HARD_UPLOAD_FACTOR`
@@ -74,6 +77,14 @@ class ServerConfig:
             failure analyser; the chat, ask and demonstration buttons say a model is needed).
         max_upload_mb: the largest uploaded file accepted (MB).
         concurrency: how many events (of all browser sessions together) run at once.
+        cost_mode: how every session turns constraints into costs: ``"typed"`` (the typed
+            compiler only), ``"auto"`` (a constraint it cannot read becomes model-written cost
+            code, run in the sandbox) or ``"code"`` (every constraint does); the code modes
+            need ``llm`` (:data:`COST_MODES`).
+
+    Raises:
+        ConfigError: a bad port, host, upload limit or concurrency; an unknown cost mode, or
+            a code mode without a model endpoint (refused here, before anything is served).
     """
 
     host: str = LOOPBACK
@@ -82,6 +93,7 @@ class ServerConfig:
     llm: LLMConfig | None = None
     max_upload_mb: float = DEFAULT_MAX_UPLOAD_MB
     concurrency: int = 4
+    cost_mode: str = "typed"
 
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:
@@ -92,6 +104,10 @@ class ServerConfig:
             raise ConfigError(f"max_upload_mb must be > 0, got {self.max_upload_mb}")
         if self.concurrency < 1:
             raise ConfigError(f"concurrency must be >= 1, got {self.concurrency}")
+        from geomanip.agent.session import SessionConfig
+
+        # the sessions' own check, so that it fails at startup and not at the first click
+        SessionConfig(runs_root=self.runs_root, llm=self.llm, cost_mode=self.cost_mode)
 
 
 @dataclass
@@ -189,6 +205,8 @@ def start_server(config: ServerConfig) -> ServerHandle:
             last = _port_in_use(config.host, port)
             continue
         app = build_app(config, runs_root)
+        if app.pool.cost_mode != config.cost_mode:  # a page built without the server's mode
+            app.pool.set_cost_mode(config.cost_mode)
         try:
             app.blocks.launch(
                 server_name=config.host,

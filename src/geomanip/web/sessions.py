@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from geomanip.agent.session import AgentSession
+    from geomanip.agent.session import AgentSession, SessionConfig
     from geomanip.agent.types import Diagnosis
     from geomanip.llm.config import LLMConfig
 
@@ -65,16 +65,43 @@ class SessionPool:
     Args:
         runs_root: each session writes under ``runs_root/session-<time>-<session hash>``.
         llm: the model endpoint every agent uses (``None``: offline).
+        max_upload_bytes: the largest uploaded file a session reads (``None``: the
+            session's default).
+        cost_mode: how every session compiles constraints (``"typed"``, ``"auto"``,
+            ``"code"``; see :class:`~geomanip.agent.session.SessionConfig`).
+
+    Raises:
+        ConfigError: an unknown cost mode, or a code mode without ``llm`` (checked here, when
+            the server starts, not at a browser's first click).
     """
 
     def __init__(self, runs_root: Path, llm: LLMConfig | None,
-                 max_upload_bytes: int | None = None) -> None:
+                 max_upload_bytes: int | None = None, cost_mode: str = "typed") -> None:
         self.runs_root = runs_root
         self.llm = llm
         self.max_upload_bytes = max_upload_bytes
+        self.session_config = _session_config(runs_root, llm, max_upload_bytes, cost_mode)
         self._sessions: dict[str, BrowserSession] = {}
         self._lock = threading.Lock()
         self._closed = False
+
+    @property
+    def cost_mode(self) -> str:
+        """The cost mode every new agent session gets."""
+        return self.session_config.cost_mode
+
+    def set_cost_mode(self, cost_mode: str) -> None:
+        """Change the cost mode of the sessions opened from now on.
+
+        Raises:
+            ConfigError: an unknown mode, or a code mode without a model endpoint.
+        """
+        self.session_config = dataclasses.replace(self.session_config, cost_mode=cost_mode)
+
+    def keys(self) -> tuple[str, ...]:
+        """The open sessions' keys (sanitised session hashes), in the order they opened."""
+        with self._lock:
+            return tuple(self._sessions)
 
     def __len__(self) -> int:
         with self._lock:
@@ -88,7 +115,7 @@ class SessionPool:
         """
         if current is not None and not current.closed:
             return current
-        from geomanip.agent.session import AgentSession, SessionConfig
+        from geomanip.agent.session import AgentSession
         from geomanip.errors import AgentError
 
         key = _SAFE.sub("_", session_hash or "anonymous")[:40] or "anonymous"
@@ -98,10 +125,7 @@ class SessionPool:
             existing = self._sessions.get(key)
             if existing is not None and not existing.closed:
                 return existing
-            cfg = SessionConfig(runs_root=self.runs_root, llm=self.llm)
-            if self.max_upload_bytes is not None:
-                cfg = dataclasses.replace(cfg, max_upload_bytes=self.max_upload_bytes)
-            agent = AgentSession(cfg, session_id=key)
+            agent = AgentSession(self.session_config, session_id=key)
             session = BrowserSession(key=key, agent=agent)
             self._sessions[key] = session
         log.info("browser session %s opened (%d open)", key, len(self))
@@ -133,3 +157,14 @@ class SessionPool:
             self._sessions.clear()
         for s in sessions:
             s.close()
+
+
+def _session_config(runs_root: Path, llm: LLMConfig | None, max_upload_bytes: int | None,
+                    cost_mode: str) -> SessionConfig:
+    """The settings every agent session of the pool gets (validated now)."""
+    from geomanip.agent.session import SessionConfig
+
+    cfg = SessionConfig(runs_root=runs_root, llm=llm, cost_mode=cost_mode)
+    if max_upload_bytes is not None:
+        cfg = dataclasses.replace(cfg, max_upload_bytes=max_upload_bytes)
+    return cfg
