@@ -60,6 +60,9 @@ def register(subparsers: Any, bench_subparsers: Any) -> None:
                    help=f"TCP port (default {DEFAULT_PORT}; 0: any free port)")
     p.add_argument("--runs", default=str(DEFAULT_RUNS), metavar="DIR",
                    help=f"where each browser session's runs go (default {DEFAULT_RUNS})")
+    p.add_argument("--max-sessions", type=int, default=8, metavar="N",
+                   help="browser sessions open at once (default 8; each builds its own "
+                        "simulator: about 0.2 GB for MetaWorld, 2 GB for LIBERO)")
     p.add_argument("--max-upload-mb", type=float, default=DEFAULT_MAX_UPLOAD_MB, metavar="MB",
                    help=f"largest uploaded file (default {DEFAULT_MAX_UPLOAD_MB:g} MB)")
     p.add_argument("--cost-mode", choices=COST_MODES, default="typed",
@@ -111,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
 
     config = ServerConfig(host=args.host, port=args.port, runs_root=Path(args.runs),
                           llm=llm_from_args(args), max_upload_mb=args.max_upload_mb,
+                          max_sessions=args.max_sessions,
                           cost_mode=cost_mode_from_args(args))
 
     def announce(handle: ServerHandle) -> None:

@@ -122,7 +122,8 @@ def build_app(config: ServerConfig, runs_root: Path) -> WebApp:
     from geomanip.agent.scene import scene_catalogue
 
     catalogue = scene_catalogue()
-    pool = SessionPool(runs_root, config.llm, max_upload_bytes=int(config.max_upload_mb * 1e6))
+    pool = SessionPool(runs_root, config.llm, max_upload_bytes=int(config.max_upload_mb * 1e6),
+                       cost_mode=config.cost_mode, max_sessions=config.max_sessions)
     theme = gr.themes.Default(font=THEME_FONTS[0], font_mono=THEME_FONTS[1])
     ui: dict[str, Any] = {}
     ids = ELEMENTS

@@ -77,6 +77,9 @@ class ServerConfig:
             failure analyser; the chat, ask and demonstration buttons say a model is needed).
         max_upload_mb: the largest uploaded file accepted (MB).
         concurrency: how many events (of all browser sessions together) run at once.
+        max_sessions: how many browser sessions may hold an agent at once (each builds its
+            own simulator: about 0.2 GB for MetaWorld, 2 GB for LIBERO); one more is told so
+            in its page until another closes.
         cost_mode: how every session turns constraints into costs: ``"typed"`` (the typed
             compiler only), ``"auto"`` (a constraint it cannot read becomes model-written cost
             code, run in the sandbox) or ``"code"`` (every constraint does); the code modes
@@ -93,6 +96,7 @@ class ServerConfig:
     llm: LLMConfig | None = None
     max_upload_mb: float = DEFAULT_MAX_UPLOAD_MB
     concurrency: int = 4
+    max_sessions: int = 8
     cost_mode: str = "typed"
 
     def __post_init__(self) -> None:
@@ -104,6 +108,8 @@ class ServerConfig:
             raise ConfigError(f"max_upload_mb must be > 0, got {self.max_upload_mb}")
         if self.concurrency < 1:
             raise ConfigError(f"concurrency must be >= 1, got {self.concurrency}")
+        if self.max_sessions < 1:
+            raise ConfigError(f"max_sessions must be >= 1, got {self.max_sessions}")
         from geomanip.agent.session import SessionConfig
 
         # the sessions' own check, so that it fails at startup and not at the first click
@@ -205,8 +211,6 @@ def start_server(config: ServerConfig) -> ServerHandle:
             last = _port_in_use(config.host, port)
             continue
         app = build_app(config, runs_root)
-        if app.pool.cost_mode != config.cost_mode:  # a page built without the server's mode
-            app.pool.set_cost_mode(config.cost_mode)
         try:
             app.blocks.launch(
                 server_name=config.host,

@@ -69,6 +69,8 @@ class SessionPool:
             session's default).
         cost_mode: how every session compiles constraints (``"typed"``, ``"auto"``,
             ``"code"``; see :class:`~geomanip.agent.session.SessionConfig`).
+        max_sessions: the most sessions open at once (each holds its own simulator); one
+            more is refused with an :class:`~geomanip.errors.AgentError` until one closes.
 
     Raises:
         ConfigError: an unknown cost mode, or a code mode without ``llm`` (checked here, when
@@ -76,8 +78,10 @@ class SessionPool:
     """
 
     def __init__(self, runs_root: Path, llm: LLMConfig | None,
-                 max_upload_bytes: int | None = None, cost_mode: str = "typed") -> None:
+                 max_upload_bytes: int | None = None, cost_mode: str = "typed",
+                 max_sessions: int = 8) -> None:
         self.runs_root = runs_root
+        self.max_sessions = int(max_sessions)
         self.llm = llm
         self.max_upload_bytes = max_upload_bytes
         self.session_config = _session_config(runs_root, llm, max_upload_bytes, cost_mode)
@@ -89,14 +93,6 @@ class SessionPool:
     def cost_mode(self) -> str:
         """The cost mode every new agent session gets."""
         return self.session_config.cost_mode
-
-    def set_cost_mode(self, cost_mode: str) -> None:
-        """Change the cost mode of the sessions opened from now on.
-
-        Raises:
-            ConfigError: an unknown mode, or a code mode without a model endpoint.
-        """
-        self.session_config = dataclasses.replace(self.session_config, cost_mode=cost_mode)
 
     def keys(self) -> tuple[str, ...]:
         """The open sessions' keys (sanitised session hashes), in the order they opened."""
@@ -111,7 +107,7 @@ class SessionPool:
         """The browser session's state, created now when ``current`` is ``None``.
 
         Raises:
-            AgentError: the server is shutting down.
+            AgentError: the server is shutting down, or it holds ``max_sessions`` sessions.
         """
         if current is not None and not current.closed:
             return current
@@ -125,6 +121,12 @@ class SessionPool:
             existing = self._sessions.get(key)
             if existing is not None and not existing.closed:
                 return existing
+            open_now = sum(1 for s in self._sessions.values() if not s.closed)
+            if open_now >= self.max_sessions:
+                raise AgentError(
+                    f"this server already holds {open_now} sessions, its limit (each has its "
+                    "own simulator); close another tab, or start the server with a larger "
+                    "--max-sessions")
             agent = AgentSession(self.session_config, session_id=key)
             session = BrowserSession(key=key, agent=agent)
             self._sessions[key] = session
