@@ -127,6 +127,34 @@ def libero_section(results: dict[str, Any]) -> str:
             "`benchmarks/results/libero.md`)\n\n" + _demote(markdown_table(s)))
 
 
+def web_section(results: dict[str, Any]) -> str:
+    """The web agent's responsiveness: page load, edit → poses on screen, edit → 3D view,
+    the backend's edit (the baseline of the same run), the targets, and the command."""
+    rows = (("page load (new browser context → app ready)", "page_load"),
+            ("edit → re-solved poses and stage table on screen", "edit_to_screen"),
+            ("edit → 3D view redrawn with the new solve", "edit_to_3d_view"),
+            ("backend edit alone (`AgentSession.edit`, baseline)", "backend_edit"))
+    targets = results.get("targets_s", {})
+    met = results.get("meets_targets", {})
+    lines = ["| measure | median | p90 | target | met |", "|---|---|---|---|---|"]
+    for label, key in rows:
+        m = results[key]
+        target = f"< {targets[key]:g} s" if key in targets else "—"
+        ok = ("yes" if met.get(key) else "no") if key in met else "—"
+        lines.append(f"| {label} | {1000 * m['median_s']:.0f} ms | {1000 * m['p90_s']:.0f} ms "
+                     f"| {target} | {ok} |")
+    machine = results.get("machine", {})
+    ratio = results.get("ratio_edit_to_3d_view_over_backend")
+    extra = f"; edit → 3D view / backend: {ratio:.0f}×" if ratio is not None else ""
+    return (f"Command: `geomanip bench web --repeats {results['repeats']} --out "
+            "benchmarks/results/web.json` (results: `benchmarks/results/web.json`)\n\n"
+            f"Task: {results['task']}; {results['repeats']} samples per measure; "
+            f"{machine.get('cpus')} CPUs, {machine.get('browser', 'Chromium (headless)')}.\n\n"
+            + "\n".join(lines) + "\n\n"
+            f"Edit on screen / backend: {results['ratio_edit_to_screen_over_backend']:.0f}×{extra} "
+            "(the rest is the browser's event, the HTTP round trip and drawing).")
+
+
 SECTIONS: dict[str, Callable[[dict[str, Any]], str]] = {
     "solver": solver_section,
     "metaworld": metaworld_section,
@@ -134,6 +162,7 @@ SECTIONS: dict[str, Callable[[dict[str, Any]], str]] = {
     "sandbox": sandbox_section,
     "perturb": perturb_section,
     "libero": libero_section,
+    "web": web_section,
 }
 """README section name → renderer of ``benchmarks/results/<name>.json``."""
 

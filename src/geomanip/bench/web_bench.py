@@ -121,9 +121,10 @@ def _stage2_y(text: str) -> str | None:
 
 
 def browser_measures(url: str, texts: Sequence[str], repeats: int,
-                     expected_y: Sequence[str]) -> tuple[list[float], list[float], list[float]]:
+                     expected_y: Sequence[str]
+                     ) -> tuple[list[float], list[float], list[float], str]:
     """Page loads, edits until the poses and stage table are on screen, and until the 3D
-    view is redrawn with the new solve, in Chromium."""
+    view is redrawn with the new solve, in Chromium; and the browser's version."""
     from playwright.sync_api import sync_playwright
 
     if not Path(CHROMIUM).exists():
@@ -135,6 +136,7 @@ def browser_measures(url: str, texts: Sequence[str], repeats: int,
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"],
                                      headless=True)
+        version = str(browser.version)
         try:
             for _ in range(repeats):
                 ctx = browser.new_context()
@@ -172,7 +174,7 @@ def browser_measures(url: str, texts: Sequence[str], repeats: int,
             ctx.close()
         finally:
             browser.close()
-    return loads, edits, plots
+    return loads, edits, plots, version
 
 
 def run_benchmark(repeats: int = 10) -> dict[str, Any]:
@@ -185,7 +187,8 @@ def run_benchmark(repeats: int = 10) -> dict[str, Any]:
         texts, backend, expected = backend_edits(root / "backend", repeats)
         handle = start_server(ServerConfig(port=0, runs_root=root / "serve"))
         try:
-            loads, edits, plots = browser_measures(handle.url, texts, repeats, expected)
+            loads, edits, plots, version = browser_measures(handle.url, texts, repeats,
+                                                            expected)
         finally:
             handle.close()
     page, screen, plot, base = stats(loads), stats(edits), stats(plots), stats(backend)
@@ -195,12 +198,14 @@ def run_benchmark(repeats: int = 10) -> dict[str, Any]:
                 "edited to 4, 5, ... cm",
         "repeats": repeats,
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
-                    "platform": platform.platform()},
+                    "platform": platform.platform(), "browser": f"Chromium {version} "
+                    "(headless, software WebGL)"},
         "page_load": page,
         "edit_to_screen": screen,
         "edit_to_3d_view": plot,
         "backend_edit": base,
         "ratio_edit_to_screen_over_backend": screen["median_s"] / max(base["median_s"], 1e-9),
+        "ratio_edit_to_3d_view_over_backend": plot["median_s"] / max(base["median_s"], 1e-9),
         "targets_s": TARGETS_S,
         "meets_targets": {"page_load": page["median_s"] < TARGETS_S["page_load"],
                           "edit_to_screen": screen["median_s"] < TARGETS_S["edit_to_screen"],
