@@ -259,6 +259,17 @@ def close_cached_envs() -> None:
     _ENV_CACHE.clear()
 
 
+def _close_cached_envs_at_exit() -> None:
+    """:func:`close_cached_envs` at interpreter exit, where the GL display may already be
+    gone (another library's exit hook terminated EGL first): the process is ending and the
+    driver frees everything with it, so a failed context teardown is logged, not raised."""
+    try:
+        close_cached_envs()
+    except Exception as exc:  # noqa: BLE001 - nothing is left to protect at exit
+        _ENV_CACHE.clear()
+        log.debug("closing the cached environments at exit: %s: %s", type(exc).__name__, exc)
+
+
 _ATEXIT = False
 
 
@@ -306,7 +317,7 @@ def cached_env(config: EpisodeConfig) -> Any:
         _ENV_CACHE[key] = env
         global _ATEXIT
         if not _ATEXIT:  # registered after the GL backend's own exit hook, so it runs first
-            atexit.register(close_cached_envs)
+            atexit.register(_close_cached_envs_at_exit)
             _ATEXIT = True
     return _perturbed(env, config)
 
