@@ -13,27 +13,12 @@ import pytest
 
 from geomanip.cli import main
 from geomanip.errors import ConfigError
+from tests.agent.programs import CODE_PROGRAM, COST_CODE, UNREAD
 from tests.web.conftest import AgentPage, open_page
 
 pytestmark = pytest.mark.timeout(300)
 
 CODE_MODEL = "web-code-test"
-ROOT = Path(__file__).resolve().parents[2]
-BASKETBALL = (ROOT / "programs" / "metaworld" / "basketball.txt").read_text()
-TYPED = ("the center of the body of the basketball is directly above the center of the rim of "
-         "the hoop by 5 cm")
-UNREAD = ("the center of the body of the basketball sits on the vertical line through the "
-          "center of the rim of the hoop, 5 cm higher")
-CODE_PROGRAM = BASKETBALL.replace(TYPED, UNREAD)
-COST_CODE = '''The ball on the hoop's vertical axis, 5 cm higher.
-
-```python
-def stage_3_subgoal_constraint1():
-    ball = get_point_cloud("the body of the basketball", -1).mean(axis=0)
-    rim = get_point_cloud("the rim of the hoop", -1).mean(axis=0)
-    return float(np.linalg.norm(ball[:2] - rim[:2]) + abs(ball[2] - rim[2] - 0.05))
-```
-'''
 TERM_COLUMNS = ("stage", "kind", "constraint", "reading", "cost", "tolerance", "met", "code")
 """The term table's columns (:data:`geomanip.agent.tables.TERM_HEADERS`)."""
 

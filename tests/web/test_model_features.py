@@ -11,28 +11,13 @@ from typing import Any
 
 import pytest
 
+from tests.agent.programs import LONG_COMMAND, LONG_PROGRAM
 from tests.web.conftest import MODEL, AgentPage
 
 ROOT = Path(__file__).resolve().parents[2]
 BUTTON = (ROOT / "programs" / "metaworld" / "button-press.txt").read_text()
 BY_4 = BUTTON.replace("by 8 cm", "by 4 cm")
 OUT_OF_REACH = BUTTON.replace("by 8 cm", "by 60 cm")
-
-LONG_COMMAND = ("Pick up the basketball. Raise it and lower it twice. "
-                "Then put it into the hoop.")
-LONG_PROGRAM = """- "pick up the basketball, raise and lower it twice, then put it into the hoop":
-  - "grasp the basketball" stage: (stage 1)
-    - <"grasp", "the body of the basketball">
-  - "raise the basketball" stage: (stage 2)
-    - <"sub-goal constraints", "the center of the body of the basketball", "the center of the body of the basketball is above its initial position by 12 cm">
-  - "lower the basketball" stage: (stage 3)
-    - <"sub-goal constraints", "the center of the body of the basketball", "the center of the body of the basketball is below its initial position by 6 cm">
-    - <"flow constraints", "repeat stages 2 to 3 for 2 times">
-  - "move the basketball over the hoop" stage: (stage 4)
-    - <"sub-goal constraints", "the center of the body of the basketball", "the center of the rim of the hoop", "the center of the body of the basketball is directly above the center of the rim of the hoop by 5 cm">
-  - "release the basketball" stage: (stage 5)
-    - <"release">
-"""
 
 
 def _say(answers: Any, text: str) -> int:

@@ -368,16 +368,27 @@ def _libero_scene(spec: SceneSpec) -> Scene:
 # --------------------------------------------------------------------------- uploads
 
 
-def _read(path: str | Path, what: str, max_bytes: int) -> bytes:
+def check_upload_file(path: str | Path, what: str, max_bytes: int) -> Path:
+    """``path`` when it is a readable file of at most ``max_bytes`` bytes (checked before
+    anything is read).
+
+    Raises:
+        UploadError: it cannot be read, or it is too large (its size and the limit, in MB).
+    """
     p = Path(path)
     try:
         size = p.stat().st_size
     except OSError as exc:
-        raise UploadError(f"the {what} file {p.name!r} cannot be read ({exc.strerror})") from None
+        raise UploadError(f"the {what} file {p.name!r} cannot be read ({exc.strerror}); "
+                          "upload it again") from None
     if size > max_bytes:
         raise UploadError(f"the {what} file {p.name!r} is {size / 1e6:.1f} MB, over the "
                           f"{max_bytes / 1e6:.1f} MB limit; upload a smaller file")
-    return p.read_bytes()
+    return p
+
+
+def _read(path: str | Path, what: str, max_bytes: int) -> bytes:
+    return check_upload_file(path, what, max_bytes).read_bytes()
 
 
 def _image(data: bytes, name: str, what: str) -> NDArray[Any]:
@@ -656,6 +667,6 @@ def load_uploaded_scene(
     return Scene(spec, obs, vocab, command, flipped=is_upside_down(T))
 
 
-__all__ = ["KINDS", "MAX_UPLOAD_BYTES", "Scene", "SceneCatalogue", "SceneSpec",
+__all__ = ["KINDS", "MAX_UPLOAD_BYTES", "Scene", "SceneCatalogue", "SceneSpec", "check_upload_file",
            "load_scene", "load_uploaded_scene", "parse_extrinsics", "parse_intrinsics",
            "parse_labels", "scene_catalogue"]

@@ -78,14 +78,9 @@ def check_upload(path: str | None, what: str, max_bytes: int,
     """
     if not path:
         return None
-    p = Path(path)
-    try:
-        size = p.stat().st_size
-    except OSError as exc:
-        raise UploadError(f"the {what} upload could not be read ({exc}); upload it again") from None
-    if size > max_bytes:
-        raise UploadError(f"the {what} is {size / 1e6:.1f} MB; the largest upload accepted is "
-                          f"{max_bytes / 1e6:.0f} MB")
+    from geomanip.agent.scene import check_upload_file
+
+    p = check_upload_file(path, what, max_bytes)
     if suffixes and p.suffix.lower() not in suffixes:
         raise UploadError(f"the {what} {p.name!r} is not a video file; upload one of "
                           f"{', '.join(suffixes)}")
