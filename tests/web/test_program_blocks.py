@@ -83,13 +83,18 @@ def test_a_bad_edit_is_shown_at_its_line_and_keeps_the_last_program(offline_page
 
 
 def test_stage_selector_shows_that_stage_only(offline_page: AgentPage) -> None:
-    """Picking stage 2 leaves only stage 2's terms in the cost table."""
+    """Picking stage 2 leaves only stage 2's terms in the cost table; picking stage 1 (a
+    grasp of nothing: no part) redraws the mask image without the button's mask."""
     ap = offline_page
     ap.load_scene("button-press", seed=0)
     ap.plan()
     assert {r[0] for r in ap.table("term-table")} == {"2", "3"}
     ap.pick("stage-pick", "2:")
     ap.wait_until(lambda: {r[0] for r in ap.table("term-table")} == {"2"}, "stage 2's terms")
+    with_button = ap.page.locator("#mask-image img").get_attribute("src")
+    ap.pick("stage-pick", "1:")
+    ap.wait_until(lambda: ap.page.locator("#mask-image img").get_attribute("src") != with_button,
+                  "stage 1's image (no part masks)")
 
 
 def test_an_action_before_a_scene_says_what_to_do(offline_page: AgentPage) -> None:
