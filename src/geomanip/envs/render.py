@@ -15,10 +15,12 @@ frame (x right, y down, z forward) is the MuJoCo frame turned by π about x, so
 
 from __future__ import annotations
 
+import atexit
 import ctypes.util
 import logging
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,6 +71,39 @@ class RenderedView:
     rgb: NDArray[np.uint8] | None
     depth_m: NDArray[np.float32]
     geom_ids: NDArray[np.int32]
+
+
+_GL_CLEANUPS: list[Callable[[], None]] = []
+
+
+def close_before_gl_teardown(cleanup: Callable[[], None]) -> None:
+    """Run ``cleanup`` (closing cached environments) at interpreter exit, before any EGL
+    display is terminated.
+
+    mujoco and robosuite each register ``eglTerminate`` with :mod:`atexit` when they first
+    open a display, and atexit runs hooks last-registered first; a cleanup registered before a
+    later display opened would run after that display's terminate and fail in
+    ``eglDestroyContext``. So the cleanups run from one hook that is registered again after
+    every renderer is made (:func:`keep_gl_cleanups_first`, called by :class:`SceneRenderer`).
+    """
+    if cleanup not in _GL_CLEANUPS:
+        _GL_CLEANUPS.append(cleanup)
+    keep_gl_cleanups_first()
+
+
+def keep_gl_cleanups_first() -> None:
+    """Register the cleanup hook again, so that it runs before every hook registered so far."""
+    if _GL_CLEANUPS:
+        atexit.unregister(_run_gl_cleanups)
+        atexit.register(_run_gl_cleanups)
+
+
+def _run_gl_cleanups() -> None:
+    for cleanup in reversed(_GL_CLEANUPS):
+        try:
+            cleanup()
+        except Exception as exc:  # noqa: BLE001 - at exit nothing is left to protect
+            logger.debug("a GL cleanup at exit failed: %s: %s", type(exc).__name__, exc)
 
 
 def depth_from_zbuffer(zbuffer: NDArray[np.float32], znear_m: float, zfar_m: float) -> NDArray[np.float32]:
@@ -174,6 +209,7 @@ class SceneRenderer:
                     else ""
                 )
             ) from exc
+        keep_gl_cleanups_first()  # this renderer may have opened the EGL display just now
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         self._option = mujoco.MjvOption()

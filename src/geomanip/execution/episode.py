@@ -23,7 +23,6 @@ environment, which a benchmark worker does once per task and reuses (see :func:`
 
 from __future__ import annotations
 
-import atexit
 import logging
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -259,19 +258,6 @@ def close_cached_envs() -> None:
     _ENV_CACHE.clear()
 
 
-def _close_cached_envs_at_exit() -> None:
-    """:func:`close_cached_envs` at interpreter exit, where the GL display may already be
-    gone (another library's exit hook terminated EGL first): the process is ending and the
-    driver frees everything with it, so a failed context teardown is logged, not raised."""
-    try:
-        close_cached_envs()
-    except Exception as exc:  # noqa: BLE001 - nothing is left to protect at exit
-        _ENV_CACHE.clear()
-        log.debug("closing the cached environments at exit: %s: %s", type(exc).__name__, exc)
-
-
-_ATEXIT = False
-
 
 def make_env(config: EpisodeConfig) -> Any:
     """A new MetaWorld environment for ``config`` (validates task and camera). The GL back end
@@ -315,10 +301,9 @@ def cached_env(config: EpisodeConfig) -> Any:
 
         env = make_env(dataclasses.replace(config, perturb=""))
         _ENV_CACHE[key] = env
-        global _ATEXIT
-        if not _ATEXIT:  # registered after the GL backend's own exit hook, so it runs first
-            atexit.register(_close_cached_envs_at_exit)
-            _ATEXIT = True
+        from geomanip.envs.render import close_before_gl_teardown
+
+        close_before_gl_teardown(close_cached_envs)  # before any EGL display is terminated
     return _perturbed(env, config)
 
 

@@ -9,7 +9,6 @@ Success is LIBERO's own check, read after every step (scoring only).
 
 from __future__ import annotations
 
-import atexit
 import dataclasses
 from dataclasses import dataclass
 from typing import Any
@@ -64,9 +63,6 @@ def _close_all() -> None:
     _CACHE.clear()
 
 
-_REGISTERED = False
-
-
 def cached_libero_env(config: LiberoEpisodeConfig) -> Any:
     """This process's LIBERO environment for ``config``'s task (built once, reused across init
     states; one environment per process at a time)."""
@@ -81,10 +77,9 @@ def cached_libero_env(config: LiberoEpisodeConfig) -> Any:
         env = LiberoEnv(task, camera_size=key[1], max_steps=config.max_steps,
                         record_video=config.video, video_camera=config.camera)
         _CACHE[key] = env
-        global _REGISTERED
-        if not _REGISTERED:
-            atexit.register(_close_all)
-            _REGISTERED = True
+        from geomanip.envs.render import close_before_gl_teardown
+
+        close_before_gl_teardown(_close_all)  # before any EGL display is terminated
     return env
 
 
