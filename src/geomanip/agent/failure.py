@@ -169,12 +169,6 @@ class _Finding:
     term: str | None = None
 
 
-def read_failure(result: Mapping[str, Any]) -> tuple[str, int, tuple[str, ...]]:
-    """(failure, stage, evidence) of a run record (see the module docstring); never raises."""
-    f = _read(result)
-    return f.failure, f.stage, f.evidence
-
-
 def _read(result: Mapping[str, Any]) -> _Finding:
     stages = _stages(result)
     steps = _int(result.get("steps"))

@@ -43,11 +43,6 @@ def preview_colours(preview: ProgramPreview) -> dict[PartRef, RGB]:
     return part_colours(preview_parts(preview))
 
 
-def hex_colour(rgb: RGB) -> str:
-    """``"#rrggbb"`` of a colour."""
-    return "#{:02x}{:02x}{:02x}".format(*rgb)
-
-
 def rgba(rgb: RGB, alpha: float) -> str:
     """``"rgba(r,g,b,a)"`` of a colour (CSS, as plotly takes it); ``alpha`` in [0, 1]."""
     return f"rgba({rgb[0]},{rgb[1]},{rgb[2]},{alpha:.3g})"

@@ -32,7 +32,7 @@ import threading
 import time
 import uuid
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -118,11 +118,6 @@ class EditResult:
     preview: ProgramPreview | None
     text: str
     applied: bool
-
-
-@dataclass
-class _History:
-    entries: list[dict[str, Any]] = field(default_factory=list)
 
 
 class AgentSession:
